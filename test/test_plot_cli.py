@@ -1,0 +1,143 @@
+"""minjerk_plot: PNG files per movement, clear errors for bad arguments."""
+
+import os
+import subprocess
+import sys
+
+from matplotlib import image as mpimg
+import minjerk_ros
+from minjerk_ros import plot_cli, plotting
+import numpy as np
+import pytest
+
+# The package as imported here, also for child interpreters started elsewhere.
+PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(minjerk_ros.__file__)))
+
+EXPECTED_SHAPE = (round(plotting.FIGSIZE[1] * plotting.DPI),
+                  round(plotting.FIGSIZE[0] * plotting.DPI))
+
+
+def run_cli(*args, cwd=None):
+    """Run minjerk_plot in a fresh interpreter, as a user would; return the result."""
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(
+        p for p in (PACKAGE_ROOT, env.get('PYTHONPATH')) if p)
+    return subprocess.run(
+        [sys.executable, '-m', 'minjerk_ros.plot_cli', *args], cwd=cwd, env=env,
+        capture_output=True, text=True, timeout=120)
+
+
+def _check_png(path):
+    assert path.is_file(), path
+    data = path.read_bytes()
+    assert data[:8] == b'\x89PNG\r\n\x1a\n'
+    assert len(data) > 10000
+    assert mpimg.imread(path).shape[:2] == EXPECTED_SHAPE
+
+
+def test_all_examples_one_png_each(tmp_path):
+    result = run_cli('--example', 'all', '--output', str(tmp_path / 'figs'))
+    assert result.returncode == 0, result.stderr
+    for name in plot_cli.EXAMPLES:
+        _check_png(tmp_path / 'figs' / f'example_{name}.png')
+    assert sorted(os.listdir(tmp_path / 'figs')) == sorted(
+        f'example_{name}.png' for name in plot_cli.EXAMPLES)
+    # The summary names the computed and the chapter's tau_1.
+    assert 'tau1 = 0.5531 (chapter 0.553)' in result.stdout
+    for tau in ('0.4055', '0.5245', '0.4355'):
+        assert f'(chapter {tau})' in result.stdout
+
+
+@pytest.mark.parametrize('name', list(plot_cli.EXAMPLES))
+def test_each_example_in_process(tmp_path, name, capsys):
+    assert plot_cli.main(['--example', name, '--output', str(tmp_path)]) == 0
+    _check_png(tmp_path / f'example_{name}.png')
+    assert f'example_{name}.png' in capsys.readouterr().out
+
+
+def test_custom_three_axis_movement_defaults_to_cwd(tmp_path):
+    result = run_cli('--goal', '0.3', '0.2', '0.1', '--via', '0.1', '0.2', '0.3',
+                     '--via', '0.25', '0.1', '0.2', '--duration', '1.5', cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    _check_png(tmp_path / 'movement.png')
+    assert 'tau1 = ' in result.stdout and 'tau2 = ' in result.stdout
+
+
+def test_custom_movement_with_start_and_name(tmp_path):
+    assert plot_cli.main(['--goal', '0.5', '0.5', '--start', '0.1', '0.0', '--duration', '2',
+                          '--name', 'diag', '--output', str(tmp_path), '--dpi', '50']) == 0
+    path = tmp_path / 'diag.png'
+    assert mpimg.imread(path).shape[:2] == (round(plotting.FIGSIZE[1] * 50),
+                                            round(plotting.FIGSIZE[0] * 50))
+
+
+def test_recorded_overlay(tmp_path):
+    from minjerk_ros.trajectory import plan
+    goal, vias, duration, _, _ = plot_cli.EXAMPLES['1']
+    traj = plan((0.0, 0.0), goal, duration, vias)
+    times = 100.0 + np.arange(0, 161) / 100.0
+    local = times - 100.3
+    velocity = np.where((local < 0)[:, None], 0.0, traj.velocity(local))
+    csv_path = tmp_path / 'trial.csv'
+    with open(csv_path, 'w') as f:
+        f.write(','.join(plotting.RECORD_COLUMNS) + '\n')
+        for t, v in zip(times, velocity):
+            f.write(f'{float(t)!r},,{float(v[0])!r},{float(v[1])!r},0.0,,,,\n')
+    result = run_cli('--example', '1', '--recorded', str(csv_path), '--output', str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    _check_png(tmp_path / 'example_1.png')
+    assert 'recorded 161 samples' in result.stdout
+    assert 'plan starts 0.300 s into the recording' in result.stdout
+
+
+@pytest.mark.parametrize('args,message', [
+    ([], 'one of the arguments --example --goal is required'),
+    (['--example', '5'], "invalid choice: '5'"),
+    (['--goal', '0', '0.3'], '--goal needs --duration'),
+    (['--goal', '1', '2', '3', '4', '--duration', '1'], '--goal takes 1 to 3 values'),
+    (['--goal', '0', '0.3', '--via', '0.1', '--duration', '1'],
+     '--via number 1 has 1 values but --goal has 2'),
+    (['--goal', '0', '0.3', '--start', '0', '0', '0', '--duration', '1'],
+     '--start has 3 values but --goal has 2'),
+    (['--goal', '0', 'abc', '--duration', '1'], "'abc' is not a number"),
+    (['--goal', '0', 'nan', '--duration', '1'], "'nan' is not a finite number"),
+    (['--goal', '0', '0.3', '--duration', '-1'], 'cannot plan the movement: duration'),
+    (['--goal', '0', '0.3', '--duration', '0'], 'cannot plan the movement: duration'),
+    (['--goal', '0', '0.3', '--via', '0', '0', '--duration', '1'],
+     'cannot plan the movement: via_points[0]'),
+    (['--example', '1', '--via', '0.1', '0.2'], 'go with --goal, not --example'),
+    (['--example', '1', '2', '--recorded', 'x.csv'], '--recorded overlays one movement'),
+    (['--example', '1', '--time-offset', '3'], '--time-offset goes with --recorded'),
+    (['--example', '1', '--dpi', '0'], "'0' must be >= 1"),
+])
+def test_bad_arguments_exit_2_with_a_clear_message(tmp_path, args, message):
+    result = run_cli(*args, '--output', str(tmp_path / 'out'))
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert result.stderr.count('minjerk_plot: error:') == 1
+    assert 'Traceback' not in result.stderr
+    assert not (tmp_path / 'out').exists() or not os.listdir(tmp_path / 'out')
+
+
+@pytest.mark.parametrize('content,message', [
+    (None, 'No such file'),
+    ('time,speed\n1,2\n', "no column 'receive_time'"),
+])
+def test_bad_recorded_file_exits_1_with_a_clear_message(tmp_path, content, message):
+    path = tmp_path / 'trial.csv'
+    if content is not None:
+        path.write_text(content)
+    result = run_cli('--example', '1', '--recorded', str(path), '--output', str(tmp_path))
+    assert result.returncode == 1
+    assert 'minjerk_plot: error: cannot read --recorded' in result.stderr
+    assert message in result.stderr
+    assert 'Traceback' not in result.stderr
+
+
+def test_unwritable_output_exits_1(tmp_path):
+    blocker = tmp_path / 'file'
+    blocker.write_text('not a directory')
+    result = run_cli('--example', '1', '--output', str(blocker / 'sub'))
+    assert result.returncode == 1
+    assert 'minjerk_plot: error: cannot create --output' in result.stderr
+    assert 'Traceback' not in result.stderr
