@@ -1,0 +1,13 @@
+# Defaults reproducing the chapter's first curved example (Sharkawy, Fig. 5.3/5.4):
+# from the origin to (0, 0.3) m through the via point (0.1, 0.2) m in 1 s; tau1 = 0.553.
+minjerk:
+  ros__parameters:
+    goal: [0.0, 0.3]            # m, 1 to 3 coordinates (x, y, z)
+    via_points: [0.1, 0.2]      # m, flat list, len(goal) values per via point; [] = straight
+    duration: 1.0               # s, movement time t_f
+    initial_position: [0.0, 0.0]  # m, where the reference rests at startup (read-only)
+    rate_hz: 100.0              # Hz, publishing rate of reference_velocity (read-only)
+    frame_id: world             # frame of reference_pose, ~/path and TwistStamped
+    publish_when_idle: true     # keep publishing zero velocity at rate_hz while at rest
+    stamped: false              # publish geometry_msgs/TwistStamped instead of Twist (read-only)
+    stop_duration: 0.2          # s, length of the minimum-jerk stop on ~/stop; 0 = stop at once

@@ -1,0 +1,64 @@
+"""
+The reference state between plans: ROS-free helpers used by the node.
+
+The node keeps its reference as 3-vectors (x, y, z; unused axes zero, as
+published in Twist and PoseStamped). A plan of ``dim`` axes uses the first
+``dim`` components; changing dimension is allowed when the dropped axes are
+at rest at zero, so the published stream never jumps.
+"""
+
+from collections import namedtuple
+
+import numpy as np
+
+# A running movement: the trajectory and its start time on the node clock (ns).
+Motion = namedtuple('Motion', 'trajectory start_ns')
+
+# Coordinates (m, m/s, m/s^2) closer to zero than this count as zero.
+ZERO_TOLERANCE = 1e-12
+
+
+def pad3(vector):
+    """Return ``vector`` (1 to 3 values) as a 3-vector, missing axes zero."""
+    result = np.zeros(3)
+    values = np.asarray(vector, dtype=float)
+    result[:values.shape[0]] = values
+    return result
+
+
+def project(vector3, dim, what):
+    """Return the first ``dim`` components, or raise ValueError if others are not zero."""
+    dropped = np.asarray(vector3[dim:], dtype=float)
+    if np.any(np.abs(dropped) > ZERO_TOLERANCE):
+        axes = 'xyz'[dim:]
+        shown = ', '.join(f'{a}={v:g}' for a, v in zip(axes, dropped))
+        raise ValueError(f'a {dim}-axis plan would drop {shown} of the {what}')
+    return np.array(vector3[:dim], dtype=float)
+
+
+def stop_goal(position, velocity, acceleration, duration):
+    """
+    Return where a minimum-jerk stop of ``duration`` seconds comes to rest.
+
+    Minimising the jerk with the end position left free adds the natural
+    boundary condition x'''''(T) = 0 to x'(T) = x''(T) = 0, so the optimum is
+    the quartic through the current state; it rests at
+    ``p + v T / 2 + a T^2 / 12``. Planning a quintic to that goal with the
+    current velocity and acceleration (trajectory.plan) gives this quartic.
+    """
+    p = np.asarray(position, dtype=float)
+    v = np.asarray(velocity, dtype=float)
+    a = np.asarray(acceleration, dtype=float)
+    return p + v * (duration / 2.0) + a * (duration ** 2 / 12.0)
+
+
+def plan_summary(trajectory):
+    """Return the human-readable summary of a plan: duration, tau and passage times."""
+    duration = trajectory.duration
+    times = [float(t) for t in trajectory.via_times]
+    text = f'duration={duration:.6g} s'
+    if not times:
+        return text + ', straight (no via points)'
+    taus = ', '.join(f'{t / duration:.4f}' for t in times)
+    passages = ', '.join(f'{t:.4f}' for t in times)
+    return f'{text}, tau1={times[0] / duration:.4f}, tau=[{taus}], passage times=[{passages}] s'
