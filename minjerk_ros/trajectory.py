@@ -22,6 +22,7 @@ How the solution is built (each step is derived in ``docs/math.md``):
   refined by Newton's method from several basins.
 """
 
+from functools import lru_cache
 from itertools import combinations
 
 import numpy as np
@@ -65,7 +66,6 @@ _GRID_DIVISIONS = {1: 48, 2: 28, 3: 16}
 _RANDOM_CANDIDATES = 1500
 _BASINS = 6
 _NEWTON_ITERATIONS = 40
-_LINE_SEARCH = np.array([1.0, 0.5, 0.25, 0.125, 1.0 / 16, 1.0 / 64, 0.0])
 # Two points closer than this (metres) are taken to coincide.
 COINCIDENCE_TOLERANCE = 1e-9
 
@@ -90,7 +90,7 @@ class Trajectory:
     def __init__(self, knots, coefficients, cost, start, goal, via_points,
                  start_velocity, start_acceleration):
         self._knots = _frozen(knots)
-        self._steps = _frozen(np.diff(knots))
+        self._steps = _frozen(knots[1:] - knots[:-1])
         self._coefficients = _frozen(coefficients)
         self._cost = float(cost)
         self._start = _frozen(start)
@@ -241,8 +241,8 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
     vias = _via_points(via_points, dim)
     velocity0 = _optional_vector('start_velocity', start_velocity, dim)
     acceleration0 = _optional_vector('start_acceleration', start_acceleration, dim)
-    _check_distinct(start, goal, vias)
     points = np.vstack([start, vias, goal])
+    _check_distinct(points)
     n = len(vias)
     # Work in normalised time (duration 1): the problem is then well scaled
     # whatever the duration, and the time search runs on a fixed simplex.
@@ -255,14 +255,19 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
             taus = np.empty(0)
         else:
             taus = _optimal_passage_times(points, v0, a0)
-        steps = np.diff(np.concatenate([[0.0], taus, [1.0]]))
-        velocities, accelerations, cost, _ = _knot_states(steps[None, :], points, v0, a0)
-        velocities, accelerations, cost = velocities[0], accelerations[0], cost[0]
+        knots = np.concatenate([[0.0], taus, [1.0]])
+        steps = knots[1:] - knots[:-1]
+        if n == 1:
+            velocities, accelerations = _one_via_states(steps, points, v0, a0)
+        else:
+            velocities, accelerations, _ = _knot_states(steps[None, :], points, v0, a0,
+                                                        with_cost=False)
+            velocities, accelerations = velocities[0], accelerations[0]
         coefficients = _segment_coefficients(points, velocities, accelerations, steps)
-        knots = np.concatenate([[0.0], taus, [1.0]]) * duration
-        physical_cost = cost / duration ** 5
+        knots = knots * duration
+        physical_cost = _exact_cost(coefficients, steps) / duration ** 5
     if not (np.isfinite(physical_cost) and np.all(np.isfinite(coefficients))
-            and np.all(np.diff(knots) > 0.0)):
+            and np.all(knots[1:] > knots[:-1])):
         raise PlanningError(
             f'the movement cannot be represented in floating point '
             f'(duration={duration!r}, start={start.tolist()}, goal={goal.tolist()})')
@@ -291,11 +296,11 @@ def _as_float_array(name, value):
 
 
 def _check_finite(name, array):
-    bad = np.argwhere(~np.isfinite(array))
-    if len(bad):
-        index = ''.join(f'[{i}]' for i in bad[0])
-        raise PlanningError(f'{name}{index} is {array[tuple(bad[0])]}; '
-                            f'coordinates must be finite')
+    finite = np.isfinite(array)
+    if not finite.all():
+        bad = tuple(np.argwhere(~finite)[0])
+        index = ''.join(f'[{i}]' for i in bad)
+        raise PlanningError(f'{name}{index} is {array[bad]}; coordinates must be finite')
 
 
 def _point(name, value, dim=None):
@@ -321,12 +326,10 @@ def _optional_vector(name, value, dim):
 
 
 def _duration(value):
-    if isinstance(value, (bool, np.bool_)) or not np.isscalar(value):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+            value, (int, float, np.integer, np.floating)):
         raise PlanningError(f'duration must be a number of seconds, got {value!r}')
-    try:
-        duration = float(value)
-    except (TypeError, ValueError):
-        raise PlanningError(f'duration must be a number of seconds, got {value!r}') from None
+    duration = float(value)
     if not np.isfinite(duration) or duration <= 0.0:
         raise PlanningError(f'duration must be finite and > 0 s, got {value!r}')
     return duration
@@ -359,60 +362,157 @@ def _via_times(value, n, duration):
     return times
 
 
-def _check_distinct(start, goal, vias):
-    named = [('start', start)] + [(f'via_points[{i}]', p) for i, p in enumerate(vias)]
-    named.append(('goal', goal))
-    for (name_a, a), (name_b, b) in combinations(named, 2):
-        if name_a == 'start' and name_b == 'goal':
-            continue  # a round trip (or staying put) is a valid movement
-        if np.linalg.norm(a - b) <= COINCIDENCE_TOLERANCE:
-            raise PlanningError(f'{name_b} {b.tolist()} coincides with {name_a}; '
-                                f'via points must differ from start, goal and each other')
+def _check_distinct(points):
+    """Reject via points that coincide with the start, the goal or each other."""
+    offsets = points[:, None, :] - points[None, :, :]
+    close = (np.sum(offsets * offsets, axis=-1) <= COINCIDENCE_TOLERANCE ** 2) & _pair_mask(
+        len(points))
+    if close.any():
+        first, second = np.argwhere(close)[0]
+        names = ['start'] + [f'via_points[{i}]' for i in range(len(points) - 2)] + ['goal']
+        raise PlanningError(f'{names[second]} {points[second].tolist()} coincides with '
+                            f'{names[first]}; via points must differ from start, goal '
+                            f'and each other')
+
+
+@lru_cache(maxsize=64)
+def _pair_mask(count):
+    mask = np.triu(np.ones((count, count), dtype=bool), k=1)
+    mask[0, -1] = False  # start and goal may coincide: a round trip, or staying put
+    mask.flags.writeable = False
+    return mask
 
 
 # --- fixed passage times -----------------------------------------------------
 
-def _knot_states(steps, points, v0, a0, gradient=False):
+@lru_cache(maxsize=64)
+def _system_basis(n):
+    """Constant part of the via-state system for n via points.
+
+    The system matrix is ``sum_k sum_e h_k^-e * basis[3 k + e - 1]`` for
+    e = 1, 2, 3 (k the segment); each entry comes from a row of
+    _SEGMENT_COST (docs/math.md). Unknowns are ordered (v_1, a_1, v_2, ...).
+    """
+    basis = np.zeros((3 * (n + 1), 2 * n, 2 * n))
+    for k in range(n + 1):
+        # Local state index in the segment -> unknown index, for the
+        # velocity and acceleration at the segment's ends that are via points.
+        unknown = {}
+        if k >= 1:
+            unknown.update({1: 2 * (k - 1), 2: 2 * (k - 1) + 1})
+        if k <= n - 1:
+            unknown.update({4: 2 * k, 5: 2 * k + 1})
+        for i, row in unknown.items():
+            for j, col in unknown.items():
+                power = 5 - _STATE_ORDER[i] - _STATE_ORDER[j]
+                basis[3 * k + power - 1, row, col] += _SEGMENT_COST[i, j]
+    basis = basis.reshape(3 * (n + 1), 4 * n * n)
+    basis.flags.writeable = False
+    return basis
+
+
+def _knot_states(steps, points, v0, a0, with_cost=True):
     """Solve the optimal velocity and acceleration at every knot.
 
     ``steps`` has shape ``(batch, n + 1)``: segment lengths in normalised time
     for ``batch`` candidate sets of passage times. Returns velocities and
-    accelerations of shape ``(batch, n + 2, dim)``, the costs ``(batch,)`` and,
-    if asked, d cost / d step of shape ``(batch, n + 1)`` (envelope theorem:
-    the knot states are optimal, so only the explicit dependence counts).
+    accelerations of shape ``(batch, n + 2, dim)`` and the costs ``(batch,)``
+    (None unless ``with_cost``).
+
+    The unknowns are (v_i, a_i) at the n via points; setting the derivative of
+    the summed segment costs to zero gives a symmetric block-tridiagonal
+    system shared by all axes (docs/math.md). The cost at the solution is
+    ``c0 - y . r``, with c0 the cost of zero via velocities and accelerations.
     """
     batch, segments = steps.shape
-    knots = segments + 1
+    n = segments - 1
     dim = points.shape[1]
-    size = 3 * knots
-    scale = steps[:, :, None, None] ** _COST_EXPONENT
-    blocks = _SEGMENT_COST * scale
-    hessian = np.zeros((batch, size, size))
-    for k in range(segments):
-        hessian[:, 3 * k:3 * k + 6, 3 * k:3 * k + 6] += blocks[:, k]
-    states = np.zeros((batch, size, dim))
-    states[:, 0::3, :] = points
-    states[:, 1, :] = v0
-    states[:, 2, :] = a0
-    free = np.array([3 * i + j for i in range(1, knots - 1) for j in (1, 2)], dtype=int)
-    if free.size:
-        fixed = np.setdiff1d(np.arange(size), free)
-        lhs = hessian[:, free[:, None], free[None, :]]
-        rhs = -hessian[:, free[:, None], fixed[None, :]] @ states[:, fixed, :]
-        # Symmetric diagonal scaling: velocities and accelerations next to
-        # short segments carry much larger entries than the others.
-        norm = 1.0 / np.sqrt(np.abs(np.diagonal(lhs, axis1=1, axis2=2)))
-        lhs = lhs * norm[:, :, None] * norm[:, None, :]
-        states[:, free, :] = np.linalg.solve(lhs, rhs * norm[:, :, None]) * norm[:, :, None]
-    cost = np.einsum('bid,bij,bjd->b', states, hessian, states)
-    grad = None
-    if gradient:
-        segment_states = np.stack([states[:, 3 * k:3 * k + 6, :] for k in range(segments)],
-                                  axis=1)
-        d_blocks = _SEGMENT_COST * _COST_EXPONENT * (
-            steps[:, :, None, None] ** (_COST_EXPONENT - 1))
-        grad = np.einsum('bkid,bkij,bkjd->bk', segment_states, d_blocks, segment_states)
-    return states[:, 1::3, :], states[:, 2::3, :], cost, grad
+    delta = points[1:] - points[:-1]
+    power = (1.0 / steps)[:, :, None] ** _POWERS  # h^-1 ... h^-5
+    cost = None
+    if with_cost:
+        start_terms = (-720.0 * (delta[0] @ v0) * power[:, 0, 3]
+                       - 120.0 * (delta[0] @ a0) * power[:, 0, 2]
+                       + 192.0 * (v0 @ v0) * power[:, 0, 2]
+                       + 72.0 * (v0 @ a0) * power[:, 0, 1] + 9.0 * (a0 @ a0) * power[:, 0, 0])
+        cost = 720.0 * (power[:, :, 4] @ np.sum(delta * delta, axis=1)) + start_terms
+    velocity = np.zeros((batch, n + 2, dim))
+    acceleration = np.zeros((batch, n + 2, dim))
+    velocity[:, 0] = v0
+    acceleration[:, 0] = a0
+    if n:
+        matrix = (power[:, :, :3].reshape(batch, -1) @ _system_basis(n)).reshape(
+            batch, 2 * n, 2 * n)
+        rhs = np.empty((batch, 2 * n, dim))
+        by4 = power[:, :, 3, None] * delta
+        by3 = power[:, :, 2, None] * delta
+        rhs[:, 0::2] = 360.0 * (by4[:, :-1] + by4[:, 1:])
+        rhs[:, 1::2] = 60.0 * (by3[:, 1:] - by3[:, :-1])
+        rhs[:, 0] -= 168.0 * power[:, 0, 2, None] * v0 + 24.0 * power[:, 0, 1, None] * a0
+        rhs[:, 1] += 24.0 * power[:, 0, 1, None] * v0 + 3.0 * power[:, 0, 0, None] * a0
+        solution = _solve_spd(matrix, rhs)
+        if with_cost:
+            cost -= np.sum(solution * rhs, axis=(1, 2))
+        velocity[:, 1:-1] = solution[:, 0::2]
+        acceleration[:, 1:-1] = solution[:, 1::2]
+    return velocity, acceleration, cost
+
+
+_POWERS = np.arange(1, 6, dtype=float)
+
+
+def _one_via_states(steps, points, v0, a0):
+    """Knot velocities and accelerations for one via point: _knot_states for
+    a batch of one, written out (the 2 x 2 system by Cramer's rule), since it
+    is on the path of every one-via plan and a tenth of the cost.
+    """
+    g, k = 1.0 / steps[0], 1.0 / steps[1]
+    g2, k2 = g * g, k * k
+    before, after = points[1] - points[0], points[2] - points[1]
+    vv, va, aa = 192.0 * (g2 * g + k2 * k), 36.0 * (k2 - g2), 9.0 * (g + k)
+    rv = 360.0 * (g2 * g2 * before + k2 * k2 * after) - 168.0 * g2 * g * v0 - 24.0 * g2 * a0
+    ra = 60.0 * (k2 * k * after - g2 * g * before) + 24.0 * g2 * v0 + 3.0 * g * a0
+    determinant = vv * aa - va * va
+    zero = np.zeros_like(v0)
+    velocity = np.stack([v0, (aa * rv - va * ra) / determinant, zero])
+    acceleration = np.stack([a0, (vv * ra - va * rv) / determinant, zero])
+    return velocity, acceleration
+
+
+def _solve_spd(matrix, rhs):
+    """Solve a batch of small symmetric positive definite systems."""
+    if matrix.shape[1] == 2:  # one via point: Cramer's rule, much cheaper
+        a, b, d = matrix[:, 0, 0, None], matrix[:, 0, 1, None], matrix[:, 1, 1, None]
+        first, second = rhs[:, 0], rhs[:, 1]
+        determinant = a * d - b * b
+        return np.stack([(d * first - b * second) / determinant,
+                         (a * second - b * first) / determinant], axis=1)
+    # Symmetric diagonal scaling: states next to short segments carry much
+    # larger entries than the others.
+    norm = 1.0 / np.sqrt(np.diagonal(matrix, axis1=1, axis2=2))[:, :, None]
+    return np.linalg.solve(matrix * norm * np.swapaxes(norm, 1, 2), rhs * norm) * norm
+
+
+def _cost_gradient(steps, points, velocity, acceleration):
+    """d cost / d tau_i from the jump of the fifth derivative at each via.
+
+    The first variation of the cost with respect to a passage time is
+    ``2 pi_i . v_i`` (docs/math.md), with ``pi_i`` the jump of the fifth
+    derivative; it vanishes at the optimum: the chapter's Hamiltonian
+    condition (eq. 5.13).
+    """
+    fifth = _fifth_derivatives(steps, points, velocity, acceleration)
+    jump = fifth[:, 1:] - fifth[:, :-1]
+    return 2.0 * np.sum(jump * velocity[:, 1:-1], axis=-1)
+
+
+def _fifth_derivatives(steps, points, velocity, acceleration):
+    """Constant fifth derivative on each segment, shape ``(batch, n + 1, dim)``."""
+    inverse = (1.0 / steps)[:, :, None]
+    delta = np.diff(points, axis=0)
+    return inverse ** 3 * (720.0 * inverse * inverse * delta
+                           - 360.0 * inverse * (velocity[:, :-1] + velocity[:, 1:])
+                           + 60.0 * (acceleration[:, 1:] - acceleration[:, :-1]))
 
 
 def _segment_coefficients(points, velocities, accelerations, steps):
@@ -422,36 +522,52 @@ def _segment_coefficients(points, velocities, accelerations, steps):
         points[:-1], velocities[:-1] * h, accelerations[:-1] * h ** 2,
         points[1:], velocities[1:] * h, accelerations[1:] * h ** 2,
     ], axis=1)
-    return np.einsum('ij,kjd->kid', _QUINTIC, ends)
+    return _QUINTIC @ ends
+
+
+def _exact_cost(coefficients, steps):
+    """Integral of the squared jerk, summed over segments and axes."""
+    cubic = coefficients[:, 3:, :]
+    per_segment = np.sum(cubic * (_JERK_GRAM @ cubic), axis=(1, 2))
+    return float(np.sum(per_segment / steps ** 5))
+
+
+# Gram matrix of the third derivatives of s^3, s^4, s^5 on [0, 1]:
+# integral of (6 c3 + 24 c4 s + 60 c5 s^2)^2 ds = c @ _JERK_GRAM @ c.
+_JERK_GRAM = np.array([[36.0, 72.0, 120.0], [72.0, 192.0, 360.0], [120.0, 360.0, 720.0]])
 
 
 # --- free passage times ------------------------------------------------------
 
-def _costs(taus, points, v0, a0, gradient=False):
-    """Costs (and d cost / d tau) for a batch of passage-time vectors."""
+def _evaluate_times(taus, points, v0, a0):
+    """Costs and d cost / d tau for a batch of passage-time vectors."""
     batch = taus.shape[0]
-    steps = np.diff(np.concatenate([np.zeros((batch, 1)), taus, np.ones((batch, 1))],
-                                   axis=1), axis=1)
-    _, _, cost, grad = _knot_states(steps, points, v0, a0, gradient)
-    if gradient:
-        # tau_i ends segment i - 1 and begins segment i.
-        grad = grad[:, :-1] - grad[:, 1:]
-    return cost, grad
+    steps = _gaps(taus)
+    velocity, acceleration, cost = _knot_states(steps, points, v0, a0)
+    return cost, _cost_gradient(steps, points, velocity, acceleration).reshape(batch, -1)
+
+
+def _gaps(taus):
+    """Segment lengths for rows of passage times in (0, 1)."""
+    steps = np.empty((taus.shape[0], taus.shape[1] + 1))
+    steps[:, 0] = taus[:, 0]
+    steps[:, 1:-1] = taus[:, 1:] - taus[:, :-1]
+    steps[:, -1] = 1.0 - taus[:, -1]
+    return steps
 
 
 def _optimal_passage_times(points, v0, a0):
     n = len(points) - 2
     if n == 1 and not np.any(v0) and not np.any(a0):
         roots = _tau1_roots(points[0], points[2], points[1])
+        if roots.size == 1:
+            return roots
         if roots.size:
-            candidates = _newton(roots[:, None], points, v0, a0)
-            cost, _ = _costs(candidates, points, v0, a0)
-            return candidates[np.argmin(cost)]
+            cost, _ = _evaluate_times(roots[:, None], points, v0, a0)
+            return roots[[np.argmin(cost)]]
     candidates = _candidate_times(points)
-    cost, _ = _costs(candidates, points, v0, a0)
-    starts = _distinct_best(candidates, cost)
-    refined = _newton(starts, points, v0, a0)
-    cost, _ = _costs(refined, points, v0, a0)
+    cost, _ = _evaluate_times(candidates, points, v0, a0)
+    refined, cost = _newton(_distinct_best(candidates, cost), points, v0, a0)
     return refined[np.argmin(cost)]
 
 
@@ -459,16 +575,23 @@ def _candidate_times(points):
     n = len(points) - 2
     divisions = _GRID_DIVISIONS.get(n)
     if divisions is not None:
-        grid = np.array(list(combinations(range(1, divisions), n)), dtype=float)
-        return grid / divisions
+        return _simplex_grid(n, divisions)
     # Too many dimensions for a grid: a fixed pseudo-random sample of the
-    # simplex (deterministic plans), plus uniform and chord-length timing.
+    # simplex (so plans are deterministic), plus uniform and chord-length
+    # timings.
     rng = np.random.default_rng(20261213)
     gaps = rng.dirichlet(np.ones(n + 1), size=_RANDOM_CANDIDATES)
     chords = np.linalg.norm(np.diff(points, axis=0), axis=1)
     seeds = [np.ones(n + 1), chords, np.sqrt(chords)]
     gaps = np.vstack([gaps] + [s / s.sum() for s in seeds])
     return np.cumsum(gaps, axis=1)[:, :-1]
+
+
+@lru_cache(maxsize=8)
+def _simplex_grid(n, divisions):
+    grid = np.array(list(combinations(range(1, divisions), n)), dtype=float) / divisions
+    grid.flags.writeable = False
+    return grid
 
 
 def _distinct_best(candidates, cost):
@@ -485,60 +608,73 @@ def _distinct_best(candidates, cost):
     return np.array(chosen)
 
 
-def _newton(taus, points, v0, a0):
-    """Refine passage-time vectors to a stationary point of the cost.
+def _newton(starts, points, v0, a0):
+    """Refine passage-time vectors to local minima of the cost.
 
-    Newton steps on the analytic gradient with a finite-difference Hessian,
-    damped by a batched backtracking line search that keeps the times in
-    the open simplex and never increases the cost. Runs all starts at once.
+    Newton steps on the analytic gradient with a central-difference Hessian
+    (made positive definite), with backtracking that keeps the times inside
+    the open simplex and never accepts a cost increase. All starts run in
+    one batch; each iteration is a single batched evaluation. Returns the
+    refined vectors and their costs.
     """
-    taus = taus.copy()
-    batch, n = taus.shape
-    eye = np.eye(n)
-    epsilon = 1e-6
-    cost, grad = _costs(taus, points, v0, a0, gradient=True)
+    count, n = starts.shape
+    eye = _PROBE * np.eye(n)
+    anchor = starts.copy()
+    anchor_cost = np.full(count, np.inf)
+    anchor_step = np.zeros((count, n))
+    factor = np.ones(count)
+    trial = starts.copy()
+    active = np.ones(count, dtype=bool)
     for _ in range(_NEWTON_ITERATIONS):
-        probes = np.concatenate([taus[:, None, :] + epsilon * eye,
-                                 taus[:, None, :] - epsilon * eye], axis=1)
-        _, probe_grad = _costs(probes.reshape(-1, n), points, v0, a0, gradient=True)
-        probe_grad = probe_grad.reshape(batch, 2 * n, n)
-        hessian = (probe_grad[:, :n] - probe_grad[:, n:]) / (2 * epsilon)
-        hessian = 0.5 * (hessian + np.swapaxes(hessian, 1, 2))
-        step = _descent_step(hessian, grad)
-        trials = taus[:, None, :] - _LINE_SEARCH[None, :, None] * step[:, None, :]
-        feasible = _in_simplex(trials)
-        safe = np.where(feasible[..., None], trials, taus[:, None, :])
-        trial_cost, trial_grad = _costs(safe.reshape(-1, n), points, v0, a0, gradient=True)
-        trial_cost = np.where(feasible, trial_cost.reshape(batch, -1), np.inf)
-        best = np.argmin(trial_cost, axis=1)
-        rows = np.arange(batch)
-        moved = np.max(np.abs(safe[rows, best] - taus), axis=1)
-        taus = safe[rows, best]
-        cost = trial_cost[rows, best]
-        grad = trial_grad.reshape(batch, -1, n)[rows, best]
-        if np.all(moved < 1e-13):
+        probes = np.concatenate([trial[:, None], trial[:, None] + eye, trial[:, None] - eye],
+                                axis=1)
+        cost, grad = _evaluate_times(probes.reshape(-1, n), points, v0, a0)
+        cost = cost.reshape(count, -1)[:, 0]
+        grad = grad.reshape(count, 2 * n + 1, n)
+        accepted = active & (cost <= anchor_cost)
+        anchor[accepted] = trial[accepted]
+        anchor_cost[accepted] = cost[accepted]
+        hessian = (grad[:, 1:n + 1] - grad[:, n + 1:]) / (2.0 * _PROBE)
+        step = _descent_step(0.5 * (hessian + np.swapaxes(hessian, 1, 2)), grad[:, 0])
+        anchor_step[accepted] = step[accepted]
+        factor[accepted] = 1.0
+        factor[active & ~accepted] *= 0.25
+        active &= (factor > 1e-6) & ~(accepted & (np.max(np.abs(step), axis=1) < 1e-11))
+        if not np.any(active):
             break
-    return taus
+        trial = _feasible_trial(anchor, anchor_step, factor)
+    return anchor, anchor_cost
+
+
+_PROBE = 1e-7
+
+
+def _feasible_trial(anchor, step, factor):
+    """anchor - factor * step, shortened until it lies well inside the simplex."""
+    factor = factor.copy()
+    for _ in range(60):
+        trial = anchor - factor[:, None] * step
+        gaps = _gaps(trial)
+        inside = np.min(gaps, axis=1) > 4.0 * _PROBE
+        if np.all(inside):
+            break
+        factor[~inside] *= 0.5
+    return np.where(inside[:, None], trial, anchor)
 
 
 def _descent_step(hessian, grad):
-    """Newton step where the Hessian is positive definite, else gradient."""
-    n = grad.shape[1]
+    """Newton step with the Hessian's eigenvalues made positive."""
     eigenvalues, eigenvectors = np.linalg.eigh(hessian)
     floor = 1e-8 * np.max(np.abs(eigenvalues), axis=1, keepdims=True) + 1e-300
     eigenvalues = np.maximum(np.abs(eigenvalues), floor)
     projected = np.einsum('bji,bj->bi', eigenvectors, grad) / eigenvalues
     step = np.einsum('bij,bj->bi', eigenvectors, projected)
-    # Never jump further than a tenth of the simplex in one step.
+    # Never jump further than a grid cell, so a start stays in its basin.
     largest = np.max(np.abs(step), axis=1, keepdims=True)
-    limit = 0.1 if n else 1.0
-    return step * np.minimum(1.0, limit / np.maximum(largest, 1e-300))
+    return step * np.minimum(1.0, _MAX_STEP / np.maximum(largest, 1e-300))
 
 
-def _in_simplex(taus):
-    lower = np.concatenate([np.zeros(taus.shape[:-1] + (1,)), taus], axis=-1)
-    upper = np.concatenate([taus, np.ones(taus.shape[:-1] + (1,))], axis=-1)
-    return np.all(upper - lower > 0.0, axis=-1)
+_MAX_STEP = 0.05
 
 
 # --- the chapter's closed form for one via point ----------------------------
@@ -576,9 +712,62 @@ def _tau1_roots(start, goal, via):
 
     The chapter says only one root is admissible. A scan of the two shape
     invariants (f . v and |v|^2 relative to |f|^2) found no geometry with
-    more, but that is not a proof, so the planner compares the cost of all.
+    more, but that is not a proof, so this finds every root: one by Newton
+    bisection (Q changes sign on (0, 1)), then a certificate that the
+    deflated polynomial has no root in (0, 1) (all its Bernstein
+    coefficients of one sign); only without that certificate all roots are
+    computed as companion-matrix eigenvalues.
     """
-    coefficients = np.trim_zeros(tau1_polynomial(start, goal, via), 'b')
+    coefficients = tau1_polynomial(start, goal, via)
+    if coefficients[-1] == 0.0:  # start == goal: Q = |v|^2 (1 - 2 tau)
+        return np.array([0.5])
+    values = coefficients.tolist()
+    root = _bracketed_root(values)
+    # Synthetic division by (tau - root), highest power first.
+    quotient = []
+    carry = 0.0
+    for c in reversed(values[1:]):
+        carry = carry * root + c
+        quotient.append(carry)
+    bernstein = _BERNSTEIN_8 @ np.array(quotient[::-1])
+    if np.all(bernstein > 0.0) or np.all(bernstein < 0.0):
+        return np.array([root])
     roots = np.polynomial.polynomial.polyroots(coefficients)
     real = roots[np.abs(roots.imag) <= 1e-7].real
     return np.sort(real[(real > 0.0) & (real < 1.0)])
+
+
+def _bracketed_root(coefficients):
+    """A root in (0, 1) of the polynomial (ascending coefficients) with p(0) > 0 > p(1)."""
+    low, high = 0.0, 1.0
+    tau = 0.5
+    for _ in range(100):
+        value = slope = 0.0
+        for c in reversed(coefficients):
+            slope = slope * tau + value
+            value = value * tau + c
+        if value > 0.0:
+            low = tau
+        elif value < 0.0:
+            high = tau
+        else:
+            return tau
+        step = tau - value / slope if slope != 0.0 else low - 1.0
+        converged = abs(step - tau) <= 4e-16 * max(tau, 1e-300)
+        tau = step if low < step < high else 0.5 * (low + high)
+        if converged or high - low <= 4e-16:
+            break
+    return tau
+
+
+def _bernstein_matrix(degree):
+    """Map ascending power coefficients to Bernstein coefficients on [0, 1]."""
+    from math import comb
+    matrix = np.zeros((degree + 1, degree + 1))
+    for k in range(degree + 1):
+        for i in range(k + 1):
+            matrix[k, i] = comb(k, i) / comb(degree, i)
+    return matrix
+
+
+_BERNSTEIN_8 = _bernstein_matrix(8)
