@@ -19,7 +19,7 @@ setup(
     maintainer_email='maintainer@example.com',
     description='Minimum-jerk reference velocity node (straight and via-point movements)',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'minjerk_node = minjerk_ros.node:main',

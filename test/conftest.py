@@ -1,0 +1,217 @@
+"""
+Shared fixtures: DDS isolation, one rclpy context per test, bounded spinning.
+
+Every test session runs on its own random ``ROS_DOMAIN_ID`` (0-101) with
+discovery limited to this machine, set before any rclpy context exists, so
+parallel runs and other ROS 2 processes on the machine never cross-talk.
+Nothing here spins without a deadline.
+"""
+
+import os
+import random
+import threading
+import time
+
+import pytest
+
+
+def pytest_configure(config):
+    # Before collection, hence before any rclpy.init in this process or a child.
+    if 'MINJERK_TEST_DOMAIN_ID' not in os.environ:
+        os.environ['MINJERK_TEST_DOMAIN_ID'] = str(random.SystemRandom().randint(0, 101))
+    os.environ['ROS_DOMAIN_ID'] = os.environ['MINJERK_TEST_DOMAIN_ID']
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.pop('ROS_LOCALHOST_ONLY', None)
+    os.environ.pop('ROS_STATIC_PEERS', None)
+    config.addinivalue_line('markers', 'slow: takes more than a few seconds')
+
+
+def pytest_report_header(config):
+    return (f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
+            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+
+
+@pytest.fixture
+def ros_context():
+    """Yield an initialised rclpy Context of its own; always shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+
+    context = Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def spin_until(executor, predicate, timeout=5.0, step=0.01):
+    """Spin ``executor`` in this thread until ``predicate()`` or ``timeout`` s; return it."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=step)
+    return True
+
+
+def wait_until(predicate, timeout=5.0, step=0.005):
+    """Wait (without spinning) until ``predicate()`` or ``timeout`` s; return it."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(step)
+    return True
+
+
+class SpinThread:
+    """Spin an executor in a background thread; ``stop()`` always returns within seconds."""
+
+    def __init__(self, executor):
+        self.executor = executor
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self.error = None
+
+    def _run(self):
+        try:
+            while not self._stop.is_set() and self.executor.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except Exception as error:  # shown by stop(); the test fails there
+            self.error = error
+
+    def start(self):
+        self._thread.start()
+        return self
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        assert not self._thread.is_alive(), 'executor thread did not stop'
+        if self.error is not None:
+            raise self.error
+
+
+def call_future(future, timeout=5.0):
+    """Wait for an rclpy Future completed by a spinning thread; return its result."""
+    assert wait_until(future.done, timeout), 'no response within timeout'
+    return future.result()
+
+
+@pytest.fixture
+def spin_thread():
+    """Yield a factory for SpinThreads; stops every started one at teardown."""
+    started = []
+
+    def start(executor):
+        thread = SpinThread(executor).start()
+        started.append(thread)
+        return thread
+
+    yield start
+    for thread in started:
+        thread.stop()
+
+
+class NodeHarness:
+    """
+    A MinJerkNode and a client node in one executor spun in a background thread.
+
+    The client talks to the node only through its ROS interface: parameter
+    services (AsyncParameterClient), ``~/start`` and ``~/stop`` (Trigger), and
+    subscriptions that record every message with its arrival time.
+    """
+
+    def __init__(self, context, spin_thread, overrides=None, node_name='minjerk'):
+        from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+        from minjerk_ros.node import MinJerkNode
+        from nav_msgs.msg import Path
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from std_srvs.srv import Trigger
+
+        overrides = dict(overrides or {})
+        self.node = MinJerkNode(
+            node_name=node_name, context=context,
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        self.client = rclpy.create_node(f'{node_name}_test_client', context=context)
+        self.velocities = []
+        self.poses = []
+        self.paths = []
+        stamped = self.node.get_parameter('stamped').value
+        self.client.create_subscription(
+            TwistStamped if stamped else Twist, 'reference_velocity',
+            lambda msg: self.velocities.append((time.monotonic(), msg)), 100)
+        self.client.create_subscription(
+            PoseStamped, 'reference_pose', lambda msg: self.poses.append(msg), 100)
+        self.client.create_subscription(
+            Path, f'{node_name}/path', self.paths.append,
+            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.start_client = self.client.create_client(Trigger, f'{node_name}/start')
+        self.stop_client = self.client.create_client(Trigger, f'{node_name}/stop')
+        self.parameters = AsyncParameterClient(self.client, node_name)
+        self._trigger_type = Trigger
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.client)
+        self.thread = spin_thread(self.executor)
+        assert self.start_client.wait_for_service(timeout_sec=5.0)
+        assert self.stop_client.wait_for_service(timeout_sec=5.0)
+        assert self.parameters.wait_for_services(timeout_sec=5.0)
+        assert wait_until(lambda: self.velocities or not self.node.get_parameter(
+            'publish_when_idle').value, timeout=5.0), 'no reference_velocity received'
+        self.round_trips = []
+
+    def trigger(self, which='start', timeout=5.0):
+        """Call ``~/start`` or ``~/stop``; return the response (round trip recorded)."""
+        client = self.start_client if which == 'start' else self.stop_client
+        began = time.perf_counter()
+        response = call_future(client.call_async(self._trigger_type.Request()), timeout)
+        self.round_trips.append((which, time.perf_counter() - began))
+        return response
+
+    def set(self, **values):
+        """Set parameters one by one through the service; return the results."""
+        from rclpy.parameter import Parameter
+        future = self.parameters.set_parameters(
+            [Parameter(k, value=v) for k, v in values.items()])
+        return call_future(future).results
+
+    def set_atomically(self, **values):
+        """Set parameters all at once through the service; return the one result."""
+        from rclpy.parameter import Parameter
+        future = self.parameters.set_parameters_atomically(
+            [Parameter(k, value=v) for k, v in values.items()])
+        return call_future(future).result
+
+    def messages_after(self, count):
+        """Return the velocity messages received after the first ``count``."""
+        return [msg for _, msg in self.velocities[count:]]
+
+    def close(self):
+        self.thread.stop()
+        self.executor.shutdown(timeout_sec=2.0)
+        self.node.destroy_node()
+        self.client.destroy_node()
+
+
+@pytest.fixture
+def harness(ros_context, spin_thread):
+    """Yield a factory of NodeHarness taking parameter overrides; always cleaned up."""
+    made = []
+
+    def make(**overrides):
+        made.append(NodeHarness(ros_context, spin_thread, overrides))
+        return made[-1]
+
+    yield make
+    for item in made:
+        try:
+            item.close()
+        except Exception:  # keep cleaning up; the context is shut down anyway
+            pass
