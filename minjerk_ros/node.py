@@ -29,7 +29,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 NODE_NAME = 'minjerk'
-PATH_SAMPLES_MAX = 501
+PATH_SAMPLES_MAX = 101  # poses in ~/path, evenly spaced in time
 _ZERO3 = np.zeros(3)
 _ARRAY_TYPES = (
     Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY, Parameter.Type.INTEGER_ARRAY,
@@ -89,6 +89,8 @@ class MinJerkNode(Node):
     def __init__(self, node_name=NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
         self._lock = threading.Lock()
+        self._path_lock = threading.Lock()
+        self._path_cache = (None, None, None)
         try:
             self._setup()
         except Exception:
@@ -170,6 +172,9 @@ class MinJerkNode(Node):
                     trajectory = self._plan_next(values, [p.name for p in owned])
                 except ValueError as error:
                     return self._refuse(str(error), owned)
+            if values['frame_id'] != self._values['frame_id']:
+                with self._path_lock:
+                    self._path_cache = (None, None, None)
             self._values = values
             self._pending = trajectory
         if replan:
@@ -364,25 +369,33 @@ class MinJerkNode(Node):
 
     def _publish_path(self, trajectory, start_ns):
         """Publish the sampled plan, each pose stamped when the reference passes it."""
+        with self._path_lock:
+            cached, offsets, path = self._path_cache
+            if cached is not trajectory:
+                path, offsets = self._build_path(trajectory)
+                self._path_cache = (trajectory, offsets, path)
+            path.header.stamp = _stamp(start_ns)
+            for pose, offset in zip(path.poses, offsets):
+                pose.header.stamp = _stamp(start_ns + offset)
+            self._path_pub.publish(path)
+
+    def _build_path(self, trajectory):
         duration = trajectory.duration
-        rate = self._values['rate_hz']
-        count = int(min(PATH_SAMPLES_MAX, max(2, np.ceil(duration * rate) + 1)))
+        count = int(min(PATH_SAMPLES_MAX, max(2, np.ceil(duration * 100.0) + 1)))
         times = np.linspace(0.0, duration, count)
         positions = trajectory.position(times)
         frame_id = self._values['frame_id']
         path = Path()
-        path.header.stamp = _stamp(start_ns)
         path.header.frame_id = frame_id
-        for t, position in zip(times, positions):
+        for position in positions:
             pose = PoseStamped()
-            pose.header.stamp = _stamp(start_ns + int(round(t * 1e9)))
             pose.header.frame_id = frame_id
             p = motion.pad3(position)
             pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = \
                 float(p[0]), float(p[1]), float(p[2])
             pose.pose.orientation.w = 1.0
             path.poses.append(pose)
-        self._path_pub.publish(path)
+        return path, [int(round(t * 1e9)) for t in times]
 
     # --- introspection for tests and tools ----------------------------------
 

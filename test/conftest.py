@@ -7,12 +7,23 @@ parallel runs and other ROS 2 processes on the machine never cross-talk.
 Nothing here spins without a deadline.
 """
 
+from collections import namedtuple
 import os
+from pathlib import Path
 import random
+import shutil
+import subprocess
+import sys
 import threading
 import time
 
 import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PACKAGE = 'minjerk_ros'
+
+# A colcon workspace holding this package, built as a user would build it.
+Installed = namedtuple('Installed', 'workspace prefix env')
 
 
 def pytest_configure(config):
@@ -23,12 +34,20 @@ def pytest_configure(config):
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.pop('ROS_LOCALHOST_ONLY', None)
     os.environ.pop('ROS_STATIC_PEERS', None)
-    config.addinivalue_line('markers', 'slow: takes more than a few seconds')
+    for marker in ('flake8: ament_flake8 check', 'pep257: ament_pep257 check',
+                   'linter: a linter check', 'slow: takes more than a few seconds'):
+        config.addinivalue_line('markers', marker)
 
 
 def pytest_report_header(config):
     return (f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
             f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+
+
+def lint_paths():
+    """Return what the ament linters check: the package's Python, never .venv or build/."""
+    names = ('minjerk_ros', 'test', 'benchmarks', 'setup.py')
+    return [str(REPO / name) for name in names if (REPO / name).exists()]
 
 
 @pytest.fixture
@@ -96,7 +115,9 @@ class SpinThread:
 
 def call_future(future, timeout=5.0):
     """Wait for an rclpy Future completed by a spinning thread; return its result."""
-    assert wait_until(future.done, timeout), 'no response within timeout'
+    done = threading.Event()
+    future.add_done_callback(lambda _: done.set())
+    assert future.done() or done.wait(timeout), 'no response within timeout'
     return future.result()
 
 
@@ -175,14 +196,14 @@ class NodeHarness:
         self.round_trips.append((which, time.perf_counter() - began))
         return response
 
-    def set(self, **values):
+    def set_params(self, **values):
         """Set parameters one by one through the service; return the results."""
         from rclpy.parameter import Parameter
         future = self.parameters.set_parameters(
             [Parameter(k, value=v) for k, v in values.items()])
         return call_future(future).results
 
-    def set_atomically(self, **values):
+    def set_params_atomically(self, **values):
         """Set parameters all at once through the service; return the one result."""
         from rclpy.parameter import Parameter
         future = self.parameters.set_parameters_atomically(
@@ -215,3 +236,29 @@ def harness(ros_context, spin_thread):
             item.close()
         except Exception:  # keep cleaning up; the context is shut down anyway
             pass
+
+
+@pytest.fixture(scope='session')
+def installed(tmp_path_factory):
+    """
+    Build this package with colcon into a temporary workspace (once per session).
+
+    ``env`` is the environment ``source install/setup.bash`` would give:
+    AMENT_PREFIX_PATH and PYTHONPATH lead to the installed package, which is
+    what ``ros2 run`` and ``get_package_share_directory`` rely on.
+    """
+    workspace = tmp_path_factory.mktemp('colcon_ws')
+    colcon = shutil.which('colcon') or str(Path(sys.executable).with_name('colcon'))
+    command = [colcon, '--log-base', str(workspace / 'log'), 'build', '--paths', str(REPO),
+               '--build-base', str(workspace / 'build'),
+               '--install-base', str(workspace / 'install')]
+    result = subprocess.run(command, cwd=workspace, capture_output=True, text=True,
+                            timeout=300)
+    assert result.returncode == 0, f'colcon build failed:\n{result.stdout}\n{result.stderr}'
+    prefix = workspace / 'install' / PACKAGE
+    version = f'python{sys.version_info.major}.{sys.version_info.minor}'
+    site = prefix / 'lib' / version / 'site-packages'
+    env = dict(os.environ)
+    for name, path in (('AMENT_PREFIX_PATH', prefix), ('PYTHONPATH', site)):
+        env[name] = os.pathsep.join(p for p in (str(path), env.get(name, '')) if p)
+    return Installed(workspace, prefix, env)

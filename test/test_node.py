@@ -177,27 +177,27 @@ def _pad_rows(rows):
 
 def test_parameters_through_services_replan_at_once(harness):
     h = harness()
-    results = h.set(goal=[0.3, 0.0], via_points=[0.2, 0.2])
+    results = h.set_params(goal=[0.3, 0.0], via_points=[0.2, 0.2])
     assert all(r.successful for r in results), results
     trajectory = h.node.pending_trajectory
     assert trajectory.goal.tolist() == [0.3, 0.0]
     assert trajectory.via_times[0] / trajectory.duration == pytest.approx(0.5245, abs=5e-4)
     assert wait_until(lambda: h.paths and h.paths[-1].poses[-1].pose.position.x == 0.3)
     # Integers and [] from the command line are taken as doubles / double[].
-    assert all(r.successful for r in h.set(duration=2, via_points=[]))
+    assert all(r.successful for r in h.set_params(duration=2, via_points=[]))
     assert h.node.get_parameter('duration').type_ == Parameter.Type.DOUBLE
     assert h.node.get_parameter('via_points').type_ == Parameter.Type.DOUBLE_ARRAY
     assert h.node.pending_trajectory.duration == 2.0
     assert len(h.node.pending_trajectory.via_times) == 0
     # Foreign parameters pass through untouched.
-    assert h.set(use_sim_time=False)[0].successful
+    assert h.set_params(use_sim_time=False)[0].successful
 
 
 def test_atomic_change_of_dimension(harness):
     h = harness()
-    (result,) = h.set(goal=[0.1, 0.2, 0.3])
+    (result,) = h.set_params(goal=[0.1, 0.2, 0.3])
     assert not result.successful and 'via_points' in result.reason
-    result = h.set_atomically(goal=[0.1, 0.2, 0.3], via_points=[0.0, 0.2, 0.1])
+    result = h.set_params_atomically(goal=[0.1, 0.2, 0.3], via_points=[0.0, 0.2, 0.1])
     assert result.successful, result.reason
     trajectory = h.node.pending_trajectory
     assert trajectory.dim == 3 and trajectory.start.tolist() == [0.0, 0.0, 0.0]
@@ -273,7 +273,7 @@ def test_start_while_moving_replans_continuously(harness):
     before = len(h.velocities)
     assert h.trigger('start').success
     time.sleep(0.4)
-    assert all(r.successful for r in h.set(goal=[0.3, 0.0], via_points=[]))
+    assert all(r.successful for r in h.set_params(goal=[0.3, 0.0], via_points=[]))
     response = h.trigger('start')
     assert response.success and 're-planned' in response.message
     second = h.node.running_motion
@@ -332,15 +332,15 @@ def test_publish_when_idle_false_sends_one_zero_at_the_end(harness):
     assert len(h.velocities) == count
     assert np.all(_linear(msgs[-1]) == 0.0)
     assert not np.all(_linear(msgs[-2]) == 0.0)
-    assert h.set(publish_when_idle=True)[0].successful
+    assert h.set_params(publish_when_idle=True)[0].successful
     assert wait_until(lambda: len(h.velocities) > count + 5)
 
 
 def test_explicit_start_position(harness):
     h = harness()
-    assert h.set(start=[0.05, 0.0])[0].successful
+    assert h.set_params(start=[0.05, 0.0])[0].successful
     assert h.node.pending_trajectory.start.tolist() == [0.05, 0.0]
     response, motion, _ = _run_movement(h)
     assert motion.trajectory is h.node.pending_trajectory
-    assert h.set(start=[])[0].successful
+    assert h.set_params(start=[])[0].successful
     assert h.node.get_parameter('start').type_ == Parameter.Type.DOUBLE_ARRAY

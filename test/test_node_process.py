@@ -1,0 +1,187 @@
+"""
+The installed minjerk_node as a separate process, driven like a user would.
+
+The executable is the one colcon installed into ``<prefix>/lib/minjerk_ros``
+(what ``ros2 run minjerk_ros minjerk_node`` starts), with the package's
+params file; the test talks to it only through ROS: parameter services,
+``~/start``, and the published topics.
+"""
+
+import signal
+import subprocess
+import time
+
+from conftest import call_future, PACKAGE, REPO, wait_until
+from geometry_msgs.msg import Twist, TwistStamped
+from minjerk_ros.trajectory import plan
+from nav_msgs.msg import Path
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from std_srvs.srv import Trigger
+
+pytestmark = pytest.mark.timeout(120)
+
+CONFIG = REPO / 'config' / 'minjerk.yaml'
+DISCOVERY_TIMEOUT = 20.0
+
+
+def _stamp_ns(stamp):
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _linear(msg):
+    twist = msg.twist if isinstance(msg, TwistStamped) else msg
+    return np.array([twist.linear.x, twist.linear.y, twist.linear.z])
+
+
+class NodeProcess:
+    """The installed node in a subprocess, and a client node in this process."""
+
+    def __init__(self, installed, context, spin_thread, tmp_path, *ros_args):
+        executable = installed.prefix / 'lib' / PACKAGE / 'minjerk_node'
+        self.stderr_path = tmp_path / 'minjerk_node.stderr'
+        self._stderr = open(self.stderr_path, 'w')
+        self.process = subprocess.Popen(
+            [str(executable), '--ros-args', '--params-file', str(CONFIG), *ros_args],
+            env=installed.env, stdout=subprocess.DEVNULL, stderr=self._stderr,
+            cwd=installed.workspace)
+        stamped = 'stamped:=true' in ros_args
+        self.client = rclpy.create_node('minjerk_process_test', context=context)
+        self.velocities = []
+        self.paths = []
+        self.client.create_subscription(
+            TwistStamped if stamped else Twist, 'reference_velocity',
+            lambda msg: self.velocities.append((time.monotonic(), msg)), 1000)
+        self.client.create_subscription(
+            Path, 'minjerk/path', self.paths.append,
+            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.start = self.client.create_client(Trigger, 'minjerk/start')
+        self.parameters = AsyncParameterClient(self.client, 'minjerk')
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.client)
+        spin_thread(self.executor)
+        assert self.start.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT), self.stderr()
+        assert self.parameters.wait_for_services(timeout_sec=DISCOVERY_TIMEOUT)
+        if 'publish_when_idle:=false' in ros_args:
+            assert wait_until(lambda: self.paths, DISCOVERY_TIMEOUT), self.stderr()
+        else:
+            assert wait_until(lambda: len(self.velocities) > 5, DISCOVERY_TIMEOUT), \
+                self.stderr()
+
+    def call(self, future, timeout=10.0):
+        return call_future(future, timeout)
+
+    def stderr(self):
+        self._stderr.flush()
+        return self.stderr_path.read_text()
+
+    def finish(self, signum, timeout=10.0):
+        """Send ``signum``; return the exit status and stderr."""
+        self.process.send_signal(signum)
+        status = self.process.wait(timeout=timeout)
+        return status, self.stderr()
+
+    def close(self):
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait(timeout=10.0)
+        self._stderr.close()
+        self.executor.shutdown(timeout_sec=2.0)
+        self.client.destroy_node()
+
+
+@pytest.fixture
+def node_process(installed, ros_context, spin_thread, tmp_path):
+    made = []
+
+    def start(*ros_args):
+        made.append(NodeProcess(installed, ros_context, spin_thread, tmp_path, *ros_args))
+        return made[-1]
+
+    yield start
+    for item in made:
+        item.close()
+
+
+def test_installed_node_streams_the_plan(node_process):
+    proc = node_process('-p', 'stamped:=true')
+    # The chapter's third example, set atomically through the parameter service.
+    goal, via, duration = [0.3, 0.0], [0.2, 0.2], 1.0
+    result = proc.call(proc.parameters.set_parameters_atomically([
+        Parameter('goal', Parameter.Type.DOUBLE_ARRAY, goal),
+        Parameter('via_points', Parameter.Type.DOUBLE_ARRAY, via)])).result
+    assert result.successful, result.reason
+    (refused,) = proc.call(proc.parameters.set_parameters([
+        Parameter('duration', Parameter.Type.DOUBLE, -1.0)])).results
+    assert not refused.successful and 'duration' in refused.reason
+
+    expected = plan([0.0, 0.0], goal, duration, [via])
+    paths_before = len(proc.paths)
+    count_before = len(proc.velocities)
+    began = time.perf_counter()
+    response = proc.call(proc.start.call_async(Trigger.Request()))
+    round_trip = time.perf_counter() - began
+    assert response.success, response.message
+    assert 'tau1=0.5245' in response.message, response.message
+    assert wait_until(lambda: len(proc.paths) > paths_before)
+    start_ns = _stamp_ns(proc.paths[-1].header.stamp)
+    time.sleep(duration + 0.5)
+
+    received = proc.velocities[count_before:]
+    moving = [(arrival, msg) for arrival, msg in received
+              if 0 <= _stamp_ns(msg.header.stamp) - start_ns < duration * 1e9]
+    for _, msg in moving:
+        t = (_stamp_ns(msg.header.stamp) - start_ns) * 1e-9
+        assert _linear(msg)[:2] == pytest.approx(expected.velocity(t), abs=1e-9)
+        assert msg.header.frame_id == 'world'
+    arrivals = np.array([arrival for arrival, _ in received])
+    rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
+    stamps = np.array([_stamp_ns(msg.header.stamp) for _, msg in received]) * 1e-9
+    print(f'\n[minjerk] out-of-process: publish rate {rate:.2f} Hz at the subscriber '
+          f'(nominal 100), max stamp gap {np.diff(stamps).max() * 1e3:.1f} ms; '
+          f'~/start round trip {round_trip * 1e3:.2f} ms')
+    assert rate == pytest.approx(100.0, rel=0.05)
+    assert len(moving) >= 95
+    assert np.diff(stamps).max() < 0.05
+    rest = [msg for _, msg in received if _stamp_ns(msg.header.stamp) - start_ns >= duration * 1e9]
+    assert len(rest) >= 30 and all(np.all(_linear(m) == 0.0) for m in rest)
+
+    # Service overhead alone: ~/stop at rest does no planning.
+    stop = proc.client.create_client(Trigger, 'minjerk/stop')
+    assert stop.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT)
+    trips = []
+    for _ in range(20):
+        began = time.perf_counter()
+        assert proc.call(stop.call_async(Trigger.Request())).success
+        trips.append(time.perf_counter() - began)
+    print(f'[minjerk] out-of-process: ~/stop at rest round trip p50 '
+          f'{np.median(trips) * 1e3:.2f} ms, max {np.max(trips) * 1e3:.2f} ms (20 calls)')
+
+    status, stderr = proc.finish(signal.SIGINT)
+    assert status == 0, stderr
+    assert 'Traceback' not in stderr, stderr
+    assert np.all(_linear(proc.velocities[-1][1]) == 0.0)
+
+
+def test_sigterm_mid_movement_exits_cleanly_with_a_final_zero(node_process):
+    proc = node_process('-p', 'publish_when_idle:=false')
+    assert proc.velocities == []
+    response = proc.call(proc.start.call_async(Trigger.Request()))
+    assert response.success and 'tau1=0.5531' in response.message
+    time.sleep(0.4)
+    expected = plan([0.0, 0.0], [0.0, 0.3], 1.0, [[0.1, 0.2]])
+    curve = expected.velocity(np.linspace(0.0, 1.0, 20001))
+    moving = [_linear(msg)[:2] for _, msg in proc.velocities if np.any(_linear(msg) != 0.0)]
+    assert len(moving) > 20
+    assert max(np.min(np.linalg.norm(curve - v, axis=1)) for v in moving) < 2e-4
+    count = len(proc.velocities)
+    status, stderr = proc.finish(signal.SIGTERM)
+    assert status == 0, stderr
+    assert 'Traceback' not in stderr, stderr
+    assert wait_until(lambda: len(proc.velocities) > count and
+                      np.all(_linear(proc.velocities[-1][1]) == 0.0), timeout=2.0)

@@ -1,0 +1,121 @@
+"""The package as colcon installs it: what ros2 run and get_package_share_directory need."""
+
+import ast
+import configparser
+import json
+import os
+import subprocess
+import sys
+
+from catkin_pkg.package import parse_package
+from conftest import PACKAGE, REPO
+import pytest
+import yaml
+
+pytestmark = pytest.mark.timeout(300)
+
+EXECUTABLES = ('minjerk_node', 'minjerk_plot', 'minjerk_record')
+# Python modules the package may import, and the rosdep key that provides each.
+ROSDEP_KEYS = {
+    'ament_index_python': 'ament_index_python',
+    'builtin_interfaces': 'builtin_interfaces',
+    'geometry_msgs': 'geometry_msgs',
+    'matplotlib': 'python3-matplotlib',
+    'nav_msgs': 'nav_msgs',
+    'numpy': 'python3-numpy',
+    'rcl_interfaces': 'rcl_interfaces',
+    'rclpy': 'rclpy',
+    'std_msgs': 'std_msgs',
+    'std_srvs': 'std_srvs',
+    'yaml': 'python3-yaml',
+}
+
+
+def test_installed_layout(installed):
+    prefix = installed.prefix
+    marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
+    assert marker.is_file()
+    for name in EXECUTABLES:
+        path = prefix / 'lib' / PACKAGE / name
+        assert path.is_file() and os.access(path, os.X_OK), path
+    share = prefix / 'share' / PACKAGE
+    assert (share / 'package.xml').is_file()
+    assert (share / 'config' / 'minjerk.yaml').read_text() == \
+        (REPO / 'config' / 'minjerk.yaml').read_text()
+
+
+def test_ament_index_finds_package_and_executables(installed):
+    # What `ros2 run minjerk_ros minjerk_node` does: prefix from the ament index,
+    # then the executables in <prefix>/lib/<package>.
+    script = (
+        'import json, os\n'
+        'from ament_index_python.packages import get_package_prefix, '
+        'get_package_share_directory\n'
+        f'prefix = get_package_prefix({PACKAGE!r})\n'
+        f'lib = os.path.join(prefix, "lib", {PACKAGE!r})\n'
+        'print(json.dumps({"prefix": prefix, '
+        f'"share": get_package_share_directory({PACKAGE!r}), '
+        '"executables": sorted(n for n in os.listdir(lib) '
+        'if os.access(os.path.join(lib, n), os.X_OK))}))\n')
+    result = subprocess.run([sys.executable, '-c', script], env=installed.env,
+                            capture_output=True, text=True, timeout=60, cwd=installed.workspace)
+    assert result.returncode == 0, result.stderr
+    found = json.loads(result.stdout.strip().splitlines()[-1])
+    assert found['prefix'] == str(installed.prefix)
+    assert found['share'] == str(installed.prefix / 'share' / PACKAGE)
+    assert set(EXECUTABLES) <= set(found['executables'])
+
+
+def test_installed_executable_starts_and_reports_bad_config(installed):
+    # The console script imports the installed copy; a bad parameter is a clear
+    # one-line error and exit status 1, without a traceback.
+    node = installed.prefix / 'lib' / PACKAGE / 'minjerk_node'
+    result = subprocess.run(
+        [str(node), '--ros-args', '-p', 'duration:=-1.0'], env=installed.env,
+        capture_output=True, text=True, timeout=60, cwd=installed.workspace)
+    assert result.returncode == 1
+    assert 'duration' in result.stderr and 'Traceback' not in result.stderr
+
+
+def test_package_xml_declares_every_dependency():
+    package = parse_package(str(REPO / 'package.xml'))
+    assert package.package_format == 3
+    assert package.name == PACKAGE
+    assert [e.content for e in package.exports if e.tagname == 'build_type'] == \
+        ['ament_python']
+    exec_depends = {d.name for d in package.exec_depends}
+    test_depends = {d.name for d in package.test_depends}
+    imported = set()
+    for path in (REPO / PACKAGE).glob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                imported.update(alias.name.split('.')[0] for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                imported.add(node.module.split('.')[0])
+    third_party = imported - set(sys.stdlib_module_names) - {PACKAGE}
+    unknown = third_party - set(ROSDEP_KEYS)
+    assert not unknown, f'imports without a known rosdep key: {sorted(unknown)}'
+    missing = {ROSDEP_KEYS[m] for m in third_party} - exec_depends
+    assert not missing, f'package.xml lacks <exec_depend> for {sorted(missing)}'
+    for key in ('rclpy', 'geometry_msgs', 'nav_msgs', 'std_srvs', 'rcl_interfaces',
+                'python3-numpy', 'python3-matplotlib'):
+        assert key in exec_depends, key
+    for key in ('ament_flake8', 'ament_pep257', 'python3-pytest'):
+        assert key in test_depends, key
+
+
+def test_setup_files():
+    config = configparser.ConfigParser()
+    config.read(REPO / 'setup.cfg')
+    assert config['develop']['script_dir'] == '$base/lib/minjerk_ros'
+    assert config['install']['install_scripts'] == '$base/lib/minjerk_ros'
+    setup = (REPO / 'setup.py').read_text()
+    for name in EXECUTABLES:
+        assert f"'{name} = minjerk_ros." in setup, name
+
+
+def test_params_file_is_under_the_node_name():
+    with open(REPO / 'config' / 'minjerk.yaml') as stream:
+        config = yaml.safe_load(stream)
+    assert list(config) == ['minjerk']
+    assert set(config['minjerk']) == {'ros__parameters'}
