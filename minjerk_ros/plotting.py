@@ -164,15 +164,18 @@ def figure_data(traj, *, samples=SAMPLES, recorded=None, reference_taus=(),
     else:
         via_markers = np.zeros((0, traj.dim))
     overlay = None
+    title = movement_title(traj, reference_taus, caption)
     if recorded is not None:
         overlay = align_recorded(recorded, traj, offset=time_offset)
+        title += (f'\nrecorded: {len(overlay.t)} samples, velocity RMS error vs plan '
+                  f'{overlay.velocity_rms:.2g} m/s')
     return FigureData(
         t=t, position=position, velocity=velocity, path=path,
         start=np.asarray(traj.start, dtype=float).reshape(traj.dim),
         goal=np.asarray(traj.goal, dtype=float).reshape(traj.dim),
         via_points=via_points, via_times=via_times, via_markers=via_markers,
         taus=via_times / float(traj.duration), duration=float(traj.duration),
-        dim=int(traj.dim), title=movement_title(traj, reference_taus, caption),
+        dim=int(traj.dim), title=title,
         reference_taus=tuple(reference_taus), recorded=overlay)
 
 
@@ -283,7 +286,7 @@ def align_recorded(recorded, traj, offset=None):
     if len(pose_time) and pose_offset is None:
         # Poses carry the node's sample stamp, velocities may carry receive times:
         # fit their offset on its own, near the velocity's (same movement).
-        window = max(0.05 * duration, 0.05, 3.0 * _median_step(time))
+        window = max(0.25 * duration, 0.1, 3.0 * _median_step(time))
         pose_offset = _best_offset(pose_time, position,
                                    lambda t: _planned(traj, 0, t),
                                    offset - window, offset + window)
@@ -353,7 +356,8 @@ def _time_limits(data):
 
 def _draw_time(ax, data, values, ylabel, *, markers, recorded):
     for i in range(data.dim):
-        ax.plot(data.t, values[:, i], color=AXIS_COLORS[i], lw=1.8, label=AXIS_NAMES[i])
+        ax.plot(data.t, values[:, i], color=AXIS_COLORS[i], lw=1.8, label=AXIS_NAMES[i],
+                zorder=3)
     for k, tv in enumerate(data.via_times):
         label = None
         if k == 0:
@@ -367,7 +371,7 @@ def _draw_time(ax, data, values, ylabel, *, markers, recorded):
         rt, rv = recorded
         for i in range(data.dim):
             ax.plot(rt, rv[:, i], 'o', color=AXIS_COLORS[i], mfc='none', ms=3.5, mew=0.7,
-                    alpha=0.7)
+                    alpha=0.6, zorder=2)
         ax.plot([], [], 'o', color='0.3', mfc='none', ms=3.5, label='recorded')
     ax.set_ylabel(ylabel)
     ax.set_xlim(_time_limits(data))

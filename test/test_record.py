@@ -304,3 +304,49 @@ def test_bad_arguments_exit_2_without_traceback(args, message):
     assert rc == 2
     assert message in err and 'minjerk_record: error:' in err
     assert 'Traceback' not in err
+
+
+@pytest.mark.parametrize('stamped', [False, True])
+def test_records_the_real_node(harness, tmp_path, stamped):
+    h = harness(stamped=stamped)
+    node = h.node
+    values = {name: node.get_parameter(name).value
+              for name in ('goal', 'via_points', 'duration', 'initial_position')}
+    dim = len(values['goal'])
+    vias = np.reshape(values['via_points'], (-1, dim))
+    traj = plan(values['initial_position'], values['goal'], values['duration'], vias)
+    count = 200
+    out = tmp_path / 'trial.csv'
+    proc = start_recorder('--count', str(count), '--output', str(out),
+                          *(['--stamped'] if stamped else []))
+    try:
+        # The harness' own client is one subscriber already; wait for the recorder too.
+        wait_for(lambda: node.count_subscribers('/reference_velocity') >= 2
+                 and node.count_subscribers('/reference_pose') >= 2,
+                 'the recorder to subscribe', proc)
+        wait_for(lambda: len(data_rows(out)) >= 10, 'the first rows', proc)
+        response = h.trigger('start')
+        assert response.success, response.message
+        start_ns = node.running_motion.start_ns
+        rc, _, err = finish(proc)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert rc == 0, err
+    assert f'{count} rows to {out}' in err
+    _, rows = read_csv(out)
+    assert len(rows) == count
+    assert all(bool(r['stamp']) == stamped for r in rows)
+    rec = plotting.load_recorded(out)
+    overlay = plotting.figure_data(traj, recorded=rec).recorded
+    moving = np.any(overlay.velocity != 0.0, axis=1)
+    assert np.count_nonzero(moving) >= 0.9 * traj.duration * RATE
+    # Poses carry the node's sample stamps: they fall exactly on the plan.
+    np.testing.assert_allclose(overlay.position, traj.position(overlay.pose_t), atol=1e-5)
+    assert overlay.pose_t.min() < 0.0 < traj.duration < overlay.pose_t.max()
+    if stamped:
+        assert overlay.offset == pytest.approx(start_ns * 1e-9, abs=1e-5)
+        assert overlay.velocity_rms < 1e-4
+        np.testing.assert_allclose(overlay.velocity, traj.velocity(overlay.t), atol=1e-4)
+    plotting.save_png(plotting.figure_data(traj, recorded=rec), tmp_path / 'trial.png')
