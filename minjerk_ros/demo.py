@@ -1,0 +1,244 @@
+"""
+Demo: run the installed minjerk_node on the default config and drive it like a user.
+
+Starts ``minjerk_node`` (found through the ament index, as ``ros2 run`` would)
+with the package's params file, sets the default movement through the
+parameter service, calls ``~/start``, records the ``reference_velocity``
+stream and prints tau1, the passage times and a summary of what arrived,
+then stops the node with SIGINT. Exit status 0 when every check holds.
+
+Run ``python -m minjerk_ros.demo`` in an environment where the package is
+installed (``make demo`` does that).
+"""
+
+import argparse
+from collections import namedtuple
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+
+PACKAGE = 'minjerk_ros'
+CHAPTER_TAU1 = 0.553
+Sample = namedtuple('Sample', 'arrival vx vy vz')
+DemoResult = namedtuple(
+    'DemoResult', 'trajectory start_message start_round_trip start_ns samples poses '
+    'exit_status node_log rate_hz')
+
+
+def _installed_paths():
+    from ament_index_python.packages import get_package_prefix, get_package_share_directory
+    executable = Path(get_package_prefix(PACKAGE)) / 'lib' / PACKAGE / 'minjerk_node'
+    params_file = Path(get_package_share_directory(PACKAGE)) / 'config' / 'minjerk.yaml'
+    return executable, params_file
+
+
+def _wait(predicate, timeout):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.002)
+    return True
+
+
+def _stamp_ns(stamp):
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _fmt(vector):
+    return '[' + ', '.join(f'{float(v):.4g}' for v in vector) + ']'
+
+
+def run_demo(executable, params_file, log_path, timeout=20.0):
+    """Run the node and the scripted client; return a DemoResult."""
+    from geometry_msgs.msg import PoseStamped, Twist
+    from minjerk_ros.trajectory import plan
+    from nav_msgs.msg import Path as PathMsg
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter, parameter_value_to_python
+    from rclpy.parameter_client import AsyncParameterClient
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from rclpy.signals import SignalHandlerOptions
+    from std_srvs.srv import Trigger
+
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    log = open(log_path, 'w')
+    process = subprocess.Popen(
+        [str(executable), '--ros-args', '--params-file', str(params_file)],
+        stdout=log, stderr=subprocess.STDOUT)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node('minjerk_demo_client')
+    samples, poses, paths = [], [], []
+    node.create_subscription(
+        Twist, 'reference_velocity',
+        lambda m: samples.append(Sample(time.monotonic(), m.linear.x, m.linear.y, m.linear.z)),
+        1000)
+    node.create_subscription(PoseStamped, 'reference_pose', poses.append, 1000)
+    node.create_subscription(PathMsg, 'minjerk/path', paths.append,
+                             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    start_client = node.create_client(Trigger, 'minjerk/start')
+    parameters = AsyncParameterClient(node, 'minjerk')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
+
+    def call(future):
+        if not _wait(future.done, timeout):
+            raise RuntimeError(f'no response from the node within {timeout} s')
+        return future.result()
+
+    try:
+        if not (start_client.wait_for_service(timeout_sec=timeout) and
+                parameters.wait_for_services(timeout_sec=timeout)):
+            raise RuntimeError(f'minjerk_node did not come up within {timeout} s '
+                               f'(see {log_path})')
+        names = ['goal', 'via_points', 'duration', 'initial_position', 'rate_hz']
+        values = dict(zip(names, (parameter_value_to_python(v) for v in call(
+            parameters.get_parameters(names)).values)))
+        goal, duration = list(values['goal']), float(values['duration'])
+        dim = len(goal)
+        flat = list(values['via_points'])
+        via = [flat[i:i + dim] for i in range(0, len(flat), dim)]
+        print(f'movement (from {params_file.name}): start {_fmt(values["initial_position"])} m'
+              + ''.join(f' -> via {_fmt(p)} m' for p in via)
+              + f' -> goal {_fmt(goal)} m in {duration:g} s, published at '
+              f'{values["rate_hz"]:g} Hz')
+        result = call(parameters.set_parameters_atomically([
+            Parameter('goal', Parameter.Type.DOUBLE_ARRAY, goal),
+            Parameter('via_points', Parameter.Type.DOUBLE_ARRAY, flat),
+            Parameter('duration', Parameter.Type.DOUBLE, duration)])).result
+        if not result.successful:
+            raise RuntimeError(f'the node refused the default movement: {result.reason}')
+        trajectory = plan(values['initial_position'], goal, duration, via)
+        paths_before, count_before = len(paths), len(samples)
+        began = time.perf_counter()
+        response = call(start_client.call_async(Trigger.Request()))
+        round_trip = time.perf_counter() - began
+        if not response.success:
+            raise RuntimeError(f'~/start failed: {response.message}')
+        _wait(lambda: len(paths) > paths_before, 2.0)
+        start_ns = _stamp_ns(paths[-1].header.stamp) if len(paths) > paths_before else None
+        time.sleep(duration + 0.5)
+        received = samples[count_before:]
+        pose_list = list(poses)
+    finally:
+        stop.set()
+        spinner.join(timeout=5.0)
+        process.send_signal(signal.SIGINT)
+        try:
+            exit_status = process.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            exit_status = process.wait()
+        log.close()
+        executor.shutdown(timeout_sec=2.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return DemoResult(trajectory, response.message, round_trip, start_ns, received,
+                      pose_list, exit_status, log_path, float(values['rate_hz']))
+
+
+def summarize(result):
+    """Print the summary of a DemoResult; return the list of failed checks."""
+    trajectory = result.trajectory
+    rate_hz = result.rate_hz
+    failed = []
+    print(f'~/start answered in {result.start_round_trip * 1e3:.1f} ms: '
+          f'"{result.start_message}"')
+    times = trajectory.via_times
+    if len(times):
+        tau1 = times[0] / trajectory.duration
+        print(f'tau1 = {tau1:.4f} (chapter: {CHAPTER_TAU1}); passage time'
+              f'{"s" if len(times) > 1 else ""} '
+              + ', '.join(f'{t:.4f} s' for t in times))
+        if result.start_ns is not None:
+            for point, t in zip(trajectory.via_points, times):
+                near = min(result.poses, key=lambda p: np.linalg.norm(np.array(
+                    [p.pose.position.x, p.pose.position.y, p.pose.position.z])[:len(point)]
+                    - point))
+                seen = (_stamp_ns(near.header.stamp) - result.start_ns) * 1e-9
+                print(f'  reference_pose passed via point {_fmt(point)} m at t = '
+                      f'{seen:.3f} s (planned {t:.3f} s)')
+                if abs(seen - t) > 2.0 / rate_hz:
+                    failed.append('passage time')
+    samples = result.samples
+    speeds = np.array([np.linalg.norm([s.vx, s.vy, s.vz]) for s in samples])
+    moving = [s for s, v in zip(samples, speeds) if v > 0.0]
+    arrivals = np.array([s.arrival for s in samples])
+    rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0]) if len(arrivals) > 1 else 0.0
+    print(f'reference_velocity: {len(samples)} Twist messages, {len(moving)} while moving; '
+          f'measured rate {rate:.1f} Hz (nominal {rate_hz:g} Hz)')
+    if abs(rate - rate_hz) > 0.1 * rate_hz:
+        failed.append('rate')
+    grid = np.linspace(0.0, trajectory.duration, 10001)
+    planned = np.linalg.norm(trajectory.velocity(grid), axis=1).max()
+    peak = speeds.max() if len(speeds) else 0.0
+    print(f'peak speed {peak:.4f} m/s received, {planned:.4f} m/s planned '
+          f'({(peak - planned) / planned * 100.0:+.2f} %, sampled at {rate_hz:g} Hz)')
+    if abs(peak - planned) > 0.02 * planned:
+        failed.append('peak speed')
+    final = samples[-1] if samples else None
+    at_rest = final is not None and final.vx == final.vy == final.vz == 0.0
+    last = result.poses[-1].pose.position if result.poses else None
+    print(f'final velocity {_fmt([final.vx, final.vy, final.vz]) if final else "none"} m/s'
+          f'{" (at rest)" if at_rest else ""}; final reference_pose '
+          f'{_fmt([last.x, last.y, last.z]) if last else "none"} m')
+    if not at_rest:
+        failed.append('final velocity')
+    if last is None or not np.allclose([last.x, last.y, last.z][:trajectory.dim],
+                                       trajectory.goal, atol=1e-9):
+        failed.append('final pose')
+    print(f'minjerk_node stopped by SIGINT with exit status {result.exit_status} '
+          f'(log: {result.node_log})')
+    if result.exit_status != 0:
+        failed.append('exit status')
+    return failed
+
+
+def main(argv=None):
+    """Run the demo; return 0 when every check holds."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--params-file', type=Path, help='default: the installed config')
+    parser.add_argument('--output', type=Path, default=Path('out') / 'demo',
+                        help='directory for the node log (default: out/demo)')
+    args = parser.parse_args(argv)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if 'ROS_DOMAIN_ID' not in os.environ:
+        os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(0, 101))
+    try:
+        executable, params_file = _installed_paths()
+    except (KeyError, LookupError, OSError) as error:
+        print(f'minjerk_ros is not installed where AMENT_PREFIX_PATH points ({error}); '
+              f'run `make demo`, or `colcon build` and source install/setup.bash',
+              file=sys.stderr)
+        return 2
+    params_file = args.params_file or params_file
+    print(f'minjerk demo: {executable} --ros-args --params-file {params_file} '
+          f'(ROS_DOMAIN_ID={os.environ["ROS_DOMAIN_ID"]})')
+    try:
+        result = run_demo(executable, params_file, args.output / 'minjerk_node.log')
+    except RuntimeError as error:
+        print(f'demo failed: {error}', file=sys.stderr)
+        return 1
+    failed = summarize(result)
+    print('all checks passed' if not failed else f'FAILED: {", ".join(failed)}')
+    return 1 if failed else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
