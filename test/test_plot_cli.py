@@ -1,6 +1,7 @@
 """minjerk_plot: PNG files per movement, clear errors for bad arguments."""
 
 import os
+import pathlib
 import subprocess
 import sys
 
@@ -141,3 +142,11 @@ def test_unwritable_output_exits_1(tmp_path):
     assert result.returncode == 1
     assert 'minjerk_plot: error: cannot create --output' in result.stderr
     assert 'Traceback' not in result.stderr
+
+
+def test_committed_chapter_figures_are_complete():
+    figures = os.path.join(PACKAGE_ROOT, 'docs', 'figures')
+    if not os.path.isdir(figures):
+        pytest.skip('docs/figures is not part of this checkout')
+    for name in plot_cli.EXAMPLES:
+        _check_png(pathlib.Path(figures) / f'example_{name}.png')
