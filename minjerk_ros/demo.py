@@ -22,6 +22,7 @@ import sys
 import threading
 import time
 
+from minjerk_ros import plot_cli
 import numpy as np
 
 PACKAGE = 'minjerk_ros'
@@ -56,6 +57,11 @@ def _fmt(vector):
     return '[' + ', '.join(f'{float(v):.4g}' for v in vector) + ']'
 
 
+def record_path(log_path):
+    """Return where the demo's minjerk_record writes its CSV (beside the node log)."""
+    return log_path.with_name('reference.csv')
+
+
 def run_demo(executable, params_file, log_path, timeout=20.0):
     """Run the node and the scripted client; return a DemoResult."""
     from geometry_msgs.msg import PoseStamped, Twist
@@ -77,6 +83,7 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('minjerk_demo_client')
     samples, poses, paths = [], [], []
+    recorder = None
     node.create_subscription(
         Twist, 'reference_velocity',
         lambda m: samples.append(Sample(time.monotonic(), m.linear.x, m.linear.y, m.linear.z)),
@@ -125,6 +132,13 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
         if not result.successful:
             raise RuntimeError(f'the node refused the default movement: {result.reason}')
         trajectory = plan(values['initial_position'], goal, duration, via)
+        # minjerk_record logs the stream as a user would beside a controller (figures below).
+        recorder = subprocess.Popen(
+            [str(executable.with_name('minjerk_record')), '--duration', '120',
+             '--output', str(record_path(log_path))], stdout=subprocess.DEVNULL, stderr=log)
+        if not _wait(lambda: len(record_path(log_path).read_text().splitlines()) > 20
+                     if record_path(log_path).exists() else False, timeout):
+            raise RuntimeError(f'minjerk_record recorded nothing within {timeout} s')
         paths_before, count_before = len(paths), len(samples)
         began = time.perf_counter()
         response = call(start_client.call_async(Trigger.Request()))
@@ -139,6 +153,13 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
     finally:
         stop.set()
         spinner.join(timeout=5.0)
+        if recorder is not None:
+            recorder.send_signal(signal.SIGINT)
+            try:
+                recorder.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                recorder.kill()
+                recorder.wait()
         process.send_signal(signal.SIGINT)
         try:
             exit_status = process.wait(timeout=10.0)
@@ -236,6 +257,11 @@ def main(argv=None):
         print(f'demo failed: {error}', file=sys.stderr)
         return 1
     failed = summarize(result)
+    plot_args = plot_cli.trial_arguments(result.trajectory, record_path(result.node_log),
+                                         args.output, name='demo_movement')
+    print('figure of the plan with the recorded stream: minjerk_plot ' + ' '.join(plot_args))
+    if plot_cli.main(plot_args) != 0:
+        failed.append('figure')
     print('all checks passed' if not failed else f'FAILED: {", ".join(failed)}')
     return 1 if failed else 0
 

@@ -165,6 +165,24 @@ def main(argv=None):
     return 0
 
 
+def trial_arguments(traj, recorded, output, name='trial'):
+    """
+    Return the ``minjerk_plot`` arguments that draw ``traj`` with a recorded CSV overlaid.
+
+    ``traj`` is replanned from its start, goal, via points and duration, so
+    it must be a movement from rest (what ``~/start`` runs from rest).
+    """
+    def values(point):
+        return [repr(float(v)) for v in point]
+
+    args = ['--start', *values(traj.start), '--goal', *values(traj.goal)]
+    for via in traj.via_points:
+        args += ['--via', *values(via)]
+    args += ['--duration', repr(float(traj.duration)), '--recorded', str(recorded),
+             '--output', str(output), '--name', name]
+    return args
+
+
 def _summary(data):
     if len(data.taus):
         text = ', '.join(f'tau{i + 1} = {tau:.4f}' for i, tau in enumerate(data.taus))

@@ -150,3 +150,20 @@ def test_committed_chapter_figures_are_complete():
         pytest.skip('docs/figures is not part of this checkout')
     for name in plot_cli.EXAMPLES:
         _check_png(pathlib.Path(figures) / f'example_{name}.png')
+
+
+def test_trial_arguments_replan_the_same_movement(tmp_path):
+    from minjerk_ros.trajectory import plan
+    traj = plan((0.05, 0.0, 0.0), (0.3, 0.2, 0.1), 1.5, [(0.1, 0.2, 0.3)])
+    csv_path = tmp_path / 'trial.csv'
+    with open(csv_path, 'w') as f:
+        f.write(','.join(plotting.RECORD_COLUMNS) + '\n')
+        for t in np.linspace(0.0, 1.5, 31):
+            v = traj.velocity(t)
+            f.write(f'{10.0 + float(t)!r},,{float(v[0])!r},{float(v[1])!r},{float(v[2])!r},,,,\n')
+    args = plot_cli.trial_arguments(traj, csv_path, tmp_path, name='trial')
+    parsed = plot_cli.build_parser().parse_args(args)
+    assert parsed.start == list(traj.start) and parsed.goal == list(traj.goal)
+    assert parsed.via == [list(traj.via_points[0])] and parsed.duration == traj.duration
+    assert plot_cli.main(args) == 0
+    _check_png(tmp_path / 'trial.png')
