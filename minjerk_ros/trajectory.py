@@ -62,9 +62,9 @@ _QUINTIC = np.array([
 
 # Grid resolution of the passage-time search, per number of via points: the
 # grid points are the interior points of a uniform grid on (0, 1).
-_GRID_DIVISIONS = {1: 48, 2: 28, 3: 16}
+_GRID_DIVISIONS = {1: 48, 2: 24, 3: 12}
 _RANDOM_CANDIDATES = 1500
-_BASINS = 6
+_BASINS = 4
 _NEWTON_ITERATIONS = 40
 # Two points closer than this (metres) are taken to coincide.
 COINCIDENCE_TOLERANCE = 1e-9
@@ -138,6 +138,22 @@ class Trajectory:
     def start_acceleration(self):
         """Acceleration at ``t = 0`` in m/s^2."""
         return self._start_acceleration
+
+    @property
+    def breakpoints(self):
+        """Segment boundaries in seconds: 0, the via times, duration."""
+        return self._knots
+
+    @property
+    def coefficients(self):
+        """Quintic coefficients per segment, shape ``(n + 1, 6, dim)``.
+
+        Segment k is ``sum_j coefficients[k, j] * s**j`` with the segment's
+        normalised time ``s = (t - breakpoints[k]) / (breakpoints[k+1] -
+        breakpoints[k])`` in [0, 1] (like ``scipy.interpolate.PPoly`` but
+        normalised per segment).
+        """
+        return self._coefficients
 
     def cost(self):
         """Return the exact integral of ``||jerk||^2`` over ``[0, duration]``."""
@@ -242,13 +258,18 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
     velocity0 = _optional_vector('start_velocity', start_velocity, dim)
     acceleration0 = _optional_vector('start_acceleration', start_acceleration, dim)
     points = np.vstack([start, vias, goal])
-    _check_distinct(points)
     n = len(vias)
     # Work in normalised time (duration 1): the problem is then well scaled
     # whatever the duration, and the time search runs on a fixed simplex.
-    v0 = velocity0 * duration
-    a0 = acceleration0 * duration ** 2
+    # Overflow (absurd magnitudes) is caught by the finiteness checks below.
     with np.errstate(all='ignore'):
+        _check_distinct(points)
+        v0 = velocity0 * duration
+        a0 = acceleration0 * duration ** 2
+        if not (np.all(np.isfinite(v0)) and np.all(np.isfinite(a0))):
+            raise PlanningError(
+                f'start_velocity and start_acceleration are too large for duration '
+                f'{float(duration)!r} s to be represented in floating point')
         if via_times is not None:
             taus = _via_times(via_times, n, duration) / duration
         elif n == 0:
@@ -270,7 +291,7 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
             and np.all(knots[1:] > knots[:-1])):
         raise PlanningError(
             f'the movement cannot be represented in floating point '
-            f'(duration={duration!r}, start={start.tolist()}, goal={goal.tolist()})')
+            f'(duration={float(duration)!r}, start={start.tolist()}, goal={goal.tolist()})')
     return Trajectory(knots, coefficients, physical_cost, start, goal, vias,
                       velocity0, acceleration0)
 
@@ -329,7 +350,7 @@ def _duration(value):
     if isinstance(value, (bool, np.bool_)) or not isinstance(
             value, (int, float, np.integer, np.floating)):
         raise PlanningError(f'duration must be a number of seconds, got {value!r}')
-    duration = float(value)
+    duration = np.float64(value)  # numpy arithmetic: overflow gives inf, not an exception
     if not np.isfinite(duration) or duration <= 0.0:
         raise PlanningError(f'duration must be finite and > 0 s, got {value!r}')
     return duration
@@ -567,7 +588,11 @@ def _optimal_passage_times(points, v0, a0):
             return roots[[np.argmin(cost)]]
     candidates = _candidate_times(points)
     cost, _ = _evaluate_times(candidates, points, v0, a0)
-    refined, cost = _newton(_distinct_best(candidates, cost), points, v0, a0)
+    starts = _distinct_best(candidates, cost)
+    if not len(starts):
+        raise PlanningError('no finite-cost passage times exist for this movement '
+                            '(the request is beyond floating-point range)')
+    refined, cost = _newton(starts, points, v0, a0)
     return refined[np.argmin(cost)]
 
 
@@ -596,16 +621,17 @@ def _simplex_grid(n, divisions):
 
 def _distinct_best(candidates, cost):
     """Pick up to _BASINS low-cost candidates that lie apart from each other."""
-    order = np.argsort(cost)
     spacing = 1.5 / _GRID_DIVISIONS.get(candidates.shape[1], 8)
+    remaining = cost.copy()
     chosen = []
-    for index in order:
-        point = candidates[index]
-        if all(np.max(np.abs(point - other)) > spacing for other in chosen):
-            chosen.append(point)
-            if len(chosen) == _BASINS:
-                break
-    return np.array(chosen)
+    while len(chosen) < _BASINS:
+        best = int(np.argmin(remaining))
+        if not np.isfinite(remaining[best]):
+            break
+        chosen.append(best)
+        near = np.max(np.abs(candidates - candidates[best]), axis=1) <= spacing
+        remaining[near] = np.inf
+    return candidates[chosen]
 
 
 def _newton(starts, points, v0, a0):
@@ -613,9 +639,10 @@ def _newton(starts, points, v0, a0):
 
     Newton steps on the analytic gradient with a central-difference Hessian
     (made positive definite), with backtracking that keeps the times inside
-    the open simplex and never accepts a cost increase. All starts run in
-    one batch; each iteration is a single batched evaluation. Returns the
-    refined vectors and their costs.
+    the open simplex and never accepts a cost increase. The starts run in
+    one batch, one batched evaluation per iteration; a start is dropped when
+    its step is negligible or it has joined another start's basin. Returns
+    the refined vectors and their costs.
     """
     count, n = starts.shape
     eye = _PROBE * np.eye(n)
@@ -624,28 +651,43 @@ def _newton(starts, points, v0, a0):
     anchor_step = np.zeros((count, n))
     factor = np.ones(count)
     trial = starts.copy()
-    active = np.ones(count, dtype=bool)
+    active = np.arange(count)
     for _ in range(_NEWTON_ITERATIONS):
-        probes = np.concatenate([trial[:, None], trial[:, None] + eye, trial[:, None] - eye],
-                                axis=1)
+        x = trial[active]
+        probes = np.concatenate([x[:, None], x[:, None] + eye, x[:, None] - eye], axis=1)
         cost, grad = _evaluate_times(probes.reshape(-1, n), points, v0, a0)
-        cost = cost.reshape(count, -1)[:, 0]
-        grad = grad.reshape(count, 2 * n + 1, n)
-        accepted = active & (cost <= anchor_cost)
-        anchor[accepted] = trial[accepted]
-        anchor_cost[accepted] = cost[accepted]
+        cost = cost.reshape(len(active), -1)[:, 0]
+        grad = grad.reshape(len(active), 2 * n + 1, n)
         hessian = (grad[:, 1:n + 1] - grad[:, n + 1:]) / (2.0 * _PROBE)
         step = _descent_step(0.5 * (hessian + np.swapaxes(hessian, 1, 2)), grad[:, 0])
-        anchor_step[accepted] = step[accepted]
-        factor[accepted] = 1.0
-        factor[active & ~accepted] *= 0.25
-        active &= (factor > 1e-6) & ~(accepted & (np.max(np.abs(step), axis=1) < 1e-11))
-        if not np.any(active):
+        accepted = cost <= anchor_cost[active]
+        moved = active[accepted]
+        anchor[moved] = x[accepted]
+        anchor_cost[moved] = cost[accepted]
+        anchor_step[moved] = step[accepted]
+        factor[moved] = 1.0
+        factor[active[~accepted]] *= 0.25
+        # Quadratic convergence: once the next step is this small, taking it
+        # unchecked leaves the times accurate to round-off.
+        done = accepted & (np.max(np.abs(step), axis=1) < _STEP_TOLERANCE)
+        anchor[active[done]] -= step[done]
+        done |= factor[active] < 1e-6
+        done |= _joined_other_basin(anchor, anchor_cost, active)
+        active = active[~done]
+        if not active.size:
             break
-        trial = _feasible_trial(anchor, anchor_step, factor)
+        trial[active] = _feasible_trial(anchor[active], anchor_step[active], factor[active])
     return anchor, anchor_cost
 
 
+def _joined_other_basin(anchor, cost, active):
+    """For each active start: is another start nearby with a lower cost?"""
+    gaps = np.max(np.abs(anchor[active, None, :] - anchor[None, :, :]), axis=-1)
+    lower = cost[None, :] < cost[active, None]
+    return np.any((gaps < 1e-3) & lower, axis=1)
+
+
+_STEP_TOLERANCE = 1e-8
 _PROBE = 1e-7
 
 
@@ -753,9 +795,11 @@ def _bracketed_root(coefficients):
         else:
             return tau
         step = tau - value / slope if slope != 0.0 else low - 1.0
-        converged = abs(step - tau) <= 4e-16 * max(tau, 1e-300)
+        if abs(step - tau) <= 4e-16 * tau:
+            return tau  # Newton has converged (tau > 0 inside the bracket)
+        # Newton inside the bracket, else bisection.
         tau = step if low < step < high else 0.5 * (low + high)
-        if converged or high - low <= 4e-16:
+        if high - low <= 4e-16:
             break
     return tau
 
