@@ -418,7 +418,10 @@ def _draw_path(ax, data):
         v = _plane(via)
         ax.plot(*v, 'D', color='tab:purple', ms=8, mec='k', zorder=5,
                 label='via point' if k == 0 else None)
-        ax.annotate(f'$t_{k + 1}$ = {data.via_times[k]:.3f} s', v, xytext=(8, 6),
+        # Label on the side away from the path's far x end, so it stays inside the axes.
+        right = v[0] <= 0.5 * (data.path[:, 0].min() + data.path[:, 0].max())
+        ax.annotate(f'$t_{k + 1}$ = {data.via_times[k]:.3f} s', v,
+                    xytext=(8 if right else -8, 6), ha='left' if right else 'right',
                     textcoords='offset points', fontsize='small',
                     bbox={'boxstyle': 'round,pad=0.15', 'fc': 'white', 'ec': 'none',
                           'alpha': 0.8})

@@ -167,3 +167,18 @@ def test_trial_arguments_replan_the_same_movement(tmp_path):
     assert parsed.via == [list(traj.via_points[0])] and parsed.duration == traj.duration
     assert plot_cli.main(args) == 0
     _check_png(tmp_path / 'trial.png')
+
+
+def test_installed_console_scripts(installed, tmp_path):
+    # What `ros2 run minjerk_ros minjerk_plot|minjerk_record` starts, from a colcon install.
+    lib = installed.prefix / 'lib' / 'minjerk_ros'
+    result = subprocess.run([str(lib / 'minjerk_plot'), '--example', '2', '--output',
+                             str(tmp_path)], env=installed.env, cwd=tmp_path,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    _check_png(tmp_path / 'example_2.png')
+    result = subprocess.run([str(lib / 'minjerk_record'), '--count', '0'], env=installed.env,
+                            cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert 'minjerk_record: error: --count must be >= 1' in result.stderr
+    assert 'Traceback' not in result.stderr
