@@ -27,15 +27,15 @@ from itertools import combinations
 
 import numpy as np
 
-__all__ = ['PlanningError', 'Trajectory', 'plan']
+__all__ = ['PlanningError', 'Trajectory', 'plan', 'tau1_polynomial']
 
 MAX_DIM = 3
 
-# Cost of one quintic segment on [0, 1]: integral of p'''(s)^2 equals
-# z @ _SEGMENT_COST @ z with z = (p0, v0, a0, p1, v1, a1) the end states in
-# normalised time. Derivation: p = sum c_j s^j, c = _QUINTIC @ z, and the Gram
-# matrix of the third derivatives of s^3, s^4, s^5 is 36, 72, 120 / 192, 360 /
-# 720 ... (see docs/math.md; test_trajectory recomputes it independently).
+# Cost of one quintic segment on [0, 1]: the integral of p'''(s)^2 equals
+# z @ _SEGMENT_COST @ z, with z = (p0, v0, a0, p1, v1, a1) the end states in
+# normalised time. It is _QUINTIC.T @ G @ _QUINTIC, G the Gram matrix of the
+# third derivatives of 1, s, ..., s^5 (docs/math.md); the tests recompute it
+# in exact rational arithmetic.
 _SEGMENT_COST = np.array([
     [720.0, 360.0, 60.0, -720.0, 360.0, -60.0],
     [360.0, 192.0, 36.0, -360.0, 168.0, -24.0],
@@ -266,7 +266,7 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
         _check_distinct(points)
         v0 = velocity0 * duration
         a0 = acceleration0 * duration ** 2
-        if not (np.all(np.isfinite(v0)) and np.all(np.isfinite(a0))):
+        if not (np.isfinite(v0).all() and np.isfinite(a0).all()):
             raise PlanningError(
                 f'start_velocity and start_acceleration are too large for duration '
                 f'{float(duration)!r} s to be represented in floating point')
@@ -287,8 +287,8 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
         coefficients = _segment_coefficients(points, velocities, accelerations, steps)
         knots = knots * duration
         physical_cost = _exact_cost(coefficients, steps) / duration ** 5
-    if not (np.isfinite(physical_cost) and np.all(np.isfinite(coefficients))
-            and np.all(knots[1:] > knots[:-1])):
+    if not (np.isfinite(physical_cost) and np.isfinite(coefficients).all()
+            and (knots[1:] > knots[:-1]).all()):
         raise PlanningError(
             f'the movement cannot be represented in floating point '
             f'(duration={float(duration)!r}, start={start.tolist()}, goal={goal.tolist()})')
@@ -494,9 +494,11 @@ def _one_via_states(steps, points, v0, a0):
     rv = 360.0 * (g2 * g2 * before + k2 * k2 * after) - 168.0 * g2 * g * v0 - 24.0 * g2 * a0
     ra = 60.0 * (k2 * k * after - g2 * g * before) + 24.0 * g2 * v0 + 3.0 * g * a0
     determinant = vv * aa - va * va
-    zero = np.zeros_like(v0)
-    velocity = np.stack([v0, (aa * rv - va * ra) / determinant, zero])
-    acceleration = np.stack([a0, (vv * ra - va * rv) / determinant, zero])
+    velocity = np.zeros((3, v0.shape[0]))
+    acceleration = np.zeros((3, v0.shape[0]))
+    velocity[0], acceleration[0] = v0, a0
+    velocity[1] = (aa * rv - va * ra) / determinant
+    acceleration[1] = (vv * ra - va * rv) / determinant
     return velocity, acceleration
 
 
@@ -539,10 +541,13 @@ def _fifth_derivatives(steps, points, velocity, acceleration):
 def _segment_coefficients(points, velocities, accelerations, steps):
     """Quintic coefficients per segment in the segment's normalised time."""
     h = steps[:, None]
-    ends = np.stack([
-        points[:-1], velocities[:-1] * h, accelerations[:-1] * h ** 2,
-        points[1:], velocities[1:] * h, accelerations[1:] * h ** 2,
-    ], axis=1)
+    ends = np.empty((len(steps), 6, points.shape[1]))
+    ends[:, 0] = points[:-1]
+    ends[:, 1] = velocities[:-1] * h
+    ends[:, 2] = accelerations[:-1] * (h * h)
+    ends[:, 3] = points[1:]
+    ends[:, 4] = velocities[1:] * h
+    ends[:, 5] = accelerations[1:] * (h * h)
     return _QUINTIC @ ends
 
 
@@ -579,7 +584,7 @@ def _gaps(taus):
 
 def _optimal_passage_times(points, v0, a0):
     n = len(points) - 2
-    if n == 1 and not np.any(v0) and not np.any(a0):
+    if n == 1 and not v0.any() and not a0.any():
         roots = _tau1_roots(points[0], points[2], points[1])
         if roots.size == 1:
             return roots
