@@ -418,11 +418,9 @@ def _draw_path(ax, data):
         v = _plane(via)
         ax.plot(*v, 'D', color='tab:purple', ms=8, mec='k', zorder=5,
                 label='via point' if k == 0 else None)
-        # Label on the side away from the path's far x end, so it stays inside the axes.
-        right = v[0] <= 0.5 * (data.path[:, 0].min() + data.path[:, 0].max())
-        ax.annotate(f'$t_{k + 1}$ = {data.via_times[k]:.3f} s', v,
-                    xytext=(8 if right else -8, 6), ha='left' if right else 'right',
-                    textcoords='offset points', fontsize='small',
+        offset, ha, va = _label_offset(data, v)
+        ax.annotate(f'$t_{k + 1}$ = {data.via_times[k]:.3f} s', v, xytext=offset,
+                    ha=ha, va=va, textcoords='offset points', fontsize='small',
                     bbox={'boxstyle': 'round,pad=0.15', 'fc': 'white', 'ec': 'none',
                           'alpha': 0.8})
     ax.set_xlabel('x (m)')
@@ -432,6 +430,18 @@ def _draw_path(ax, data):
     ax.set_aspect('equal', adjustable='datalim')
     ax.grid(True, alpha=0.35)
     ax.legend(loc='best', fontsize='small', framealpha=0.85)
+
+
+def _label_offset(data, point):
+    """Place a via label outward from the path's centre, off the curve: offset, ha, va."""
+    if data.dim == 1:
+        return (0.0, 9.0), 'center', 'bottom'
+    direction = np.asarray(point) - data.path[:, :2].mean(axis=0)
+    norm = np.linalg.norm(direction)
+    if norm == 0.0:
+        return (8.0, 6.0), 'left', 'bottom'
+    dx, dy = 10.0 * direction / norm
+    return (dx, dy), 'left' if dx >= 0 else 'right', 'bottom' if dy >= 0 else 'top'
 
 
 def _plane(p):
