@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Time trajectory.plan() and trajectory evaluation; print a Markdown table.
+"""
+Time trajectory.plan() and trajectory evaluation; print a Markdown table.
 
     .venv/bin/python benchmarks/bench_plan.py [--repeats N]
 
@@ -19,7 +20,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from minjerk_ros.trajectory import plan  # noqa: E402
+from minjerk_ros.trajectory import plan  # noqa: E402, I100
 
 
 def _cases(rng, vias, count, moving=False):
@@ -35,7 +36,7 @@ def _cases(rng, vias, count, moving=False):
 
 
 def time_plans(vias, repeats, moving=False, fixed_times=False):
-    """Wall times in seconds of ``repeats`` plan() calls."""
+    """Return wall times in seconds of ``repeats`` plan() calls."""
     rng = np.random.default_rng(2026 + vias)
     cases = list(_cases(rng, vias, repeats, moving))
     for start, goal, duration, points, kwargs in cases[:5]:  # warm caches
@@ -51,7 +52,7 @@ def time_plans(vias, repeats, moving=False, fixed_times=False):
 
 
 def evaluation_rate(vias, repeats=50):
-    """Samples per second of position + velocity on 10 000 times."""
+    """Return samples per second of position + velocity on 10 000 times."""
     traj = plan([0.0, 0.0], [0.3, 0.1], 2.0, np.random.default_rng(1).uniform(0, 0.3, (vias, 2)))
     t = np.linspace(0.0, 2.0, 10000)
     median = []

@@ -1,4 +1,5 @@
-"""Minimum-jerk trajectories through via points (Flash & Hogan, 1985).
+"""
+Minimum-jerk trajectories through via points (Flash & Hogan, 1985).
 
 The movement minimises ``M = integral of ||x'''(t)||^2 dt`` over ``[0, T]``,
 starts in a given state (position, velocity, acceleration), passes through
@@ -75,7 +76,8 @@ class PlanningError(ValueError):
 
 
 class Trajectory:
-    """A planned minimum-jerk movement; immutable, evaluated at any time.
+    """
+    A planned minimum-jerk movement; immutable, evaluated at any time.
 
     Evaluation methods accept a float ``t`` (result shape ``(dim,)``) or an
     array-like of times (result shape ``(len(t), dim)``), in seconds. Before
@@ -111,7 +113,7 @@ class Trajectory:
 
     @property
     def dim(self):
-        """Number of axes (1 to 3)."""
+        """Return the number of axes (1 to 3)."""
         return self._goal.shape[0]
 
     @property
@@ -146,7 +148,8 @@ class Trajectory:
 
     @property
     def coefficients(self):
-        """Quintic coefficients per segment, shape ``(n + 1, 6, dim)``.
+        """
+        Quintic coefficients per segment, shape ``(n + 1, 6, dim)``.
 
         Segment k is ``sum_j coefficients[k, j] * s**j`` with the segment's
         normalised time ``s = (t - breakpoints[k]) / (breakpoints[k+1] -
@@ -176,7 +179,8 @@ class Trajectory:
         return self._evaluate(t, 3)
 
     def derivative(self, t, order):
-        """Return the ``order``-th time derivative (0 to 5) at time(s) ``t``.
+        """
+        Return the time derivative of the given order (0 to 5) at times ``t``.
 
         At a via point the fifth derivative is taken from the right.
         """
@@ -221,7 +225,8 @@ class Trajectory:
 
 def plan(start, goal, duration, via_points=(), *, via_times=None,
          start_velocity=None, start_acceleration=None):
-    """Plan the minimum-jerk movement from ``start`` to ``goal``.
+    """
+    Plan the minimum-jerk movement from ``start`` to ``goal``.
 
     Parameters
     ----------
@@ -408,7 +413,8 @@ def _pair_mask(count):
 
 @lru_cache(maxsize=64)
 def _system_basis(n):
-    """Constant part of the via-state system for n via points.
+    """
+    Constant part of the via-state system for n via points.
 
     The system matrix is ``sum_k sum_e h_k^-e * basis[3 k + e - 1]`` for
     e = 1, 2, 3 (k the segment); each entry comes from a row of
@@ -433,7 +439,8 @@ def _system_basis(n):
 
 
 def _knot_states(steps, points, v0, a0, with_cost=True):
-    """Solve the optimal velocity and acceleration at every knot.
+    """
+    Solve the optimal velocity and acceleration at every knot.
 
     ``steps`` has shape ``(batch, n + 1)``: segment lengths in normalised time
     for ``batch`` candidate sets of passage times. Returns velocities and
@@ -483,9 +490,12 @@ _POWERS = np.arange(1, 6, dtype=float)
 
 
 def _one_via_states(steps, points, v0, a0):
-    """Knot velocities and accelerations for one via point: _knot_states for
-    a batch of one, written out (the 2 x 2 system by Cramer's rule), since it
-    is on the path of every one-via plan and a tenth of the cost.
+    """
+    Return knot velocities and accelerations for one via point.
+
+    This is _knot_states for a batch of one, written out (the 2 x 2 system by
+    Cramer's rule): it is on the path of every one-via plan, at a tenth of
+    the cost.
     """
     g, k = 1.0 / steps[0], 1.0 / steps[1]
     g2, k2 = g * g, k * k
@@ -517,7 +527,8 @@ def _solve_spd(matrix, rhs):
 
 
 def _cost_gradient(steps, points, velocity, acceleration):
-    """d cost / d tau_i from the jump of the fifth derivative at each via.
+    """
+    Return d cost / d tau_i from the jump of the fifth derivative at each via.
 
     The first variation of the cost with respect to a passage time is
     ``2 pi_i . v_i`` (docs/math.md), with ``pi_i`` the jump of the fifth
@@ -640,7 +651,8 @@ def _distinct_best(candidates, cost):
 
 
 def _newton(starts, points, v0, a0):
-    """Refine passage-time vectors to local minima of the cost.
+    """
+    Refine passage-time vectors to local minima of the cost.
 
     Newton steps on the analytic gradient with a central-difference Hessian
     (made positive definite), with backtracking that keeps the times inside
@@ -686,7 +698,7 @@ def _newton(starts, points, v0, a0):
 
 
 def _joined_other_basin(anchor, cost, active):
-    """For each active start: is another start nearby with a lower cost?"""
+    """Tell for each active start whether another start nearby has a lower cost."""
     gaps = np.max(np.abs(anchor[active, None, :] - anchor[None, :, :]), axis=-1)
     lower = cost[None, :] < cost[active, None]
     return np.any((gaps < 1e-3) & lower, axis=1)
@@ -697,7 +709,7 @@ _PROBE = 1e-7
 
 
 def _feasible_trial(anchor, step, factor):
-    """anchor - factor * step, shortened until it lies well inside the simplex."""
+    """Return anchor - factor * step, shortened until well inside the simplex."""
     factor = factor.copy()
     for _ in range(60):
         trial = anchor - factor[:, None] * step
@@ -727,7 +739,8 @@ _MAX_STEP = 0.05
 # --- the chapter's closed form for one via point ----------------------------
 
 def tau1_polynomial(start, goal, via):
-    """Return the chapter's tau_1 polynomial (eq. 5.17), reduced; ascending coefficients.
+    """
+    Return the chapter's tau_1 polynomial (eq. 5.17), reduced; ascending coefficients.
 
     For a movement at rest at both ends through one via point, in any number
     of axes and from any start (the chapter takes x0 = 0; its A1 and A2
@@ -755,7 +768,8 @@ _Q_VIA = np.array([1, -2, 0, 0, 0, 0, 0, 0, 0, 0], dtype=float)
 
 
 def _tau1_roots(start, goal, via):
-    """Real roots of ``tau1_polynomial`` in (0, 1), sorted.
+    """
+    Real roots of ``tau1_polynomial`` in (0, 1), sorted.
 
     The chapter says only one root is admissible. A scan of the two shape
     invariants (f . v and |v|^2 relative to |f|^2) found no geometry with
@@ -785,7 +799,7 @@ def _tau1_roots(start, goal, via):
 
 
 def _bracketed_root(coefficients):
-    """A root in (0, 1) of the polynomial (ascending coefficients) with p(0) > 0 > p(1)."""
+    """Return a root in (0, 1) of a polynomial (ascending coefficients), p(0) > 0 > p(1)."""
     low, high = 0.0, 1.0
     tau = 0.5
     for _ in range(100):

@@ -1,4 +1,5 @@
-"""An independent minimum-jerk solver for the tests (numpy + scipy).
+"""
+An independent minimum-jerk solver for the tests (numpy + scipy).
 
 It shares no code with ``minjerk_ros.trajectory``: for fixed passage times it
 solves the piecewise-quintic boundary-value problem directly as one linear

@@ -1,8 +1,8 @@
 """Tests of the planning core against the chapter and independent computations."""
 
+from fractions import Fraction
 import subprocess
 import sys
-from fractions import Fraction
 
 from hypothesis import assume, given, HealthCheck, settings, strategies as st
 from minjerk_ros.trajectory import plan, PlanningError, tau1_polynomial
@@ -23,7 +23,8 @@ CHAPTER_CURVED = [
 
 
 def left_right(traj, order):
-    """Left and right limits of the order-th derivative at each via time.
+    """
+    Left and right limits of the order-th derivative at each via time.
 
     Evaluated from the public per-segment coefficients with numpy's own
     polynomial class, independently of Trajectory's evaluation code.
@@ -105,10 +106,10 @@ def test_chapter_closed_form_with_corrected_eq_5_6(goal, via, duration, printed)
         a2 = (xf - x0) * (120 * t1**5 - 300 * t1**4 + 200 * t1**3) - 20 * (x1 - x0)
         c1 = a1 / (tf**5 * t1**2 * (1 - t1) ** 5)
         pi1 = a2 / (tf**5 * t1**5 * (1 - t1) ** 5)
-        minus = Polynomial([0, 0, 0, -10 * c1 + pi1 * (80 * t1**3 - 30 * t1**4
-                                                                - 60 * t1**2),
-                            15 * c1 + pi1 * (15 * t1**4 - 30 * t1**3 + 30 * t1),
-                            -6 * c1 - 6 * pi1]) * (tf**5 / 720) + x0
+        cubic = -10 * c1 + pi1 * (80 * t1**3 - 30 * t1**4 - 60 * t1**2)
+        quartic = 15 * c1 + pi1 * (15 * t1**4 - 30 * t1**3 + 30 * t1)
+        quintic = -6 * c1 - 6 * pi1
+        minus = Polynomial([0, 0, 0, cubic, quartic, quintic]) * (tf**5 / 720) + x0
         jump = Polynomial([-t1, 1]) ** 5 * (pi1 * tf**5 / 120)
         position = np.where(tau <= t1, minus(tau), minus(tau) + jump(tau))
         velocity = np.where(tau <= t1, minus.deriv()(tau), minus.deriv()(tau)
