@@ -14,7 +14,7 @@ import threading
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from minjerk_ros import motion, params
-from minjerk_ros.trajectory import plan, PlanningError
+from minjerk_ros.trajectory import plan
 from nav_msgs.msg import Path
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
@@ -213,7 +213,7 @@ class MinJerkNode(Node):
         try:
             return plan(start, values['goal'], values['duration'],
                         params.via_point_list(values))
-        except PlanningError as error:
+        except ValueError as error:  # PlanningError, or numpy's LinAlgError from inside plan
             shown = ', '.join(f'{name}={values[name]!r}' if name == 'duration' else
                               f'{name}={_fmt(values[name])}'
                               for name in changed if name in params.MOVEMENT)
@@ -290,7 +290,7 @@ class MinJerkNode(Node):
                     try:
                         trajectory = plan(p[:dim], goal[:dim], stop_duration,
                                           start_velocity=v[:dim], start_acceleration=a[:dim])
-                    except PlanningError as error:
+                    except ValueError as error:  # PlanningError, or numpy's LinAlgError
                         self.get_logger().warning(f'smooth stop impossible ({error})')
                 if trajectory is not None:
                     self._motion = motion.Motion(trajectory, now_ns)
