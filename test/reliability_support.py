@@ -1,0 +1,111 @@
+"""
+Helpers of the reliability tests: message fields, and a test-driven /clock.
+
+``SimClock`` drives a node running with ``use_sim_time`` in lock step: it
+publishes ``/clock`` one period further, and waits for the node's sample
+stamped with that time. The node's timer then fires exactly once per tick
+whatever the machine's load, so runs are reproducible sample by sample.
+"""
+
+import time
+
+from conftest import wait_until
+import numpy as np
+
+NS = 1_000_000_000
+
+
+def stamp_ns(msg):
+    """Return the header stamp of a stamped message in nanoseconds."""
+    return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+
+
+def linear(msg):
+    """Return linear x, y, z of a Twist or TwistStamped as a 3-vector."""
+    twist = msg.twist if hasattr(msg, 'twist') else msg
+    return np.array([twist.linear.x, twist.linear.y, twist.linear.z])
+
+
+def position(pose):
+    """Return the position of a PoseStamped as a 3-vector."""
+    point = pose.pose.position
+    return np.array([point.x, point.y, point.z])
+
+
+def pad3(vectors):
+    """Return rows of 1 to 3 coordinates as rows of 3, missing axes zero."""
+    vectors = np.atleast_2d(np.asarray(vectors, dtype=float))
+    out = np.zeros((len(vectors), 3))
+    out[:, :vectors.shape[1]] = vectors
+    return out
+
+
+class SimClock:
+    """Publish ``/clock`` for a harness node started with ``use_sim_time``; step it."""
+
+    def __init__(self, harness, rate_hz):
+        from rosgraph_msgs.msg import Clock
+        self._clock_type = Clock
+        self.h = harness
+        self.period_ns = int(round(NS / rate_hz))
+        self.publisher = harness.client.create_publisher(Clock, '/clock', 10)
+        self.now_ns = None
+        # Discovery of the node's /clock subscription before the first message.
+        assert wait_until(lambda: self.publisher.get_subscription_count() > 0, timeout=5.0)
+
+    def set_time(self, t_ns, timeout=5.0):
+        """Publish ``t_ns`` until the node's clock reads it (best-effort subscription)."""
+        from builtin_interfaces.msg import Time
+        msg = self._clock_type(clock=Time(sec=t_ns // NS, nanosec=t_ns % NS))
+        clock = self.h.node.get_clock()
+        deadline = time.monotonic() + timeout
+        while clock.now().nanoseconds != t_ns:
+            assert time.monotonic() < deadline, f'node clock did not reach {t_ns} ns'
+            self.publisher.publish(msg)
+            wait_until(lambda: clock.now().nanoseconds == t_ns, timeout=0.2, step=0.0005)
+        self.now_ns = t_ns
+
+    def sample(self, t_ns, since, timeout=5.0):
+        """Wait for the velocity sample stamped ``t_ns`` received after index ``since``."""
+        found = []
+
+        def arrived():
+            for _, msg in self.h.velocities[since:]:
+                if stamp_ns(msg) == t_ns:
+                    found.append(msg)
+                    return True
+            return False
+
+        assert wait_until(arrived, timeout=timeout, step=0.0005), \
+            f'no reference_velocity sample stamped {t_ns} ns'
+        return found[0]
+
+    def tick(self, periods=1, expect_sample=True):
+        """Advance the clock by ``periods``; return the sample stamped then (or None)."""
+        since = len(self.h.velocities)
+        t_ns = self.now_ns + periods * self.period_ns
+        self.set_time(t_ns)
+        return self.sample(t_ns, since) if expect_sample else None
+
+    def pose_at(self, t_ns, timeout=5.0):
+        """Return the reference_pose stamped ``t_ns``."""
+        found = []
+
+        def arrived():
+            for pose in reversed(self.h.poses):
+                if stamp_ns(pose) == t_ns:
+                    found.append(pose)
+                    return True
+            return False
+
+        assert wait_until(arrived, timeout=timeout, step=0.0005), f'no pose stamped {t_ns} ns'
+        return found[0]
+
+
+def sim_harness(harness, rate_hz=100.0, start_s=10, **overrides):
+    """Return ``(h, clock)``: a stamped harness node on sim time, its clock at ``start_s``."""
+    overrides.setdefault('publish_when_idle', False)
+    h = harness(use_sim_time=True, stamped=True, rate_hz=rate_hz, **overrides)
+    clock = SimClock(h, rate_hz)
+    clock.set_time(start_s * NS)
+    return h, clock
