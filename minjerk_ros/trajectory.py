@@ -17,10 +17,11 @@ How the solution is built (each step is derived in ``docs/math.md``):
   linear system shared by all axes.
 * With free passage times the cost is minimised over the times as well; the
   stationarity condition is the chapter's Hamiltonian condition
-  ``pi_i . x'(t_i) = 0`` (eq. 5.13). For one via point and a start at rest it
-  reduces to the chapter's polynomial in tau_1 (eq. 5.17), whose admissible
-  roots are all compared by cost; otherwise a grid over the passage times is
-  refined by Newton's method from several basins.
+  ``pi_i . x'(t_i) = 0`` (eq. 5.13). For one via point it is a polynomial in
+  tau_1 (the chapter's eq. 5.17 for a start at rest, reduced to degree 9;
+  degree 10 for a moving start), whose admissible roots are all compared by
+  cost; for several via points a grid over the passage times is refined by
+  Newton's method from several basins.
 """
 
 from functools import lru_cache
@@ -595,8 +596,8 @@ def _gaps(taus):
 
 def _optimal_passage_times(points, v0, a0):
     n = len(points) - 2
-    if n == 1 and not v0.any() and not a0.any():
-        roots = _tau1_roots(points[0], points[2], points[1])
+    if n == 1:
+        roots = _tau1_roots(tau1_polynomial(points[0], points[2], points[1], v0, a0))
         if roots.size == 1:
             return roots
         if roots.size:
@@ -738,50 +739,67 @@ _MAX_STEP = 0.05
 
 # --- the chapter's closed form for one via point ----------------------------
 
-def tau1_polynomial(start, goal, via):
+def tau1_polynomial(start, goal, via, start_velocity=None, start_acceleration=None,
+                    duration=1.0):
     """
-    Return the chapter's tau_1 polynomial (eq. 5.17), reduced; ascending coefficients.
+    Return the polynomial whose roots in (0, 1) are the stationary tau_1; ascending.
 
-    For a movement at rest at both ends through one via point, in any number
-    of axes and from any start (the chapter takes x0 = 0; its A1 and A2
-    depend only on differences to the start, f = goal - start and
-    v = via - start). The chapter's polynomial
-    ``A3 (sum A2^2) + tau^3 A4 (sum A1 A2)`` of degree 17 factors as
-    ``-36000 tau^4 (tau - 1)^4 Q(tau)`` with the degree-9 polynomial::
+    One via point, goal reached at rest; any start state, any number of
+    axes. With ``f = goal - start``, ``v = via - start``, ``u = v0 T`` and
+    ``w = a0 T^2`` (T the duration), the Hamiltonian condition
+    ``pi . x'(t_1) = 0`` (eq. 5.13) becomes ``sum over axes of V(tau) P(tau)``,
+    where V is proportional to the velocity at the via point and P to the
+    jump pi of the fifth derivative, each a quintic linear in (f, v, u, w)
+    (docs/math.md). Divided by 20 so that, for a start at rest, it is the
+    chapter's polynomial (eq. 5.17) reduced: that degree-17 polynomial
+    ``A3 (sum A2^2) + tau^3 A4 (sum A1 A2)`` factors as
+    ``-36000 tau^4 (tau - 1)^4 Q(tau)`` with::
 
         Q = |f|^2 tau^6 (6 tau^3 - 27 tau^2 + 40 tau - 20)
             + 2 (f . v) tau^3 (6 tau^3 - 18 tau^2 + 17 tau - 4)
             + |v|^2 (1 - 2 tau)
 
-    so the admissible passage times are the roots of Q in (0, 1). Q(0) =
-    |v|^2 > 0 and Q(1) = -|f - v|^2 < 0, so there is always at least one.
+    Its value is |v|^2 > 0 at 0 and -|f - v|^2 < 0 at 1 whatever the start
+    state, so there is always an admissible root.
     """
-    d_goal = np.asarray(goal, dtype=float) - np.asarray(start, dtype=float)
-    d_via = np.asarray(via, dtype=float) - np.asarray(start, dtype=float)
-    return (d_goal @ d_goal * _Q_GOAL + 2.0 * (d_goal @ d_via) * _Q_CROSS
-            + d_via @ d_via * _Q_VIA)
+    start = np.asarray(start, dtype=float)
+    data = np.zeros((4, start.shape[0]))
+    data[0] = np.asarray(goal, dtype=float) - start
+    data[1] = np.asarray(via, dtype=float) - start
+    if start_velocity is not None:
+        data[2] = np.asarray(start_velocity, dtype=float) * duration
+    if start_acceleration is not None:
+        data[3] = np.asarray(start_acceleration, dtype=float) * duration ** 2
+    velocity = _VIA_VELOCITY @ data
+    jump = _VIA_JUMP @ data
+    # sum over axes of the product of two quintics: anti-diagonal sums.
+    outer = velocity @ jump.T
+    flipped = outer[::-1]
+    return np.array([np.trace(flipped, offset) for offset in range(-5, 6)]) / 20.0
 
 
-_Q_GOAL = np.array([0, 0, 0, 0, 0, 0, -20, 40, -27, 6], dtype=float)
-_Q_CROSS = np.array([0, 0, 0, -4, 17, -18, 6, 0, 0, 0], dtype=float)
-_Q_VIA = np.array([1, -2, 0, 0, 0, 0, 0, 0, 0, 0], dtype=float)
+# Rows: powers of tau 0..5; columns: f, v, u, w.
+_VIA_VELOCITY = np.array([
+    [0, 10, 0, 0], [0, -20, -6, 0], [0, 0, 16, -1],
+    [20, 0, -12, 3], [-10, 0, 0, -3], [0, 0, 2, 1]], dtype=float)
+_VIA_JUMP = np.array([
+    [0, 2, 0, 0], [0, 0, -2, 0], [0, 0, 0, -1],
+    [-20, 0, 12, 3], [30, 0, -16, -3], [-12, 0, 6, 1]], dtype=float)
 
 
-def _tau1_roots(start, goal, via):
+def _tau1_roots(coefficients):
     """
-    Real roots of ``tau1_polynomial`` in (0, 1), sorted.
+    Real roots in (0, 1) of a ``tau1_polynomial``, sorted.
 
-    The chapter says only one root is admissible. A scan of the two shape
-    invariants (f . v and |v|^2 relative to |f|^2) found no geometry with
-    more, but that is not a proof, so this finds every root: one by Newton
-    bisection (Q changes sign on (0, 1)), then a certificate that the
-    deflated polynomial has no root in (0, 1) (all its Bernstein
-    coefficients of one sign); only without that certificate all roots are
-    computed as companion-matrix eigenvalues.
+    The chapter says only one root is admissible. For a start at rest a scan
+    of the two shape invariants (f . v and |v|^2 relative to |f|^2) found no
+    geometry with more, but that is not a proof (and a moving start can have
+    several), so this finds every root: one by Newton bisection (the
+    polynomial changes sign on (0, 1)), then a certificate that the deflated
+    polynomial has no root in (0, 1) (all its Bernstein coefficients of one
+    sign); only without that certificate all roots are computed as
+    companion-matrix eigenvalues.
     """
-    coefficients = tau1_polynomial(start, goal, via)
-    if coefficients[-1] == 0.0:  # start == goal: Q = |v|^2 (1 - 2 tau)
-        return np.array([0.5])
     values = coefficients.tolist()
     root = _bracketed_root(values)
     # Synthetic division by (tau - root), highest power first.
@@ -790,10 +808,10 @@ def _tau1_roots(start, goal, via):
     for c in reversed(values[1:]):
         carry = carry * root + c
         quotient.append(carry)
-    bernstein = _BERNSTEIN_8 @ np.array(quotient[::-1])
-    if np.all(bernstein > 0.0) or np.all(bernstein < 0.0):
+    bernstein = _BERNSTEIN_9 @ np.array(quotient[::-1])
+    if (bernstein > 0.0).all() or (bernstein < 0.0).all():
         return np.array([root])
-    roots = np.polynomial.polynomial.polyroots(coefficients)
+    roots = np.polynomial.polynomial.polyroots(np.trim_zeros(coefficients, 'b'))
     real = roots[np.abs(roots.imag) <= 1e-7].real
     return np.sort(real[(real > 0.0) & (real < 1.0)])
 
@@ -833,4 +851,4 @@ def _bernstein_matrix(degree):
     return matrix
 
 
-_BERNSTEIN_8 = _bernstein_matrix(8)
+_BERNSTEIN_9 = _bernstein_matrix(9)

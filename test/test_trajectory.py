@@ -210,10 +210,12 @@ def test_boundary_conditions_passage_and_continuity(movement):
     assert np.all(np.diff(traj.breakpoints) > 0)
     np.testing.assert_allclose(traj.position(traj.via_times), vias.reshape(-1, start.size),
                                atol=1e-12 * scale)
+    samples = np.linspace(0.0, duration, 201)
     for order in range(5):
         left, right = left_right(traj, order)
         if left.size:
-            magnitude = np.abs(left).max() + np.abs(right).max() + 1.0
+            # Relative to the size of this derivative over the whole movement.
+            magnitude = np.abs(traj.derivative(samples, order)).max() + 1.0
             np.testing.assert_allclose(left, right, atol=1e-11 * magnitude)
 
 
@@ -417,3 +419,34 @@ def test_any_input_plans_or_raises_planning_error(start, goal, duration, vias):
         return
     samples = traj.position(np.linspace(0.0, traj.duration, 11))
     assert np.all(np.isfinite(samples))
+
+
+@settings(max_examples=40, deadline=None)
+@given(movements(max_vias=1, min_gap=0.2))
+def test_tau1_polynomial_roots_are_the_stationary_passage_times(movement):
+    # For one via point the planner takes tau_1 from the roots of
+    # tau1_polynomial, for any start state: each root must be a stationary
+    # point of the independently computed cost, and nothing else may be.
+    start, goal, duration, vias, v0, a0 = movement
+    assume(len(vias) == 1)
+    coefficients = tau1_polynomial(start, goal, vias[0], v0, a0, duration)
+    roots = Polynomial(coefficients).roots()
+    roots = np.sort(roots[np.abs(roots.imag) < 1e-9].real)
+    roots = roots[(roots > 0) & (roots < 1)]
+    assert roots.size >= 1
+
+    def cost(tau):
+        return solve_fixed(start, goal, vias, [tau * duration], duration, v0, a0)[1]
+
+    taus = np.linspace(0.002, 0.998, 499)
+    costs = np.array([cost(tau) for tau in taus])
+    # Sign changes of the cost's slope on a fine grid bracket the stationary points.
+    slope_changes = np.flatnonzero(np.diff(np.sign(np.diff(costs))))
+    for root in roots:
+        step = 1e-5
+        slope = (cost(root + step) - cost(root - step)) / (2 * step)
+        assert abs(slope) <= 1e-5 * (abs(cost(root)) / min(root, 1 - root))
+    assert len(slope_changes) <= len(roots)
+    best = taus[np.argmin(costs)]
+    traj = plan(start, goal, duration, vias, start_velocity=v0, start_acceleration=a0)
+    assert abs(traj.via_times[0] / duration - best) <= 0.002 + 1e-9
