@@ -265,34 +265,42 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
     acceleration0 = _optional_vector('start_acceleration', start_acceleration, dim)
     points = np.vstack([start, vias, goal])
     n = len(vias)
-    # Work in normalised time (duration 1): the problem is then well scaled
-    # whatever the duration, and the time search runs on a fixed simplex.
-    # Overflow (absurd magnitudes) is caught by the finiteness checks below.
+    # Solve in normalised units: time in units of the duration and lengths in
+    # units of the movement's extent, measured from the start. The problem is
+    # then equally well scaled for any duration and size (the search runs on
+    # a fixed simplex), and overflow can only happen when scaling back, where
+    # the finiteness checks below catch it.
     with np.errstate(all='ignore'):
         _check_distinct(points)
+        offsets = points - start
         v0 = velocity0 * duration
         a0 = acceleration0 * duration ** 2
-        if not (np.isfinite(v0).all() and np.isfinite(a0).all()):
+        scale = max(np.abs(offsets).max(), np.abs(v0).max(), np.abs(a0).max())
+        if not np.isfinite(scale):
             raise PlanningError(
                 f'start_velocity and start_acceleration are too large for duration '
                 f'{float(duration)!r} s to be represented in floating point')
+        scale = scale if scale > 0.0 else 1.0
+        offsets, v0, a0 = offsets / scale, v0 / scale, a0 / scale
         if via_times is not None:
             taus = _via_times(via_times, n, duration) / duration
         elif n == 0:
             taus = np.empty(0)
         else:
-            taus = _optimal_passage_times(points, v0, a0)
+            taus = _optimal_passage_times(offsets, v0, a0)
         knots = np.concatenate([[0.0], taus, [1.0]])
         steps = knots[1:] - knots[:-1]
         if n == 1:
-            velocities, accelerations = _one_via_states(steps, points, v0, a0)
+            velocities, accelerations = _one_via_states(steps, offsets, v0, a0)
         else:
-            velocities, accelerations, _ = _knot_states(steps[None, :], points, v0, a0,
+            velocities, accelerations, _ = _knot_states(steps[None, :], offsets, v0, a0,
                                                         with_cost=False)
             velocities, accelerations = velocities[0], accelerations[0]
-        coefficients = _segment_coefficients(points, velocities, accelerations, steps)
+        coefficients = _segment_coefficients(offsets, velocities, accelerations, steps)
+        physical_cost = _exact_cost(coefficients, steps) * (scale / duration ** 2.5) ** 2
+        coefficients *= scale
+        coefficients[:, 0, :] += start
         knots = knots * duration
-        physical_cost = _exact_cost(coefficients, steps) / duration ** 5
     if not (np.isfinite(physical_cost) and np.isfinite(coefficients).all()
             and (knots[1:] > knots[:-1]).all()):
         raise PlanningError(
