@@ -271,7 +271,8 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
     # a fixed simplex), and overflow can only happen when scaling back, where
     # the finiteness checks below catch it.
     with np.errstate(all='ignore'):
-        _check_distinct(points)
+        if n:
+            _check_distinct(points)
         offsets = points - start
         v0 = velocity0 * duration
         a0 = acceleration0 * duration ** 2
@@ -290,7 +291,10 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
             taus = _optimal_passage_times(offsets, v0, a0)
         knots = np.concatenate([[0.0], taus, [1.0]])
         steps = knots[1:] - knots[:-1]
-        if n == 1:
+        if n == 0:
+            velocities = np.stack([v0, np.zeros(dim)])
+            accelerations = np.stack([a0, np.zeros(dim)])
+        elif n == 1:
             velocities, accelerations = _one_via_states(steps, offsets, v0, a0)
         else:
             velocities, accelerations, _ = _knot_states(steps[None, :], offsets, v0, a0,
@@ -780,10 +784,10 @@ def tau1_polynomial(start, goal, via, start_velocity=None, start_acceleration=No
         data[3] = np.asarray(start_acceleration, dtype=float) * duration ** 2
     velocity = _VIA_VELOCITY @ data
     jump = _VIA_JUMP @ data
-    # sum over axes of the product of two quintics: anti-diagonal sums.
-    outer = velocity @ jump.T
-    flipped = outer[::-1]
-    return np.array([np.trace(flipped, offset) for offset in range(-5, 6)]) / 20.0
+    product = np.convolve(velocity[:, 0], jump[:, 0])
+    for axis in range(1, data.shape[1]):
+        product += np.convolve(velocity[:, axis], jump[:, axis])
+    return product / 20.0
 
 
 # Rows: powers of tau 0..5; columns: f, v, u, w.
