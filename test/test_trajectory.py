@@ -331,7 +331,8 @@ def test_shapes_and_holding_outside_the_interval():
     for method in (traj.velocity, traj.acceleration, traj.jerk):
         np.testing.assert_array_equal(method(2.0 + 1e-9), [0.0, 0.0, 0.0])
     np.testing.assert_array_equal(traj.position(-1.0), traj.position(0.0))
-    np.testing.assert_array_equal(traj.velocity(-1.0), [0.1, 0, 0])
+    np.testing.assert_array_equal(traj.velocity(-1.0), traj.velocity(0.0))
+    np.testing.assert_allclose(traj.velocity(0.0), [0.1, 0, 0], rtol=1e-15, atol=1e-15)
     assert traj.dim == 3 and traj.duration == 2.0
 
 
