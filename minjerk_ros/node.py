@@ -91,6 +91,8 @@ class MinJerkNode(Node):
         self._lock = threading.Lock()
         self._path_lock = threading.Lock()
         self._path_cache = (None, None, None)
+        self._path_msg = Path()
+        self._path_poses = []
         try:
             self._setup()
         except Exception:
@@ -380,21 +382,27 @@ class MinJerkNode(Node):
             self._path_pub.publish(path)
 
     def _build_path(self, trajectory):
+        # One Path and its PoseStamped objects are reused for every plan: building
+        # 101 messages anew per accepted request cost milliseconds of the GIL, which
+        # starved the publishing timer under a burst of requests.
         duration = trajectory.duration
         count = int(min(PATH_SAMPLES_MAX, max(2, np.ceil(duration * 100.0) + 1)))
         times = np.linspace(0.0, duration, count)
-        positions = trajectory.position(times)
+        positions = np.zeros((count, 3))
+        positions[:, :trajectory.dim] = trajectory.position(times)
         frame_id = self._values['frame_id']
-        path = Path()
-        path.header.frame_id = frame_id
-        for position in positions:
+        pool = self._path_poses
+        while len(pool) < count:
             pose = PoseStamped()
-            pose.header.frame_id = frame_id
-            p = motion.pad3(position)
-            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = \
-                float(p[0]), float(p[1]), float(p[2])
             pose.pose.orientation.w = 1.0
-            path.poses.append(pose)
+            pool.append(pose)
+        path = self._path_msg
+        path.header.frame_id = frame_id
+        for pose, (x, y, z) in zip(pool, positions.tolist()):
+            pose.header.frame_id = frame_id
+            point = pose.pose.position
+            point.x, point.y, point.z = x, y, z
+        path.poses = pool[:count]
         return path, [int(round(t * 1e9)) for t in times]
 
     # --- introspection for tests and tools ----------------------------------
