@@ -405,6 +405,16 @@ class MinJerkNode(Node):
         path.poses = pool[:count]
         return path, [int(round(t * 1e9)) for t in times]
 
+    def describe_parameter(self, name):
+        """Return the descriptor of ``name``; for ours, typed as the stored value."""
+        descriptor = super().describe_parameter(name)
+        # With dynamic typing rclpy writes the type of every value it is asked to set
+        # into the descriptor, and when it refuses a request itself (read-only, out of
+        # range) the other parameters of an atomic request keep the refused types.
+        if name in params.SPECS and self.has_parameter(name):
+            descriptor.type = self.get_parameter(name).type_.value
+        return descriptor
+
     # --- introspection for tests and tools ----------------------------------
 
     @property
