@@ -1,0 +1,134 @@
+"""
+Preemption: ~/start at random moments of a movement, and of a re-planned one.
+
+The node runs on a test-driven /clock (reliability_support.SimClock), so a
+start lands exactly on a chosen sample and the test is immune to the
+machine's load. Hypothesis draws chains of movements (goal, optional via
+point, duration) and the ticks at which each next start preempts the
+running one. Properties, for every chain:
+
+* the stream is sample for sample the chain of plans the node must run:
+  each re-plan starts from the previous plan's state (position, velocity,
+  acceleration) at the moment of the call (computed here with
+  ``trajectory.plan``, compared bit for bit);
+* velocity is continuous: per axis, no sample-to-sample change exceeds the
+  largest acceleration of the plans involved times the sample period;
+* acceleration is continuous: per axis, no change of the finite-difference
+  acceleration exceeds the largest jerk of the plans times the period;
+* the last movement ends at its goal at rest (zero velocity, pose = goal).
+"""
+
+from hypothesis import given, Phase, settings, strategies as st
+from minjerk_ros.trajectory import plan
+import numpy as np
+import pytest
+from reliability_support import linear, NS, pad3, position, sim_harness, stamp_ns
+
+pytestmark = pytest.mark.timeout(240)
+
+RATE = 100.0
+DT = 1.0 / RATE
+EXAMPLES = 40
+SLACK = 1.02  # the plans' bounds are taken from dense samples, not exact maxima
+
+coordinate = st.floats(-0.4, 0.4, allow_nan=False).map(lambda v: round(v, 3))
+point = st.tuples(coordinate, coordinate).map(list)
+movement = st.fixed_dictionaries({
+    'goal': point,
+    'via_points': st.one_of(st.just([]), point),
+    'duration': st.sampled_from([0.3, 0.5, 0.8, 1.0, 1.5]),
+})
+
+
+def _bounds(trajectories):
+    """Return per-axis maxima of |acceleration| and |jerk| over the plans (2-D)."""
+    acc, jerk = np.zeros(2), np.zeros(2)
+    for trajectory in trajectories:
+        times = np.linspace(0.0, trajectory.duration, 4001)
+        acc = np.maximum(acc, np.abs(trajectory.acceleration(times)).max(axis=0))
+        jerk = np.maximum(jerk, np.abs(trajectory.jerk(times)).max(axis=0))
+    return acc, jerk
+
+
+def test_starts_at_random_moments_keep_the_stream_smooth(harness):
+    h, clock = sim_harness(harness, RATE)
+    state = {'rest': [0.0, 0.0], 'examples': 0, 'preemptions': 0}
+
+    # One node for all examples (each starts where the last ended), so no shrinking:
+    # a shrunk example would run on a different node state than the failing one.
+    @settings(max_examples=EXAMPLES, deadline=None, database=None,
+              phases=[Phase.explicit, Phase.generate])
+    @given(first=movement, chain=st.lists(
+        st.tuples(movement, st.floats(0.0, 0.97)), min_size=1, max_size=4))
+    def run(first, chain):
+        state['examples'] += 1
+        samples = []  # (stamp_ns, velocity)
+        expected = []  # (stamp_ns, velocity, position) from our own chain of plans
+        trajectories = []
+
+        values = {name: h.node.get_parameter(name).value
+                  for name in ('goal', 'via_points', 'duration')}
+
+        def set_movement(spec):
+            result = h.set_params_atomically(**spec)
+            if result.successful:  # a random via point may coincide: keep the last plan
+                values.update(spec)
+
+        set_movement(first)
+        trajectory = plan(state['rest'], values['goal'], values['duration'], _via(values))
+        response = h.trigger('start')
+        assert response.success, response.message
+        start_ns = clock.now_ns
+        for spec, when in chain + [(None, None)]:
+            trajectories.append(trajectory)
+            steps = int(round(trajectory.duration * RATE))
+            stop_at = steps if spec is None else int(when * steps)
+            for _ in range(stop_at):
+                msg = clock.tick()
+                t = (clock.now_ns - start_ns) * 1e-9
+                samples.append((stamp_ns(msg), linear(msg)))
+                expected.append((clock.now_ns, pad3(trajectory.velocity(t))[0],
+                                 pad3(trajectory.position(t))[0]))
+            if spec is None:
+                break
+            # Preempt at this sample: the node re-plans from the current state.
+            set_movement(spec)
+            p, v, a = trajectory.state((clock.now_ns - start_ns) * 1e-9)
+            response = h.trigger('start')
+            assert response.success, response.message
+            assert 're-planned' in response.message, response.message
+            state['preemptions'] += 1
+            trajectory = plan(p, values['goal'], values['duration'], _via(values),
+                              start_velocity=v, start_acceleration=a)
+            start_ns = clock.now_ns
+            running = h.node.running_motion
+            assert running.start_ns == start_ns
+        assert h.node.running_motion is None
+
+        # The stream is the chain of plans, bit for bit.
+        assert [s for s, _ in samples] == [s for s, _, _ in expected]
+        for (stamp, got), (_, want, _) in zip(samples, expected):
+            assert np.array_equal(got, want), (stamp - samples[0][0]) / NS
+        velocities = np.array([v[:2] for _, v in samples])
+        acc, jerk = _bounds(trajectories)
+        steps = np.abs(np.diff(velocities, axis=0))
+        assert np.all(steps <= SLACK * acc * DT + 1e-12), (steps.max(axis=0), acc * DT)
+        if len(velocities) > 2:
+            second = np.abs(np.diff(velocities, n=2, axis=0)) / DT
+            assert np.all(second <= SLACK * jerk * DT + 1e-9), (second.max(axis=0), jerk * DT)
+        # Ends at its goal at rest.
+        assert np.all(velocities[-1] == 0.0)
+        final = position(clock.pose_at(samples[-1][0]))
+        assert np.array_equal(final[:2], trajectory.goal)
+        assert np.array_equal(final[:2], values['goal'])
+        state['rest'] = list(trajectory.goal)
+
+    run()
+    print(f'\n[minjerk] preemption: {state["examples"]} chains, '
+          f'{state["preemptions"]} starts while moving')
+    assert state['preemptions'] >= EXAMPLES
+
+
+def _via(values):
+    via = values['via_points']
+    return [list(via[i:i + 2]) for i in range(0, len(via), 2)]
