@@ -431,7 +431,10 @@ def test_tau1_polynomial_roots_are_the_stationary_passage_times(movement):
     start, goal, duration, vias, v0, a0 = movement
     assume(len(vias) == 1)
     coefficients = tau1_polynomial(start, goal, vias[0], v0, a0, duration)
-    roots = Polynomial(coefficients).roots()
+    # Negligible leading coefficients (goal almost at the start) would make
+    # numpy's companion-matrix roots inaccurate.
+    significant = np.flatnonzero(np.abs(coefficients) > 1e-12 * np.abs(coefficients).max())
+    roots = Polynomial(coefficients[:significant[-1] + 1]).roots()
     roots = np.sort(roots[np.abs(roots.imag) < 1e-9].real)
     roots = roots[(roots > 0) & (roots < 1)]
     assert roots.size >= 1
