@@ -274,9 +274,10 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
         if n:
             _check_distinct(points)
         offsets = points - start
-        v0 = velocity0 * duration
-        a0 = acceleration0 * duration ** 2
-        scale = max(np.abs(offsets).max(), np.abs(v0).max(), np.abs(a0).max())
+        # (0 * inf would be nan: a start at rest stays at rest for any duration.)
+        v0 = velocity0 * duration if velocity0.any() else velocity0
+        a0 = acceleration0 * duration ** 2 if acceleration0.any() else acceleration0
+        scale = np.abs(np.concatenate([offsets.ravel(), v0, a0])).max()
         if not np.isfinite(scale):
             raise PlanningError(
                 f'start_velocity and start_acceleration are too large for duration '

@@ -459,14 +459,14 @@ def test_tau1_polynomial_roots_are_the_stationary_passage_times(movement):
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(1, 3).flatmap(lambda dim: st.tuples(
     *[st.lists(st.floats(-1e300, 1e300), min_size=dim, max_size=dim) for _ in range(5)])),
-    st.floats(1e-6, 1e6), st.integers(0, 3))
+    st.floats(1e-6, 1e300), st.integers(0, 3))
 def test_extreme_magnitudes_plan_or_raise_planning_error(points, duration, vias):
     # Whatever the magnitudes: a finite trajectory or a PlanningError (never a
     # numpy error or warning, never an inf or nan in the result).
     start, goal, *rest = points
-    velocity = rest[-1]
     try:
-        traj = plan(start, goal, duration, rest[:vias], start_velocity=velocity)
+        traj = plan(start, goal, duration, rest[:vias], start_velocity=rest[-1],
+                    start_acceleration=rest[-2])
     except PlanningError:
         return
     samples = traj.velocity(np.linspace(0.0, traj.duration, 11))
