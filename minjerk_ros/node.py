@@ -8,6 +8,7 @@ reference to rest, and a timer publishes the reference velocity (Twist or
 TwistStamped) and pose at ``rate_hz``, sampled at the node clock's time.
 """
 
+import gc
 import signal
 import threading
 
@@ -19,9 +20,9 @@ from nav_msgs.msg import Path
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 import rclpy
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -30,6 +31,7 @@ from std_srvs.srv import Trigger
 
 NODE_NAME = 'minjerk'
 PATH_SAMPLES_MAX = 101  # poses in ~/path, evenly spaced in time
+PATH_PERIOD = 0.05  # s, how soon ~/path follows an accepted plan, at the latest
 _ZERO3 = np.zeros(3)
 _ARRAY_TYPES = (
     Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY, Parameter.Type.INTEGER_ARRAY,
@@ -91,6 +93,7 @@ class MinJerkNode(Node):
         self._lock = threading.Lock()
         self._path_lock = threading.Lock()
         self._path_cache = (None, None, None)
+        self._path_request = None
         self._path_msg = Path()
         self._path_poses = []
         try:
@@ -123,7 +126,7 @@ class MinJerkNode(Node):
             _canonical(self.get_parameter(name)) for name, spec in params.SPECS.items()
             if not spec.read_only])
         self.add_pre_set_parameters_callback(self._on_pre_set_parameters)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(self._then_tick(self._on_set_parameters))
 
         self._stamped = values['stamped']
         self._velocity_msg = TwistStamped() if self._stamped else Twist()
@@ -134,19 +137,36 @@ class MinJerkNode(Node):
         self._pose_pub = self.create_publisher(PoseStamped, 'reference_pose', 10)
         self._path_pub = self.create_publisher(
             Path, '~/path', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        self.create_service(Trigger, '~/start', self._on_start)
-        self.create_service(Trigger, '~/stop', self._on_stop)
-        # The timer has its own callback group: with a multi-threaded executor a slow
-        # request (planning takes milliseconds) never delays the stream.
-        self._timer = self.create_timer(
-            1.0 / values['rate_hz'], self._on_timer,
-            callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(Trigger, '~/start', self._then_tick(self._on_start))
+        self.create_service(Trigger, '~/stop', self._then_tick(self._on_stop))
+        # The timer wakes the stream at rate_hz; every request callback also ends
+        # by publishing a sample if one has come due (_tick), so a burst of
+        # requests queued behind each other cannot starve the stream.
+        self._period_ns = int(round(1e9 / values['rate_hz']))
+        self._next_due_ns = None
+        self._tick_lock = threading.Lock()
+        self._timer = self.create_timer(1.0 / values['rate_hz'], self._tick)
+        # ~/path takes about a millisecond to serialise: sent from its own timer on
+        # the steady clock (so also while a simulated clock is paused), at most
+        # every PATH_PERIOD, never inside a request between two samples.
+        self._path_timer = self.create_timer(
+            PATH_PERIOD, self._flush_path, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._publish_path(self._pending, self.get_clock().now().nanoseconds)
+        self._flush_path()
         kind = 'TwistStamped' if self._stamped else 'Twist'
         self.get_logger().info(
             f'publishing reference_velocity ({kind}) at {values["rate_hz"]:g} Hz, '
             f'reference at rest at {_fmt(self._rest[:len(values["initial_position"])])} m; '
             f'next movement to {_fmt(values["goal"])} m: {motion.plan_summary(self._pending)}')
+
+    def _then_tick(self, callback):
+        """Wrap a request callback so that it ends by publishing a due sample."""
+        def wrapped(*args):
+            try:
+                return callback(*args)
+            finally:
+                self._tick()
+        return wrapped
 
     # --- parameters -----------------------------------------------------------
 
@@ -312,8 +332,24 @@ class MinJerkNode(Node):
 
     # --- publishing -----------------------------------------------------------
 
-    def _on_timer(self):
-        now = self.get_clock().now()
+    def _tick(self):
+        """Publish a sample if one is due: from the timer, and after each request."""
+        if not self._tick_lock.acquire(blocking=False):
+            return  # another thread is publishing this sample
+        try:
+            now = self.get_clock().now()
+            now_ns, due, period = now.nanoseconds, self._next_due_ns, self._period_ns
+            if due is not None and due - 2 * period <= now_ns < due - period // 2:
+                return  # not due yet (samples stay within half a period of the grid)
+            late = due is None or now_ns - due > period or due - now_ns >= 2 * period
+            # On time: keep the grid. Late by more than a period, or the clock
+            # jumped back (use_sim_time): restart the grid at now.
+            self._next_due_ns = now_ns + period if late else due + period
+            self._sample(now)
+        finally:
+            self._tick_lock.release()
+
+    def _sample(self, now):
         running = self._motion
         if running is None:
             if self._values['publish_when_idle']:
@@ -370,7 +406,15 @@ class MinJerkNode(Node):
         self._velocity_pub.publish(msg)
 
     def _publish_path(self, trajectory, start_ns):
-        """Publish the sampled plan, each pose stamped when the reference passes it."""
+        """Queue the sampled plan for ~/path, sent within PATH_PERIOD (_flush_path)."""
+        self._path_request = (trajectory, start_ns)
+
+    def _flush_path(self):
+        """Publish the queued ~/path, each pose stamped when the reference passes it."""
+        request, self._path_request = self._path_request, None
+        if request is None:
+            return
+        trajectory, start_ns = request
         with self._path_lock:
             cached, offsets, path = self._path_cache
             if cached is not trajectory:
@@ -445,7 +489,14 @@ def main(args=None):
     status = 0
     try:
         node = MinJerkNode()
-        executor = MultiThreadedExecutor(num_threads=2)
+        # Everything allocated so far lives as long as the node: keep it out of
+        # the garbage collector's full passes, which otherwise stall the
+        # stream for tens of milliseconds (BENCHMARKS.md).
+        gc.freeze()
+        # Single-threaded: rclpy's multi-threaded executor costs so much per
+        # callback that the stream lost 3-19 % of its ticks at 1 kHz
+        # (BENCHMARKS.md); requests cannot starve the stream anyway (_tick).
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not requested and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
