@@ -263,7 +263,7 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
     vias = _via_points(via_points, dim)
     velocity0 = _optional_vector('start_velocity', start_velocity, dim)
     acceleration0 = _optional_vector('start_acceleration', start_acceleration, dim)
-    points = np.vstack([start, vias, goal])
+    points = np.concatenate([start[None], vias, goal[None]])
     n = len(vias)
     # Solve in normalised units: time in units of the duration and lengths in
     # units of the movement's extent, measured from the start. The problem is
@@ -511,18 +511,21 @@ def _one_via_states(steps, points, v0, a0):
     Cramer's rule): it is on the path of every one-via plan, at a tenth of
     the cost.
     """
-    g, k = 1.0 / steps[0], 1.0 / steps[1]
+    g, k = 1.0 / float(steps[0]), 1.0 / float(steps[1])  # Python floats: cheaper
     g2, k2 = g * g, k * k
-    before, after = points[1] - points[0], points[2] - points[1]
     vv, va, aa = 192.0 * (g2 * g + k2 * k), 36.0 * (k2 - g2), 9.0 * (g + k)
-    rv = 360.0 * (g2 * g2 * before + k2 * k2 * after) - 168.0 * g2 * g * v0 - 24.0 * g2 * a0
-    ra = 60.0 * (k2 * k * after - g2 * g * before) + 24.0 * g2 * v0 + 3.0 * g * a0
+    # rv and ra are linear in (p0, p1, p2, v0, a0): one small product.
+    weights = np.array([
+        [-360.0 * g2 * g2, 360.0 * (g2 * g2 - k2 * k2), 360.0 * k2 * k2, -168.0 * g2 * g,
+         -24.0 * g2],
+        [60.0 * g2 * g, -60.0 * (g2 * g + k2 * k), 60.0 * k2 * k, 24.0 * g2, 3.0 * g]])
     determinant = vv * aa - va * va
+    solve = np.array([[aa, -va], [-va, vv]]) / determinant
+    state = (solve @ weights) @ np.vstack([points, v0, a0])
     velocity = np.zeros((3, v0.shape[0]))
     acceleration = np.zeros((3, v0.shape[0]))
     velocity[0], acceleration[0] = v0, a0
-    velocity[1] = (aa * rv - va * ra) / determinant
-    acceleration[1] = (vv * ra - va * rv) / determinant
+    velocity[1], acceleration[1] = state
     return velocity, acceleration
 
 
@@ -579,8 +582,7 @@ def _segment_coefficients(points, velocities, accelerations, steps):
 def _exact_cost(coefficients, steps):
     """Integral of the squared jerk, summed over segments and axes."""
     cubic = coefficients[:, 3:, :]
-    per_segment = np.sum(cubic * (_JERK_GRAM @ cubic), axis=(1, 2))
-    return float(np.sum(per_segment / steps ** 5))
+    return float(np.vdot(cubic / (steps ** 5)[:, None, None], _JERK_GRAM @ cubic))
 
 
 # Gram matrix of the third derivatives of s^3, s^4, s^5 on [0, 1]:
