@@ -215,7 +215,7 @@ class Trajectory:
             result = result * local[:, None] + coefficients[:, j, :]
         result = result / step[:, None] ** order
         after = times >= self._knots[-1]
-        if np.any(after):
+        if after.any():
             result[after] = self._goal if order == 0 else 0.0
         return result[0] if scalar else result
 
@@ -397,7 +397,7 @@ def _via_times(value, n, duration):
     if n and not (times[0] > 0.0 and times[-1] < duration):
         raise PlanningError(f'via_times must lie strictly inside (0, {duration}) s, '
                             f'got {times.tolist()}')
-    if np.any(np.diff(times) <= 0.0):
+    if (times[1:] <= times[:-1]).any():
         raise PlanningError(f'via_times must be strictly increasing, got {times.tolist()}')
     return times
 
@@ -405,7 +405,7 @@ def _via_times(value, n, duration):
 def _check_distinct(points):
     """Reject via points that coincide with the start, the goal or each other."""
     offsets = points[:, None, :] - points[None, :, :]
-    close = (np.sum(offsets * offsets, axis=-1) <= COINCIDENCE_TOLERANCE ** 2) & _pair_mask(
+    close = ((offsets * offsets).sum(axis=-1) <= COINCIDENCE_TOLERANCE ** 2) & _pair_mask(
         len(points))
     if close.any():
         first, second = np.argwhere(close)[0]
@@ -477,7 +477,7 @@ def _knot_states(steps, points, v0, a0, with_cost=True):
                        - 120.0 * (delta[0] @ a0) * power[:, 0, 2]
                        + 192.0 * (v0 @ v0) * power[:, 0, 2]
                        + 72.0 * (v0 @ a0) * power[:, 0, 1] + 9.0 * (a0 @ a0) * power[:, 0, 0])
-        cost = 720.0 * (power[:, :, 4] @ np.sum(delta * delta, axis=1)) + start_terms
+        cost = 720.0 * (power[:, :, 4] @ (delta * delta).sum(axis=1)) + start_terms
     velocity = np.zeros((batch, n + 2, dim))
     acceleration = np.zeros((batch, n + 2, dim))
     velocity[:, 0] = v0
@@ -494,7 +494,7 @@ def _knot_states(steps, points, v0, a0, with_cost=True):
         rhs[:, 1] += 24.0 * power[:, 0, 1, None] * v0 + 3.0 * power[:, 0, 0, None] * a0
         solution = _solve_spd(matrix, rhs)
         if with_cost:
-            cost -= np.sum(solution * rhs, axis=(1, 2))
+            cost -= (solution * rhs).sum(axis=(1, 2))
         velocity[:, 1:-1] = solution[:, 0::2]
         acceleration[:, 1:-1] = solution[:, 1::2]
     return velocity, acceleration, cost
@@ -554,13 +554,13 @@ def _cost_gradient(steps, points, velocity, acceleration):
     """
     fifth = _fifth_derivatives(steps, points, velocity, acceleration)
     jump = fifth[:, 1:] - fifth[:, :-1]
-    return 2.0 * np.sum(jump * velocity[:, 1:-1], axis=-1)
+    return 2.0 * (jump * velocity[:, 1:-1]).sum(axis=-1)
 
 
 def _fifth_derivatives(steps, points, velocity, acceleration):
     """Constant fifth derivative on each segment, shape ``(batch, n + 1, dim)``."""
     inverse = (1.0 / steps)[:, :, None]
-    delta = np.diff(points, axis=0)
+    delta = points[1:] - points[:-1]
     return inverse ** 3 * (720.0 * inverse * inverse * delta
                            - 360.0 * inverse * (velocity[:, :-1] + velocity[:, 1:])
                            + 60.0 * (acceleration[:, 1:] - acceleration[:, :-1]))
@@ -661,7 +661,7 @@ def _distinct_best(candidates, cost):
         if not np.isfinite(remaining[best]):
             break
         chosen.append(best)
-        near = np.max(np.abs(candidates - candidates[best]), axis=1) <= spacing
+        near = np.abs(candidates - candidates[best]).max(axis=1) <= spacing
         remaining[near] = np.inf
     return candidates[chosen]
 
@@ -702,7 +702,7 @@ def _newton(starts, points, v0, a0):
         factor[active[~accepted]] *= 0.25
         # Quadratic convergence: once the next step is this small, taking it
         # unchecked leaves the times accurate to round-off.
-        done = accepted & (np.max(np.abs(step), axis=1) < _STEP_TOLERANCE)
+        done = accepted & (np.abs(step).max(axis=1) < _STEP_TOLERANCE)
         anchor[active[done]] -= step[done]
         done |= factor[active] < 1e-6
         done |= _joined_other_basin(anchor, anchor_cost, active)
@@ -715,9 +715,9 @@ def _newton(starts, points, v0, a0):
 
 def _joined_other_basin(anchor, cost, active):
     """Tell for each active start whether another start nearby has a lower cost."""
-    gaps = np.max(np.abs(anchor[active, None, :] - anchor[None, :, :]), axis=-1)
+    gaps = np.abs(anchor[active, None, :] - anchor[None, :, :]).max(axis=-1)
     lower = cost[None, :] < cost[active, None]
-    return np.any((gaps < 1e-3) & lower, axis=1)
+    return ((gaps < 1e-3) & lower).any(axis=1)
 
 
 _STEP_TOLERANCE = 1e-8
@@ -730,8 +730,8 @@ def _feasible_trial(anchor, step, factor):
     for _ in range(60):
         trial = anchor - factor[:, None] * step
         gaps = _gaps(trial)
-        inside = np.min(gaps, axis=1) > 4.0 * _PROBE
-        if np.all(inside):
+        inside = gaps.min(axis=1) > 4.0 * _PROBE
+        if inside.all():
             break
         factor[~inside] *= 0.5
     return np.where(inside[:, None], trial, anchor)
@@ -740,16 +740,17 @@ def _feasible_trial(anchor, step, factor):
 def _descent_step(hessian, grad):
     """Newton step with the Hessian's eigenvalues made positive."""
     eigenvalues, eigenvectors = np.linalg.eigh(hessian)
-    floor = 1e-8 * np.max(np.abs(eigenvalues), axis=1, keepdims=True) + 1e-300
-    eigenvalues = np.maximum(np.abs(eigenvalues), floor)
+    magnitude = np.abs(eigenvalues)
+    floor = 1e-8 * magnitude.max(axis=1, keepdims=True) + 1e-300
+    eigenvalues = np.maximum(magnitude, floor)
     projected = np.einsum('bji,bj->bi', eigenvectors, grad) / eigenvalues
     step = np.einsum('bij,bj->bi', eigenvectors, projected)
-    # Never jump further than a grid cell, so a start stays in its basin.
-    largest = np.max(np.abs(step), axis=1, keepdims=True)
+    # At most 0.1 of the duration per step: a start mostly stays in its basin.
+    largest = np.abs(step).max(axis=1, keepdims=True)
     return step * np.minimum(1.0, _MAX_STEP / np.maximum(largest, 1e-300))
 
 
-_MAX_STEP = 0.05
+_MAX_STEP = 0.1
 
 
 # --- the chapter's closed form for one via point ----------------------------
