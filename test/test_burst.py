@@ -2,23 +2,22 @@
 A burst of 1000 service calls and parameter changes while the node publishes at 500 Hz.
 
 The node is the colcon-installed ``minjerk_node`` in its own process (its
-real executor: multi-threaded, the timer in a callback group of its own),
-with ``stamped: true`` so every sample carries the time its timer callback
-ran. Gaps are measured on those header stamps: that is the publisher's
-stream, what a controller subscribed beside it gets. Arrival gaps at this
-process's subscriber are printed but not asserted: they add this process's
-own scheduling while it issues the burst (see BENCHMARKS.md).
+real ``main()`` and executor), with ``stamped: true`` so every sample
+carries the time it was taken. Gaps are measured on those header stamps:
+that is the publisher's stream, what a controller subscribed beside it
+gets. Arrival gaps at this process's subscriber are printed but not
+asserted: they add this process's own scheduling while it issues the burst
+(see BENCHMARKS.md).
 
-The issue's bound, the largest gap below 3 periods, is NOT met by the node
-today: under a burst each request holds the Python GIL for one to a few
-milliseconds (rclpy's service machinery, planning, publishing ~/path), and
-the timer misses ticks (typically the stream drops to 300-450 Hz, largest
-gap 5-20 periods on a 2-core machine; a dedicated publishing thread and a
-short GIL switch interval were tried and do not reach it either). The test
-therefore asserts what holds - every call answered, the stream never stops
-(gap below GAP_TOLERANCE), the node responsive afterwards - and then checks
-the 3-period bound, reporting an expected failure (xfail) with the measured
-figures while it is exceeded.
+The issue's bound, the largest gap below 3 periods, holds in most runs but
+not reliably on a 2-core machine: the node publishes a due sample at the
+end of every request, so the stream keeps ~500 Hz through the burst, but
+each request still holds the interpreter for 1-2 ms inside rclpy, and about
+a third of the runs see one gap of 3.1-4.2 periods (BENCHMARKS.md). The test
+therefore asserts what always holds - every call answered, the stream never
+stops (gap below GAP_TOLERANCE) and keeps at least half its rate, the node
+responsive afterwards - and then checks the 3-period bound, reporting an
+expected failure (xfail) with the measured figures when it is exceeded.
 """
 
 import signal
