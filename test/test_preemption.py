@@ -58,8 +58,12 @@ def test_starts_at_random_moments_keep_the_stream_smooth(harness):
     # a shrunk example would run on a different node state than the failing one.
     @settings(max_examples=EXAMPLES, deadline=None, database=None,
               phases=[Phase.explicit, Phase.generate])
+    # Preempt after at least 2 % of a movement: at its very first instant the
+    # reference is still at the movement's start, and a drawn via point equal
+    # to that start is (rightly) refused by ~/start - a different property,
+    # test_refused_restart_leaves_the_running_movement_alone.
     @given(first=movement, chain=st.lists(
-        st.tuples(movement, st.floats(0.0, 0.97)), min_size=1, max_size=4))
+        st.tuples(movement, st.floats(0.02, 0.97)), min_size=1, max_size=4))
     def run(first, chain):
         state['examples'] += 1
         samples = []  # (stamp_ns, velocity)
@@ -132,3 +136,26 @@ def test_starts_at_random_moments_keep_the_stream_smooth(harness):
 def _via(values):
     via = values['via_points']
     return [list(via[i:i + 2]) for i in range(0, len(via), 2)]
+
+
+def test_refused_restart_leaves_the_running_movement_alone(harness):
+    # Preempting at the very first instant of a movement, with a via point
+    # equal to where the reference still is: ~/start is refused with a reason
+    # naming the via point, and the running movement goes on unchanged.
+    h, clock = sim_harness(harness, RATE)
+    assert h.set_params_atomically(goal=[0.3, 0.1], via_points=[0.1, 0.2],
+                                   duration=0.5).successful
+    first = plan([0.0, 0.0], [0.3, 0.1], 0.5, [[0.1, 0.2]])
+    assert h.trigger('start').success
+    start_ns = clock.now_ns
+    # Accepted: from the running movement's goal the new via point is fine.
+    assert h.set_params_atomically(via_points=[0.0, 0.0]).successful
+    response = h.trigger('start')
+    assert not response.success
+    assert 'via_points[0]' in response.message and 'coincides' in response.message
+    assert h.node.running_motion.start_ns == start_ns
+    for _ in range(int(round(0.5 * RATE))):
+        msg = clock.tick()
+        t = (clock.now_ns - start_ns) * 1e-9
+        assert np.array_equal(linear(msg), pad3(first.velocity(t))[0])
+    assert h.node.running_motion is None
