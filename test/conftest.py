@@ -262,3 +262,18 @@ def installed(tmp_path_factory):
     for name, path in (('AMENT_PREFIX_PATH', prefix), ('PYTHONPATH', site)):
         env[name] = os.pathsep.join(p for p in (str(path), env.get(name, '')) if p)
     return Installed(workspace, prefix, env)
+
+
+@pytest.fixture
+def node_process(installed, ros_context, spin_thread, tmp_path):
+    """Start the installed minjerk_node with ROS args; every one is closed in teardown."""
+    from test_node_process import NodeProcess
+    made = []
+
+    def start(*ros_args):
+        made.append(NodeProcess(installed, ros_context, spin_thread, tmp_path, *ros_args))
+        return made[-1]
+
+    yield start
+    for item in made:
+        item.close()

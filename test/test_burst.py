@@ -29,7 +29,6 @@ import pytest
 from rclpy.parameter import Parameter
 from reliability_support import linear, NS, stamp_ns
 from std_srvs.srv import Trigger
-from test_node_process import NodeProcess
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -43,19 +42,6 @@ GAP_PERIODS = 3.0  # the requirement
 GAP_TOLERANCE = 0.050
 
 GOALS = ([0.0, 0.3], [0.3, 0.0], [0.2, 0.25], [0.05, 0.3])
-
-
-@pytest.fixture
-def node_process(installed, ros_context, spin_thread, tmp_path):
-    made = []
-
-    def start(*ros_args):
-        made.append(NodeProcess(installed, ros_context, spin_thread, tmp_path, *ros_args))
-        return made[-1]
-
-    yield start
-    for item in made:
-        item.close()
 
 
 def _requests(proc, stop):

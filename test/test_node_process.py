@@ -95,19 +95,6 @@ class NodeProcess:
         self.client.destroy_node()
 
 
-@pytest.fixture
-def node_process(installed, ros_context, spin_thread, tmp_path):
-    made = []
-
-    def start(*ros_args):
-        made.append(NodeProcess(installed, ros_context, spin_thread, tmp_path, *ros_args))
-        return made[-1]
-
-    yield start
-    for item in made:
-        item.close()
-
-
 def test_installed_node_streams_the_plan(node_process):
     proc = node_process('-p', 'stamped:=true')
     # The chapter's third example, set atomically through the parameter service.
