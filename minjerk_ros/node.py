@@ -235,7 +235,7 @@ class MinJerkNode(Node):
         try:
             return plan(start, values['goal'], values['duration'],
                         params.via_point_list(values))
-        except ValueError as error:  # PlanningError, or numpy's LinAlgError from inside plan
+        except ValueError as error:  # PlanningError is a ValueError
             shown = ', '.join(f'{name}={values[name]!r}' if name == 'duration' else
                               f'{name}={_fmt(values[name])}'
                               for name in changed if name in params.MOVEMENT)
@@ -312,7 +312,7 @@ class MinJerkNode(Node):
                     try:
                         trajectory = plan(p[:dim], goal[:dim], stop_duration,
                                           start_velocity=v[:dim], start_acceleration=a[:dim])
-                    except ValueError as error:  # PlanningError, or numpy's LinAlgError
+                    except ValueError as error:  # PlanningError is a ValueError
                         self.get_logger().warning(f'smooth stop impossible ({error})')
                 if trajectory is not None:
                     self._motion = motion.Motion(trajectory, now_ns)
