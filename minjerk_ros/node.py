@@ -490,8 +490,8 @@ def main(args=None):
     try:
         node = MinJerkNode()
         # Everything allocated so far lives as long as the node: keep it out of
-        # the garbage collector's full passes, which otherwise stall the
-        # stream for tens of milliseconds (BENCHMARKS.md).
+        # the garbage collector's full passes, so that a collection during the
+        # stream only walks what was allocated since.
         gc.freeze()
         # Single-threaded: rclpy's multi-threaded executor costs so much per
         # callback that the stream lost 3-19 % of its ticks at 1 kHz
