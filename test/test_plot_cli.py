@@ -146,8 +146,6 @@ def test_unwritable_output_exits_1(tmp_path):
 
 def test_committed_chapter_figures_are_complete():
     figures = os.path.join(PACKAGE_ROOT, 'docs', 'figures')
-    if not os.path.isdir(figures):
-        pytest.skip('docs/figures is not part of this checkout')
     for name in plot_cli.EXAMPLES:
         _check_png(pathlib.Path(figures) / f'example_{name}.png')
 
