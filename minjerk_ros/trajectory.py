@@ -47,9 +47,9 @@ _SEGMENT_COST = np.array([
     [-60.0, -24.0, -3.0, 60.0, -36.0, 9.0],
 ])
 # For a segment of length h in time the end states scale as (p, v h, a h^2),
-# and the cost carries 1 / h^5: entry (i, j) scales as h ** _COST_EXPONENT.
+# and the cost carries 1 / h^5: in physical end states entry (i, j) scales as
+# h ** (_STATE_ORDER[i] + _STATE_ORDER[j] - 5).
 _STATE_ORDER = np.array([0, 1, 2, 0, 1, 2])
-_COST_EXPONENT = _STATE_ORDER[:, None] + _STATE_ORDER[None, :] - 5
 
 # Coefficients (ascending powers of s) of the quintic on [0, 1] with end
 # states z = (p0, v0, a0, p1, v1, a1): c = _QUINTIC @ z.
