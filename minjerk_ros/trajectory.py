@@ -63,7 +63,9 @@ _QUINTIC = np.array([
 ])
 
 # Grid resolution of the passage-time search, per number of via points: the
-# grid points are the interior points of a uniform grid on (0, 1).
+# grid points are the interior points of a uniform grid on (0, 1). (One via
+# point uses the tau_1 polynomial; its grid is only a fallback should the
+# root finder ever come back empty.)
 _GRID_DIVISIONS = {1: 48, 2: 24, 3: 12}
 _RANDOM_CANDIDATES = 1500
 _BASINS = 4
