@@ -21,6 +21,7 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -393,8 +394,14 @@ class MinJerkNode(Node):
         self._velocity_pub.publish(msg)
         self._pose_pub.publish(pose)
 
-    def publish_zero(self):
-        """Publish one zero velocity (stop, movement end, shutdown); no-op after shutdown."""
+    def publish_zero(self, acked_timeout=0.0):
+        """
+        Publish one zero velocity (stop, movement end, shutdown); no-op after shutdown.
+
+        With ``acked_timeout`` > 0 (seconds), wait up to that long until every
+        subscriber has acknowledged it: at shutdown the process would otherwise
+        exit before the zero leaves.
+        """
         if not self.context.ok():
             return
         if self._stamped:
@@ -404,6 +411,8 @@ class MinJerkNode(Node):
         else:
             msg = Twist()
         self._velocity_pub.publish(msg)
+        if acked_timeout > 0.0:
+            self._velocity_pub.wait_for_all_acked(Duration(seconds=acked_timeout))
 
     def _publish_path(self, trajectory, start_ns):
         """Queue the sampled plan for ~/path, sent within PATH_PERIOD (_flush_path)."""
@@ -509,7 +518,7 @@ def main(args=None):
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
-            node.publish_zero()
+            node.publish_zero(acked_timeout=1.0)
             node.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():
