@@ -13,7 +13,7 @@ The issue's bound, the largest gap below 3 periods, holds in most runs but
 not reliably on a 2-core machine: the node publishes a due sample at the
 end of every request, so the stream keeps ~500 Hz through the burst, but
 each request still holds the interpreter for 1-2 ms inside rclpy, and about
-a third of the runs see one gap of 3.1-4.2 periods (BENCHMARKS.md). The test
+a third of the runs see one gap of 3.1-4.7 periods (BENCHMARKS.md). The test
 therefore asserts what always holds - every call answered, the stream never
 stops (gap below GAP_TOLERANCE) and keeps at least half its rate, the node
 responsive afterwards - and then checks the 3-period bound, reporting an
