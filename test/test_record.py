@@ -6,6 +6,7 @@ The publisher here is a test-local node that plays a planned movement at
 are known in advance, so the recorded CSV can be compared value by value.
 """
 
+import contextlib
 import csv
 import os
 import random
@@ -131,6 +132,18 @@ def ros():
         rclpy.try_shutdown(context=context)
 
 
+@contextlib.contextmanager
+def recorder(*args):
+    """Run minjerk_record with ``args``; killed on the way out if still running."""
+    proc = start_recorder(*args)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
 def start_recorder(*args):
     env = dict(os.environ)
     env['PYTHONPATH'] = os.pathsep.join(p for p in (PACKAGE_ROOT, env.get('PYTHONPATH')) if p)
@@ -180,19 +193,14 @@ def _record_movement(ros, tmp_path, *, stamped, count, source_kwargs, recorder_a
     traj = _example_plan('1')
     source = add(ReferenceSource(traj, stamped=stamped, context=context, **source_kwargs))
     out = tmp_path / 'trial.csv'
-    proc = start_recorder('--count', str(count), '--output', str(out),
-                          *(['--stamped'] if stamped else []), *recorder_args)
-    try:
+    with recorder('--count', str(count), '--output', str(out),
+                  *(['--stamped'] if stamped else []), *recorder_args) as proc:
         wait_for(lambda: source.velocity_pub.get_subscription_count() >= 1
                  and source.pose_pub.get_subscription_count() >= 1,
                  'the recorder to subscribe', proc)
         wait_for(lambda: len(data_rows(out)) >= 10, 'the first rows', proc)
         source.start()
         rc, _, err = finish(proc)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert rc == 0, err
     assert 'Traceback' not in err
     assert f'{count} rows to {out}' in err
@@ -262,16 +270,11 @@ def test_signal_ends_cleanly_and_keeps_the_rows(ros, tmp_path, sig):
     context, add = ros
     add(ReferenceSource(_example_plan('straight'), context=context, namespace='sigint'))
     out = tmp_path / 'trial.csv'
-    proc = start_recorder('--duration', '300', '--output', str(out),
-                          '--ros-args', '-r', '__ns:=/sigint')
-    try:
+    with recorder('--duration', '300', '--output', str(out),
+                  '--ros-args', '-r', '__ns:=/sigint') as proc:
         wait_for(lambda: len(data_rows(out)) >= 5, 'the first rows', proc)
         proc.send_signal(sig)
         rc, _, err = finish(proc)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert rc == 0, err
     assert 'Traceback' not in err
     rows = data_rows(out)
@@ -317,9 +320,8 @@ def test_records_the_real_node(harness, tmp_path, stamped):
     traj = plan(values['initial_position'], values['goal'], values['duration'], vias)
     count = 200
     out = tmp_path / 'trial.csv'
-    proc = start_recorder('--count', str(count), '--output', str(out),
-                          *(['--stamped'] if stamped else []))
-    try:
+    with recorder('--count', str(count), '--output', str(out),
+                  *(['--stamped'] if stamped else [])) as proc:
         # The harness' own client is one subscriber already; wait for the recorder too.
         wait_for(lambda: node.count_subscribers('/reference_velocity') >= 2
                  and node.count_subscribers('/reference_pose') >= 2,
@@ -329,10 +331,6 @@ def test_records_the_real_node(harness, tmp_path, stamped):
         assert response.success, response.message
         start_ns = node.running_motion.start_ns
         rc, _, err = finish(proc)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert rc == 0, err
     assert f'{count} rows to {out}' in err
     _, rows = read_csv(out)
