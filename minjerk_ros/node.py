@@ -183,18 +183,18 @@ class MinJerkNode(Node):
             for parameter in owned:
                 value, reason = params.check_value(parameter.name, parameter.value)
                 if reason:
-                    return self._refuse(reason, owned)
+                    return self._refuse(reason)
                 values[parameter.name] = value
             reason = params.check_snapshot(values)
             if reason:
-                return self._refuse(reason, owned)
+                return self._refuse(reason)
             trajectory = self._pending
             replan = any(values[name] != self._values[name] for name in params.MOVEMENT)
             if replan:
                 try:
                     trajectory = self._plan_next(values, [p.name for p in owned])
                 except ValueError as error:
-                    return self._refuse(str(error), owned)
+                    return self._refuse(str(error))
             if values['frame_id'] != self._values['frame_id']:
                 with self._path_lock:
                     self._path_cache = (None, None, None)
@@ -207,13 +207,9 @@ class MinJerkNode(Node):
                 f'{motion.plan_summary(trajectory)}')
         return SetParametersResult(successful=True)
 
-    def _refuse(self, reason, owned):
-        # With dynamic typing rclpy has already overwritten the descriptors' type with
-        # the refused value's; restore it so describe_parameters stays truthful.
-        for parameter in owned:
-            if not self.describe_parameter(parameter.name).read_only:
-                self.describe_parameter(parameter.name).type = \
-                    self.get_parameter(parameter.name).type_.value
+    def _refuse(self, reason):
+        # (rclpy has already written the refused values' types into the descriptors;
+        # describe_parameter reports the stored type again.)
         self.get_logger().warning(f'refused: {reason}')
         return SetParametersResult(successful=False, reason=reason)
 
