@@ -136,7 +136,7 @@ def test_straight_velocity_is_eq_5_3_with_the_missing_factors():
 def test_segment_cost_matrix_from_exact_integration():
     # z = (p0, v0, a0, p1, v1, a1) on [0, 1]: quintic through z, then the
     # integral of its squared third derivative, all in exact rationals.
-    from minjerk_ros import trajectory
+    from minjerk_ros import fixed_times
 
     def quintic(z):
         p0, v0, a0, p1, v1, a1 = z
@@ -155,7 +155,7 @@ def test_segment_cost_matrix_from_exact_integration():
         for j in range(6):
             both = [a + b for a, b in zip(unit[k], unit[j])]
             entry = (cost(both) - cost(unit[k]) - cost(unit[j])) / 2
-            assert trajectory._SEGMENT_COST[k, j] == float(entry)
+            assert fixed_times.SEGMENT_COST[k, j] == float(entry)
     # The quintic really meets its end states.
     z = [Fraction(v) for v in (1, -2, 3, 5, 7, -11)]
     poly = Polynomial([float(c) for c in quintic(z)])
