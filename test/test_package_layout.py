@@ -27,6 +27,7 @@ ROSDEP_KEYS = {
     'rclpy': 'rclpy',
     'std_msgs': 'std_msgs',
     'std_srvs': 'std_srvs',
+    'trajectory_msgs': 'trajectory_msgs',
     'yaml': 'python3-yaml',
 }
 
