@@ -17,7 +17,7 @@ Exact up to the clock's resolution: ``time_from_start`` is a whole number of
 nanoseconds. A passage time off that grid by up to 0.5 ns changes the rebuilt
 curve by about ``0.5e-9 * |v|`` (some 1e-9 relative, not 1e-12), so the node
 only runs plans whose breakpoints lie on the nanosecond grid
-(``on_nanosecond_grid``: the optimal passage times rounded to the
+(``timegrid.on_nanosecond_grid``, re-exported here: the optimal passage times rounded to the
 nanosecond and the curve solved again for those times). The cost is
 stationary at the optimum, so the rounding changes it by a relative ~1e-18.
 For such a plan the rebuild agrees with the original to round-off
@@ -32,9 +32,8 @@ which is ambiguous when a 2-D movement keeps ``y`` at zero (then pass ``dim``).
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Transform, Twist
 from minjerk_ros.curve import Trajectory
-from minjerk_ros.errors import PlanningError
 from minjerk_ros.fixed_times import exact_cost, segment_coefficients
-from minjerk_ros.trajectory import plan
+from minjerk_ros.timegrid import nanoseconds, on_nanosecond_grid, seconds
 import numpy as np
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
@@ -44,19 +43,6 @@ __all__ = ['JOINT_NAME', 'nanoseconds', 'on_nanosecond_grid', 'plan_message', 's
 # The one multi-DOF "joint" of the plan: the reference point.
 JOINT_NAME = 'minjerk'
 _NS = 1_000_000_000
-# A breakpoint within this many ulps of a whole nanosecond counts as on the grid
-# (plan() computes knots as (t / T) * T, which may be an ulp off t).
-_GRID_ULPS = 8
-
-
-def nanoseconds(time_s):
-    """Return a time in seconds rounded to the nearest whole nanosecond (int)."""
-    return int(round(float(time_s) * 1e9))
-
-
-def seconds(time_ns):
-    """Return whole nanoseconds as seconds: the nearest float (exact below 2**53 ns)."""
-    return time_ns / 1e9
 
 
 def stamp_nanoseconds(stamp):
@@ -77,42 +63,6 @@ def _time_msg(stamp):
                         f'nanoseconds >= 0, got {stamp!r}')
     stamp = int(stamp)
     return Time(sec=stamp // _NS, nanosec=stamp % _NS)
-
-
-def _on_grid(knots):
-    grid = np.array([seconds(nanoseconds(k)) for k in knots])
-    return bool(np.all(np.abs(knots - grid) <= _GRID_ULPS * np.spacing(np.abs(knots))))
-
-
-def on_nanosecond_grid(trajectory):
-    """
-    Return ``trajectory`` with its breakpoints on the nanosecond grid.
-
-    A trajectory already on the grid (all breakpoints whole nanoseconds, to a
-    few ulps) is returned as it is. Otherwise the duration and the passage
-    times are rounded to the nearest nanosecond and the movement is planned
-    again with those passage times fixed (``plan(..., via_times=...)``, same
-    start state, via points and goal): each moves by at most 0.5 ns, the
-    cost changes at second order only.
-
-    Raises
-    ------
-    PlanningError
-        If rounding makes two breakpoints coincide (closer than 1 ns).
-
-    """
-    knots = trajectory.breakpoints
-    if _on_grid(knots):
-        return trajectory
-    grid_ns = [nanoseconds(k) for k in knots]
-    if any(b <= a for a, b in zip(grid_ns, grid_ns[1:])):
-        raise PlanningError(f'passage times {knots.tolist()} s are closer than 1 ns '
-                            f'to each other or to the start or end; they cannot be '
-                            f'represented in ROS time')
-    times = [seconds(t) for t in grid_ns]
-    return plan(trajectory.start, trajectory.goal, times[-1], trajectory.via_points,
-                via_times=times[1:-1], start_velocity=trajectory.start_velocity,
-                start_acceleration=trajectory.start_acceleration)
 
 
 def _pad3(values):

@@ -2,7 +2,7 @@
 
 from builtin_interfaces.msg import Duration, Time
 from hypothesis import given, settings, strategies as st
-from minjerk_ros import messages
+from minjerk_ros import messages, timegrid
 from minjerk_ros.trajectory import plan, PlanningError
 import numpy as np
 import pytest
@@ -15,7 +15,7 @@ CHAPTER = {'start': [0.0, 0.0], 'goal': [0.0, 0.3], 'duration': 1.0,
 
 
 def _moving_state(t=0.4):
-    base = messages.on_nanosecond_grid(plan(**CHAPTER))
+    base = timegrid.on_nanosecond_grid(plan(**CHAPTER))
     return base.state(t)
 
 
@@ -42,7 +42,7 @@ CASES = {
 
 
 def _case(name):
-    return messages.on_nanosecond_grid(CASES[name]())
+    return timegrid.on_nanosecond_grid(CASES[name]())
 
 
 def _grid(trajectory, count=4001):
@@ -165,23 +165,23 @@ def test_off_grid_passage_times_are_why_plans_are_put_on_the_grid():
     assert 1e-11 < error < 1e-8
     # On the grid: the passage time moves by at most half a nanosecond, the
     # cost (stationary at the optimum) by round-off only, and the message is exact.
-    grid = messages.on_nanosecond_grid(raw)
+    grid = timegrid.on_nanosecond_grid(raw)
     assert abs(grid.via_times[0] - raw.via_times[0]) <= 0.5e-9 + 1e-16
     assert (grid.via_times[0] * 1e9) == pytest.approx(round(raw.via_times[0] * 1e9), abs=1e-6)
     assert grid.duration == raw.duration
     assert grid.cost() == pytest.approx(raw.cost(), rel=1e-13)
     _assert_same_curve(raw, grid, tolerance=1e-8)
     np.testing.assert_allclose(grid.position(grid.via_times), raw.via_points, atol=1e-15)
-    assert messages.on_nanosecond_grid(grid) is grid  # idempotent, no re-plan
+    assert timegrid.on_nanosecond_grid(grid) is grid  # idempotent, no re-plan
 
 
 def test_on_grid_rounds_the_duration_and_keeps_the_start_state():
     p, v, a = _moving_state()
     raw = plan(p, [0.2, 0.1], 1.2345678901234, [[0.1, 0.0], [0.15, 0.12]],
                start_velocity=v, start_acceleration=a)
-    grid = messages.on_nanosecond_grid(raw)
+    grid = timegrid.on_nanosecond_grid(raw)
     assert grid.duration == 1.234567890
-    assert [messages.nanoseconds(t) for t in grid.breakpoints] == \
+    assert [timegrid.nanoseconds(t) for t in grid.breakpoints] == \
         [int(round(t * 1e9)) for t in raw.breakpoints]
     np.testing.assert_array_equal(grid.start_velocity, raw.start_velocity)
     np.testing.assert_array_equal(grid.start_acceleration, raw.start_acceleration)
@@ -199,14 +199,14 @@ def test_on_grid_rounds_the_duration_and_keeps_the_start_state():
 def test_breakpoints_closer_than_a_nanosecond_are_refused():
     tight = plan([0.0], [1.0], 1.0, [[0.4], [0.5]], via_times=[0.5, 0.5 + 2e-10])
     with pytest.raises(PlanningError, match='closer than 1 ns'):
-        messages.on_nanosecond_grid(tight)
+        timegrid.on_nanosecond_grid(tight)
 
 
 @pytest.mark.parametrize('duration', [0.01, 0.1, 0.3, 1.0, 1.5, 2.7, 3600.0])
 def test_decimal_durations_survive_nanoseconds(duration):
-    assert messages.seconds(messages.nanoseconds(duration)) == duration
+    assert timegrid.seconds(timegrid.nanoseconds(duration)) == duration
     straight = plan([0.0, 0.0], [0.3, 0.0], duration)
-    assert messages.on_nanosecond_grid(straight) is straight
+    assert timegrid.on_nanosecond_grid(straight) is straight
 
 
 @settings(max_examples=60, deadline=None)
@@ -222,7 +222,7 @@ def test_rebuild_of_random_plans(dim, n, seed, duration, moving):
         extra = {'start_velocity': rng.uniform(-1, 1, dim) * 0.5,
                  'start_acceleration': rng.uniform(-1, 1, dim) * 2.0}
     try:
-        trajectory = messages.on_nanosecond_grid(plan(start, goal, duration, via, **extra))
+        trajectory = timegrid.on_nanosecond_grid(plan(start, goal, duration, via, **extra))
     except PlanningError:
         return  # e.g. a random via point next to another one
     rebuilt = messages.trajectory_from_message(
