@@ -1,6 +1,9 @@
 # Defaults reproducing the chapter's first curved example (Sharkawy, Fig. 5.3/5.4):
 # from the origin to (0, 0.3) m through the via point (0.1, 0.2) m in 1 s; tau1 = 0.553.
-minjerk:
+# `/**` (any namespace, any node name) applies the file to the node however it is
+# named or namespaced (`-r __ns:=/left`, `-r __node:=arm`); to give several nodes
+# different values in one file, use their full names instead (`/left/minjerk:`).
+/**:
   ros__parameters:
     goal: [0.0, 0.3]            # m, 1 to 3 coordinates (x, y, z)
     via_points: [0.1, 0.2]      # m, flat list, len(goal) values per via point; [] = straight

@@ -118,5 +118,6 @@ def test_setup_files():
 def test_params_file_is_under_the_node_name():
     with open(REPO / 'config' / 'minjerk.yaml') as stream:
         config = yaml.safe_load(stream)
-    assert list(config) == ['minjerk']
-    assert set(config['minjerk']) == {'ros__parameters'}
+    # '/**': applies to the node under any name and in any namespace (test_namespaces.py).
+    assert list(config) == ['/**']
+    assert set(config['/**']) == {'ros__parameters'}

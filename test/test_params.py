@@ -43,12 +43,140 @@ def test_valid_values_become_canonical(name, value, expected):
     ('frame_id', '', 'frame_id=.*non-empty'),
     ('frame_id', 'my frame', 'frame_id=.*without spaces'),
     ('publish_when_idle', 1, 'publish_when_idle: expected true or false'),
+    # Not set (a delete request): named as such, never as a missing decimal point.
+    ('goal', None, r'goal: cannot be unset or deleted; give a list of numbers'),
+    ('via_points', None, r'via_points: cannot be unset .*\[\]'),
+    ('duration', None, r'duration: cannot be unset or deleted; give a number \(s\)'),
+    ('frame_id', None, 'frame_id: cannot be unset'),
+    ('stamped', None, 'stamped: cannot be unset .*true or false'),
+    # ros2 param set sends "[0.3, 0]" as a string: the fix is spelled out.
+    ('goal', '[0.3, 0]', r"got the string '\[0.3, 0\]'.*e\.g\. \[0\.3, 0\.0\]$"),
+    ('via_points', '[1, -2, 0.5]', r'e\.g\. \[1\.0, -2\.0, 0\.5\]$'),
+    ('goal', 0.3, r'got the single number 0\.3; write \[0\.3\]'),
+    ('goal', 3, r'got the single number 3; write \[3\.0\]'),
+    ('goal', [[0.0, 0.3]], r'nested list \[\[0\.0, 0\.3\]\]; write one flat list, e\.g\. '
+                           r'\[0\.0, 0\.3\]'),
+    ('via_points', ([0.1, 0.2], [0.3, 0.4]), r'e\.g\. \[0\.1, 0\.2, 0\.3, 0\.4\]'),
+    # Control characters in frame_id (a NUL would end the string in C).
+    ('frame_id', 'a\x00b', r"frame_id='a\\x00b': control characters \('\\x00'\) are not"),
+    ('frame_id', 'a\x01b', r"control characters \('\\x01'\)"),
+    ('frame_id', 'tab\there', r"control characters \('\\t'\)"),
+    ('frame_id', 'del\x7f', r"control characters \('\\x7f'\)"),
+    # Numbers as repr: the shortest text that reads back as the same double.
+    ('duration', 1e308, r'^duration=1e\+308 s: must be a finite number from 0\.01 to 3600\.0$'),
+    ('duration', 0.1 + 0.2 + 3600, r'^duration=3600\.3 s'),
+    ('stop_duration', -5e-324, r'^stop_duration=-5e-324 s'),
+    ('rate_hz', 2000.0000000000002, r'^rate_hz=2000\.0000000000002 Hz'),
+    ('goal', [0.1, -1e308 * 10], r'^goal\[1\] is -inf'),
 ])
 def test_invalid_values_are_named_with_value_and_rule(name, value, match):
     canonical, reason = params.check_value(name, value)
     assert canonical is None
     assert reason.startswith(name)
     assert re.search(match, reason), reason
+    assert '\n' not in reason and len(reason) < 250, reason
+
+
+@pytest.mark.parametrize('name, value, expected', [
+    # ROS 2's YAML parser gives `[]` no type: the node is handed None.
+    ('via_points', None, ((), '')),
+    ('start', None, ((), '')),
+    ('goal', None, (None, 'goal=[]: must have 1 to 3 coordinates (x, y, z), got 0')),
+    ('duration', None, (None, 'duration: got an empty list [], expected a number')),
+    ('frame_id', None, (None, 'frame_id: got an empty list [], expected a frame id (string)')),
+    ('rate_hz', 100, (100.0, '')),
+    ('goal', [0, 3], ((0.0, 3.0), '')),
+])
+def test_start_up_values(name, value, expected):
+    canonical, reason = params.check_initial(name, value)
+    assert (canonical, reason) == expected
+    assert type(canonical) is type(expected[0])  # noqa: E721 (100 -> 100.0, not 100)
+
+
+@pytest.mark.parametrize('old, changes, changed, match', [
+    # The issue's case: a 1-D goal would read the 2-D via point as two 1-D points.
+    ({}, {'goal': (0.3,)}, {'goal'},
+     r'^goal=\[0\.3\]: changes the dimension from 2 to 1, but via_points=\[0\.1, 0\.2\] '
+     r'were not given with it and hold 2-D points; set via_points \(1 value per point, or '
+     r'\[\]\) in the same request'),
+    ({}, {'goal': (0.1, 0.2, 0.3, 0.4)[:3], 'via_points': (0.1, 0.2, 0.3, 0.4, 0.5, 0.6)},
+     {'goal'}, 'from 2 to 3'),
+    # Via points in the same request, or none stored: fine.
+    ({}, {'goal': (0.3,), 'via_points': (0.1, 0.2)}, {'goal', 'via_points'}, None),
+    ({}, {'goal': (0.3,), 'via_points': ()}, {'goal', 'via_points'}, None),
+    ({'via_points': ()}, {'goal': (0.3,), 'via_points': ()}, {'goal'}, None),
+    # Same dimension: the stored via points keep their meaning.
+    ({}, {'goal': (0.2, 0.1)}, {'goal'}, None),
+])
+def test_dimension_change_needs_its_via_points(old, changes, changed, match):
+    before = dict(params.defaults(), **old)
+    after = dict(before, **changes)
+    reason = params.check_dimension_change(before, after, changed)
+    if match is None:
+        assert reason == ''
+    else:
+        assert re.search(match, reason), reason
+
+
+@pytest.mark.parametrize('names, match', [
+    (['durration'], r"^unknown parameter 'durration' \(did you mean 'duration'\?\); this "
+                    r'node has: duration, frame_id, goal'),
+    (['via_point', 'xyz'], r"^unknown parameters 'via_point' \(did you mean 'via_points'\?\), "
+                           r"'xyz'; this node has"),
+])
+def test_unknown_parameters_are_named_with_a_suggestion(names, match):
+    reason = params.unknown_reason(names, list(params.SPECS))
+    assert re.search(match, reason), reason
+
+
+@pytest.mark.parametrize('args, expected', [
+    (['prog', '-p', 'x:=1'], []),  # not a ROS argument: before --ros-args
+    (['prog', '--ros-args', '-r', '__ns:=/left', '-p', 'goal:=[0.1]', '--params-file', 'a.yaml',
+      '--log-level', 'debug', '--', '--params-file', 'b.yaml', '--ros-args', '--param', 'y:=2'],
+     [('rule', 'goal:=[0.1]'), ('file', 'a.yaml'), ('rule', 'y:=2')]),
+    (['--ros-args', '-p'], []),
+])
+def test_ros_arguments(args, expected):
+    assert params.ros_arguments(args) == expected
+
+
+@pytest.mark.parametrize('pattern, fqn, expected', [
+    ('/**', '/minjerk', True), ('/**', '/a/b/minjerk', True),
+    ('minjerk', '/minjerk', True), ('minjerk', '/left/minjerk', False),
+    ('/**/minjerk', '/left/minjerk', True), ('/**/minjerk', '/left/other', False),
+    ('/*', '/minjerk', True), ('/*', '/left/minjerk', False),
+    ('/*/minjerk', '/left/minjerk', True), ('/left/minjerk', '/right/minjerk', False),
+])
+def test_node_patterns(pattern, fqn, expected):
+    # Cross-checked against rclpy's own matching in test_param_files.py.
+    assert params.node_pattern_matches(pattern, fqn) is expected
+
+
+def test_scan_finds_what_ros_would_silently_change(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    goal: [[0.0, 0.3]]\n'
+                    '    frame_id: "a\\x00b"\n    via_points:\n      - [0.1, 0.2]\n'
+                    '      - [0.3, 0.4]\n    other: [[1.0]]\n'
+                    '/elsewhere:\n  ros__parameters:\n    goal: [[9.0]]\n')
+    reasons = params.scan_arguments(
+        ['--ros-args', '--params-file', str(path), '-p', 'start:=[[0.0, 0.0]]',
+         '-p', 'elsewhere:goal:=[[1.0]]', '-p', 'minjerk:frame_id:="x\\ty"'], '/minjerk')
+    assert len(reasons) == 5, reasons
+    goal, frame, via, start, tab = reasons
+    assert goal == (f'--params-file {path} (/**): goal: [[0.0, 0.3]] is a nested list, which '
+                    f'ROS 2 would silently flatten; write one flat list: goal: [0.0, 0.3]')
+    assert frame == (f"--params-file {path} (/**): frame_id='a\\x00b': control characters "
+                     f"('\\x00') are not allowed (ROS 2 would store 'a')")
+    assert via.endswith('write one flat list: via_points: [0.1, 0.2, 0.3, 0.4]')
+    assert start.startswith('-p start:=[[0.0, 0.0]]: start: [[0.0, 0.0]] is a nested list')
+    assert tab.startswith('-p minjerk:frame_id:="x\\ty": frame_id=\'x\\ty\': control')
+    # Flat, clean values, other nodes' sections and unreadable files give nothing.
+    path.write_text('minjerk:\n  ros__parameters:\n    goal: [0.0, 0.3]\n    frame_id: map\n')
+    assert params.scan_arguments(['--ros-args', '--params-file', str(path),
+                                  '--params-file', str(tmp_path / 'missing.yaml')],
+                                 '/minjerk') == []
+    assert params.scan_arguments(['--ros-args', '--params-file', str(path)],
+                                 '/left/minjerk') == []
 
 
 @pytest.mark.parametrize('changes, match', [
