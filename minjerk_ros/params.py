@@ -30,8 +30,9 @@ SPECS = {
         'Via points as a flat list, len(goal) values per point, in metres; '
         'empty for a straight movement. Passage times are chosen by the planner.'),
     'duration': Spec(
-        'seconds', 1.0, False, 's', (0.01, 3600.0),
-        'Movement time t_f in seconds.'),
+        'seconds', 1.0, False, 's', (0.0, 3600.0),
+        'Movement time t_f in seconds, from 0.01 to 3600; 0 = the shortest duration '
+        'within max_velocity and max_acceleration.'),
     'start': Spec(
         'optional_point', (), False, 'm', None,
         'Start position in metres; empty = continue from the current reference position. '
@@ -56,10 +57,24 @@ SPECS = {
         'seconds', 0.2, False, 's', (0.0, 10.0),
         'Length in seconds of the minimum-jerk stop that ~/stop performs; '
         '0 = set the velocity to zero at once.'),
+    'max_velocity': Spec(
+        'seconds', 0.0, False, 'm/s', (0.0, 1000.0),
+        'Limit on the reference speed |v| in m/s: a movement whose exact peak speed '
+        'exceeds it is refused (the reason gives the shortest duration within all limits); '
+        '0 = no limit (config/minjerk.yaml sets 1.0).'),
+    'max_acceleration': Spec(
+        'seconds', 0.0, False, 'm/s^2', (0.0, 100000.0),
+        'Limit on the reference acceleration |a| in m/s^2: a movement whose exact peak '
+        'exceeds it is refused; 0 = no limit (config/minjerk.yaml sets 6.0).'),
 }
 
-# Parameters whose change needs a new plan.
-MOVEMENT = ('goal', 'via_points', 'duration', 'start')
+# Shortest duration a movement may be given (duration 0 asks for the shortest
+# within the limits instead).
+MIN_DURATION = 0.01
+LIMITS = ('max_velocity', 'max_acceleration')
+
+# Parameters whose change needs a new plan (the limits: checked against it again).
+MOVEMENT = ('goal', 'via_points', 'duration', 'start', 'max_velocity', 'max_acceleration')
 
 
 def _is_number(value):
@@ -150,9 +165,15 @@ def check_value(name, value):
             return None, f'{name}: expected a number ({spec.unit}), got {value!r}'
         number = float(value)
         low, high = spec.limits
+        if name == 'duration':
+            if number == 0.0:
+                return 0.0, ''  # the shortest within the limits (check_snapshot)
+            low = MIN_DURATION
         if not (math.isfinite(number) and low <= number <= high):
             return None, (f'{name}={number!r} {spec.unit}: must be a finite number '
-                          f'from {low!r} to {high!r}')
+                          f'from {low!r} to {high!r}'
+                          + (', or 0.0 for the shortest duration within max_velocity and '
+                             'max_acceleration' if name == 'duration' else ''))
         return number, ''
     if spec.kind == 'bool':
         if not isinstance(value, bool):
@@ -200,6 +221,10 @@ def check_snapshot(values):
     if start and len(start) != dim:
         return (f'start={_show(start)}: has {len(start)} coordinates but goal has {dim}; '
                 f'give {dim} values or [] to continue from the current reference position')
+    if values['duration'] == 0.0 and not any(values[name] for name in LIMITS):
+        return ('duration=0.0 s asks for the shortest duration within max_velocity and '
+                'max_acceleration, but both are 0.0 (no limit); set a limit, or a duration '
+                f'from {MIN_DURATION!r} to 3600.0 s')
     return ''
 
 
