@@ -14,5 +14,5 @@
     publish_when_idle: true     # keep publishing zero velocity at rate_hz while at rest
     stamped: false              # publish geometry_msgs/TwistStamped instead of Twist (read-only)
     stop_duration: 0.2          # s, length of the minimum-jerk stop on ~/stop; 0 = stop at once
-    max_velocity: 1.0           # m/s, refuse movements whose peak speed exceeds it; 0 = no limit
-    max_acceleration: 6.0       # m/s^2, refuse movements whose peak acceleration exceeds it; 0 = none
+    max_velocity: 1.0           # m/s, refuse movements whose peak |v| exceeds it; 0 = no limit
+    max_acceleration: 6.0       # m/s^2, refuse movements whose peak |a| exceeds it; 0 = no limit
