@@ -84,8 +84,8 @@ def test_what_rclpy_hands_the_node_from_the_command_line(rule, expected):
     ('    duration: 1.0\n    goal: [0, 0.3]\n',
      r', line 4: goal: \[0, 0\.3\] mixes integers and decimals, which ROS 2 refuses in a '
      r'list; write every number with a decimal point: goal: \[0\.0, 0\.3\]$'),
-    ('    goal: [\n      0.0,\n      1]\n', r', line 5: goal: \[0\.0, 1\] mixes .*goal: '
-                                             r'\[0\.0, 1\.0\]$'),
+    ('    goal: [\n      0.0,\n      1]\n',
+     r', line 5: goal: \[0\.0, 1\] mixes .*goal: \[0\.0, 1\.0\]$'),
     ('    via_points:\n      - 0.1\n      - 2\n',
      r', line 5: via_points: \[0\.1, 2\] mixes .*: via_points: \[0\.1, 2\.0\]$'),
     ('    goal: ["a", 1.0]\n', r", line 3: goal: \['a', 1\.0\] mixes value types"),
@@ -105,7 +105,8 @@ def test_rcl_refusals_of_a_file_are_one_line_with_the_fix(tmp_path, text, line):
 @pytest.mark.parametrize('args, match', [
     (['-p', 'goal:=[0, 0.3]'], r'^-p goal:=\[0, 0\.3\]: goal: \[0, 0\.3\] mixes integers and '
                                r'decimals.*: goal: \[0\.0, 0\.3\]$'),
-    (['-p', 'minjerk:start:=[0.0, 1]'], r'^-p minjerk:start:=\[0\.0, 1\]: start: .*\[0\.0, 1\.0\]$'),
+    (['-p', 'minjerk:start:=[0.0, 1]'],
+     r'^-p minjerk:start:=\[0\.0, 1\]: start: .*\[0\.0, 1\.0\]$'),
     (['-p', 'duration=2.0'], r'^-p duration=2\.0: not a parameter rule; write -p name:=value'),
     (['--params-file', '/nonexistent/x.yaml'],
      r'^--params-file /nonexistent/x\.yaml: cannot open the file'),

@@ -18,6 +18,7 @@ import pytest
     ('start', [0.5], (0.5,)),
     ('duration', 2, 2.0),
     ('duration', 0.01, 0.01),
+    ('duration', 0.0, 0.0),  # the shortest within the limits (H5)
     ('stop_duration', 0.0, 0.0),
     ('frame_id', 'base_link', 'base_link'),
     ('publish_when_idle', False, False),
@@ -35,7 +36,7 @@ def test_valid_values_become_canonical(name, value, expected):
     ('via_points', [0.1, -math.inf], r'via_points\[1\] is -inf'),
     ('via_points', 0.5, 'via_points: expected a list'),
     ('start', [0.0] * 5, 'start=.*1 to 3 coordinates'),
-    ('duration', 0.0, r'duration=0.0 s: must be a finite number from 0.01 to 3600.0'),
+    ('duration', 0.005, r'duration=0.005 s: must be a finite number from 0.01 to 3600.0'),
     ('duration', math.inf, 'duration=inf s'),
     ('duration', 'fast', "duration: expected a number .*'fast'"),
     ('duration', True, 'duration: expected a number'),
@@ -63,7 +64,8 @@ def test_valid_values_become_canonical(name, value, expected):
     ('frame_id', 'tab\there', r"control characters \('\\t'\)"),
     ('frame_id', 'del\x7f', r"control characters \('\\x7f'\)"),
     # Numbers as repr: the shortest text that reads back as the same double.
-    ('duration', 1e308, r'^duration=1e\+308 s: must be a finite number from 0\.01 to 3600\.0$'),
+    ('duration', 1e308, r'^duration=1e\+308 s: must be a finite number from 0\.01 to 3600\.0'
+                        r'(, or 0\.0 for the shortest duration .*)?$'),
     ('duration', 0.1 + 0.2 + 3600, r'^duration=3600\.3 s'),
     ('stop_duration', -5e-324, r'^stop_duration=-5e-324 s'),
     ('rate_hz', 2000.0000000000002, r'^rate_hz=2000\.0000000000002 Hz'),
