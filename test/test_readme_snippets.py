@@ -39,8 +39,8 @@ def _run_until(command, env, cwd, stdout_path, stderr_path):
         return subprocess.Popen(command, env=env, cwd=cwd, stdout=out, stderr=err)
 
 
-def test_from_python_runs_as_shown_and_ends_cleanly_on_ctrl_c(node_process, installed,
-                                                               tmp_path):
+def test_from_python_runs_as_shown_and_ends_cleanly_on_ctrl_c(
+        node_process, installed, tmp_path):
     node_process()  # the installed node with config/minjerk.yaml, streaming
     code = snippet('## From Python')
     (tmp_path / 'controller.py').write_text(code)
