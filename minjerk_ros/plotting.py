@@ -10,7 +10,7 @@ global state.
 """
 
 import csv
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 
 import numpy as np
@@ -27,6 +27,8 @@ RECORD_COLUMNS = (
     'linear_x', 'linear_y', 'linear_z',
     'pose_stamp', 'position_x', 'position_y', 'position_z',
 )
+# With ``minjerk_record --actual``: the robot's measured velocity.
+ACTUAL_COLUMNS = ('actual_stamp', 'actual_linear_x', 'actual_linear_y', 'actual_linear_z')
 
 
 @dataclass(frozen=True)
@@ -34,10 +36,14 @@ class RecordedStream:
     """
     A recorded reference stream, as read from a ``minjerk_record`` CSV.
 
-    ``time`` is the stamp of each velocity message where every row has one,
-    else its receive time (s, the recorder's clock). ``velocity`` is
-    ``(n, 3)`` (m/s). ``pose_time`` and ``position`` hold the distinct poses
-    received (``(m,)`` and ``(m, 3)``, m), empty when none were.
+    ``time`` is the stamp of each velocity message where every row has one
+    (or the file says ``align=stamp``), else its receive time (s, the
+    recorder's clock). ``velocity`` is ``(n, 3)`` (m/s). ``pose_time`` and
+    ``position`` hold the distinct poses received (``(m,)`` and ``(m, 3)``,
+    m), empty when none were. ``actual_time`` and ``actual_velocity`` hold
+    the robot's measured velocity (``minjerk_record --actual``) on the same
+    time base as ``time``, empty when not recorded; ``alignment`` is that
+    time base, as the file's header states ('' for a file without one).
     """
 
     time: np.ndarray
@@ -45,6 +51,14 @@ class RecordedStream:
     pose_time: np.ndarray
     position: np.ndarray
     time_source: str
+    actual_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    actual_velocity: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    alignment: str = ''
+
+    @property
+    def has_actual(self):
+        """Return whether the robot's measured velocity was recorded."""
+        return len(self.actual_time) > 0
 
 
 @dataclass(frozen=True)
@@ -182,9 +196,9 @@ def figure_data(traj, *, samples=SAMPLES, recorded=None, reference_taus=(),
 # --- recorded streams ---------------------------------------------------------------
 
 
-def _column(rows, name, path):
+def _column(rows, name, path, first_line=2):
     values = []
-    for number, row in enumerate(rows, start=2):
+    for number, row in enumerate(rows, start=first_line):
         text = (row.get(name) or '').strip()
         if not text:
             values.append(math.nan)
@@ -197,44 +211,95 @@ def _column(rows, name, path):
     return np.asarray(values, dtype=float)
 
 
+def _read_header(lines, path):
+    """Split off the leading '# ...' comment lines; return (alignment, number of them)."""
+    alignment = ''
+    skipped = 0
+    for line in lines:
+        if not line.startswith('#'):
+            break
+        skipped += 1
+        for word in line[1:].split():
+            if word.startswith('align='):
+                alignment = word[len('align='):]
+    if alignment not in ('', 'stamp', 'receive_time'):
+        raise ValueError(f'{path}: header says align={alignment!r}, expected stamp or '
+                         'receive_time')
+    return alignment, skipped
+
+
 def load_recorded(path):
     """
-    Read a CSV written by ``minjerk_record``.
+    Read a CSV written by ``minjerk_record`` (with or without ``--actual``).
 
-    Raises ``ValueError`` naming the file when a required column
-    (``receive_time``, ``linear_x``) is missing, a value is not a number, or
-    there is no row.
+    Reference rows are those with ``linear_x``; with actual columns, rows
+    with ``actual_linear_x`` are the robot's. Raises ``ValueError`` naming
+    the file (and line) when a required column (``receive_time``,
+    ``linear_x``) is missing, a value is not a number, a stamp the header
+    promises is missing, or there is no reference row.
     """
     with open(path, newline='') as f:
-        reader = csv.DictReader(f)
-        fields = reader.fieldnames or []
-        rows = list(reader)
+        lines = f.read().splitlines()
+    alignment, skipped = _read_header(lines, path)
+    reader = csv.DictReader(lines[skipped:])
+    fields = reader.fieldnames or []
+    rows = list(reader)
     for name in ('receive_time', 'linear_x'):
         if name not in fields:
             raise ValueError(f'{path}: no column {name!r} (columns: {", ".join(fields)})')
-    if not rows:
-        raise ValueError(f'{path}: no data row')
+    first_line = skipped + 2
     n = len(rows)
 
     def col(name):
-        return _column(rows, name, path) if name in fields else np.full(n, math.nan)
+        if name not in fields:
+            return np.full(n, math.nan)
+        return _column(rows, name, path, first_line)
 
     receive = col('receive_time')
-    stamp = col('stamp')
-    if np.all(np.isfinite(stamp)):
+    linear_x = col('linear_x')
+    is_reference = np.isfinite(linear_x)
+    if 'actual_linear_x' in fields:
+        is_actual = np.isfinite(col('actual_linear_x'))
+    else:
+        is_actual = np.zeros(n, dtype=bool)
+    # A plain reference file: every row is a reference row (empty velocity = 0).
+    if 'actual_linear_x' not in fields:
+        is_reference = np.ones(n, dtype=bool)
+    if not np.any(is_reference):
+        raise ValueError(f'{path}: no data row' if n == 0 else
+                         f'{path}: no reference_velocity row (linear_x empty everywhere)')
+    if not np.all(np.isfinite(receive)):
+        bad = int(np.flatnonzero(~np.isfinite(receive))[0]) + first_line
+        raise ValueError(f'{path}: line {bad}: empty or non-finite receive_time')
+    stamp = col('stamp')[is_reference]
+    if alignment == 'stamp' or (alignment == '' and np.all(np.isfinite(stamp))):
+        if not np.all(np.isfinite(stamp)):
+            raise ValueError(f'{path}: header says align=stamp but a reference row has no '
+                             'stamp')
         time, source = stamp, 'stamp'
     else:
-        time, source = receive, 'receive_time'
-    if not np.all(np.isfinite(time)):
-        raise ValueError(f'{path}: empty or non-finite receive_time')
-    velocity = np.column_stack([np.nan_to_num(col(f'linear_{a}')) for a in AXIS_NAMES])
-    pose_stamp = col('pose_stamp')
-    position = np.column_stack([col(f'position_{a}') for a in AXIS_NAMES])
+        time, source = receive[is_reference], 'receive_time'
+    velocity = np.column_stack(
+        [np.nan_to_num(col(f'linear_{a}')[is_reference]) for a in AXIS_NAMES])
+    pose_stamp = col('pose_stamp')[is_reference]
+    position = np.column_stack([col(f'position_{a}')[is_reference] for a in AXIS_NAMES])
     keep = np.isfinite(pose_stamp) & np.all(np.isfinite(position[:, :1]), axis=1)
     pose_time, first = np.unique(pose_stamp[keep], return_index=True)
     position = np.nan_to_num(position[keep][first])
+    if source == 'stamp' and np.any(is_actual):
+        actual_time = col('actual_stamp')[is_actual]
+        if not np.all(np.isfinite(actual_time)):
+            raise ValueError(f'{path}: the reference is aligned by stamp but an actual row '
+                             'has no actual_stamp')
+    else:
+        actual_time = receive[is_actual]
+    actual_velocity = np.column_stack(
+        [np.nan_to_num(col(f'actual_linear_{a}')[is_actual]) for a in AXIS_NAMES])
     return RecordedStream(time=time, velocity=velocity, pose_time=pose_time,
-                          position=position.reshape(-1, 3), time_source=source)
+                          position=position.reshape(-1, 3), time_source=source,
+                          actual_time=actual_time,
+                          actual_velocity=actual_velocity.reshape(-1, 3),
+                          alignment=alignment)
 
 
 def _planned(traj, order, t):
