@@ -4,23 +4,49 @@ The minjerk node: minimum-jerk reference velocity on request, at a fixed rate.
 Parameters describe the next movement; every accepted change is solved at
 once (trajectory.plan), an invalid or unsolvable one is refused with a reason
 and the previous plan stays. ``~/start`` runs the plan, ``~/stop`` brings the
-reference to rest, and a timer publishes the reference velocity (Twist or
-TwistStamped) and pose at ``rate_hz``, sampled at the node clock's time.
+reference to rest, and a publishing thread sends the reference velocity
+(Twist or TwistStamped) and pose at ``rate_hz``, on a fixed grid of the node
+clock. The movement logic (rest / moving / stopping, start instants, the
+grid) is ``reference.Reference``; this module is the ROS adapter.
+
+Threading model
+---------------
+* The request thread is whatever spins this node (``main()``: a
+  SingleThreadedExecutor in the main thread; tests: their own executor). It
+  runs every callback: the parameter services (pre-set: canonical types;
+  on-set: ``_validate_parameters`` checks and plans, stores nothing;
+  post-set: ``_commit_parameters`` stores what was accepted), ``~/start``,
+  ``~/stop``, ``/clock`` (rclpy's TimeSource) and the ``~/path`` timer.
+* The stream thread (``_stream_loop``, started by ``__init__``, ended by
+  ``stop_stream()`` / ``destroy_node()``) is a plain Python thread, no
+  executor: it waits for the next grid instant on the node clock (an Event
+  with a timeout; with ``use_sim_time`` woken by a clock jump callback on
+  every ``/clock``), takes the sample from ``Reference.sample`` and publishes
+  it with this node's publishers. It never plans and never waits for a
+  request: requests hand over immutable states, which ``Reference`` swaps in
+  as one reference under a lock held for a few bytecodes; the stream reads
+  ``self._values``, a dict replaced whole on every commit.
+* The GIL: ``main()`` sets ``sys.setswitchinterval(SWITCH_INTERVAL)``, so the
+  stream thread gets the interpreter within about that long after waking
+  while a request runs Python code (the default is 5 ms: 5 periods at 1 kHz).
 """
 
 import gc
+import re
 import signal
+import sys
 import threading
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from minjerk_ros import motion, params
+from minjerk_ros.reference import fmt as _fmt, Movement, NS, plan_summary, Reference, Rest
 from minjerk_ros.trajectory import plan
 from nav_msgs.msg import Path
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 import rclpy
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -33,6 +59,9 @@ from std_srvs.srv import Trigger
 NODE_NAME = 'minjerk'
 PATH_SAMPLES_MAX = 101  # poses in ~/path, evenly spaced in time
 PATH_PERIOD = 0.05  # s, how soon ~/path follows an accepted plan, at the latest
+SWITCH_INTERVAL = 0.0002  # s, the GIL switch interval main() sets (BENCHMARKS.md)
+SIM_CLOCK_POLL = 0.1  # s, longest wait of the stream thread for a /clock jump
+ACK_TIMEOUT = 1.0  # s, longest wait at shutdown for subscribers to acknowledge the zero
 _ZERO3 = np.zeros(3)
 _ARRAY_TYPES = (
     Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY, Parameter.Type.INTEGER_ARRAY,
@@ -49,11 +78,6 @@ _CANONICAL_TYPE = {
 
 def _stamp(nanoseconds):
     return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
-
-
-def _fmt(vector):
-    numbers = [float(v) for v in vector]
-    return '[' + ', '.join(f'{v:.1f}' if v.is_integer() else f'{v:.6g}' for v in numbers) + ']'
 
 
 def _descriptor(name, spec):
@@ -91,12 +115,13 @@ class MinJerkNode(Node):
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
-        self._lock = threading.Lock()
         self._path_lock = threading.Lock()
         self._path_cache = (None, None, None)
         self._path_request = None
         self._path_msg = Path()
         self._path_poses = []
+        self._staged = {}  # thread id -> what _validate_parameters accepted, to commit
+        self._stream_thread = None
         try:
             self._setup()
         except Exception:
@@ -119,15 +144,17 @@ class MinJerkNode(Node):
         if reason:
             raise ValueError(reason)
         self._values = values
-        self._rest = motion.pad3(values['initial_position'])
-        self._motion = None
+        self._period_ns = int(round(NS / values['rate_hz']))
+        self._reference = Reference(
+            values['initial_position'], self._period_ns, self._now_ns)
         self._pending = self._plan_next(values)
         # Store our parameters with their canonical types (e.g. [] as double[]).
         self.set_parameters([
             _canonical(self.get_parameter(name)) for name, spec in params.SPECS.items()
             if not spec.read_only])
         self.add_pre_set_parameters_callback(self._on_pre_set_parameters)
-        self.add_on_set_parameters_callback(self._then_tick(self._on_set_parameters))
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._commit_parameters)
 
         self._stamped = values['stamped']
         self._velocity_msg = TwistStamped() if self._stamped else Twist()
@@ -138,74 +165,86 @@ class MinJerkNode(Node):
         self._pose_pub = self.create_publisher(PoseStamped, 'reference_pose', 10)
         self._path_pub = self.create_publisher(
             Path, '~/path', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        self.create_service(Trigger, '~/start', self._then_tick(self._on_start))
-        self.create_service(Trigger, '~/stop', self._then_tick(self._on_stop))
-        # The timer wakes the stream at rate_hz; every request callback also ends
-        # by publishing a sample if one has come due (_tick), so a burst of
-        # requests queued behind each other cannot starve the stream.
-        self._period_ns = int(round(1e9 / values['rate_hz']))
-        self._next_due_ns = None
-        self._tick_lock = threading.Lock()
-        self._timer = self.create_timer(1.0 / values['rate_hz'], self._tick)
+        self._trigger_services = [
+            self.create_service(Trigger, '~/start', self._on_start),
+            self.create_service(Trigger, '~/stop', self._on_stop)]
         # ~/path takes about a millisecond to serialise: sent from its own timer on
         # the steady clock (so also while a simulated clock is paused), at most
-        # every PATH_PERIOD, never inside a request between two samples.
+        # every PATH_PERIOD, never by the stream thread.
         self._path_timer = self.create_timer(
             PATH_PERIOD, self._flush_path, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self._publish_path(self._pending, self.get_clock().now().nanoseconds)
+        self._publish_path(self._pending, self._now_ns())
         self._flush_path()
+
+        # The stream thread (see the module docstring).
+        self._announced = self._reference.state
+        self._stream_stop = threading.Event()
+        self._wake = threading.Event()
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=Duration(nanoseconds=1),
+                          min_backward=Duration(nanoseconds=-1), on_clock_change=True),
+            post_callback=lambda jump: self._wake.set())
+        self._stream_thread = threading.Thread(
+            target=self._stream_loop, name='minjerk_stream', daemon=True)
+        self._stream_thread.start()
         kind = 'TwistStamped' if self._stamped else 'Twist'
         self.get_logger().info(
-            f'publishing reference_velocity ({kind}) at {values["rate_hz"]:g} Hz, '
-            f'reference at rest at {_fmt(self._rest[:len(values["initial_position"])])} m; '
-            f'next movement to {_fmt(values["goal"])} m: {motion.plan_summary(self._pending)}')
+            f'publishing {self._velocity_pub.topic_name} ({kind}) and '
+            f'{self._pose_pub.topic_name} at {values["rate_hz"]!r} Hz, '
+            f'services {", ".join(srv.service_name for srv in self._trigger_services)}, '
+            f'plan on {self._path_pub.topic_name}; reference at rest at '
+            f'{_fmt(values["initial_position"])} m; next movement to '
+            f'{_fmt(values["goal"])} m: {plan_summary(self._pending)}')
 
-    def _then_tick(self, callback):
-        """Wrap a request callback so that it ends by publishing a due sample."""
-        def wrapped(*args):
-            try:
-                return callback(*args)
-            finally:
-                self._tick()
-        return wrapped
+    def _now_ns(self):
+        return self.get_clock().now().nanoseconds
 
     # --- parameters -----------------------------------------------------------
 
     def _on_pre_set_parameters(self, parameters):
         return [_canonical(parameter) for parameter in parameters]
 
-    def _on_set_parameters(self, parameters):
+    def _validate_parameters(self, parameters):
+        """On-set callback: check the would-be snapshot and plan it; store nothing."""
+        self._staged.pop(threading.get_ident(), None)
         owned = [p for p in parameters if p.name in params.SPECS]
         if not owned:
             return SetParametersResult(successful=True)
-        with self._lock:
-            values = dict(self._values)
-            for parameter in owned:
-                value, reason = params.check_value(parameter.name, parameter.value)
-                if reason:
-                    return self._refuse(reason)
-                values[parameter.name] = value
-            reason = params.check_snapshot(values)
+        values = dict(self._values)
+        for parameter in owned:
+            value, reason = params.check_value(parameter.name, parameter.value)
             if reason:
                 return self._refuse(reason)
-            trajectory = self._pending
-            replan = any(values[name] != self._values[name] for name in params.MOVEMENT)
-            if replan:
-                try:
-                    trajectory = self._plan_next(values, [p.name for p in owned])
-                except ValueError as error:
-                    return self._refuse(str(error))
-            if values['frame_id'] != self._values['frame_id']:
-                with self._path_lock:
-                    self._path_cache = (None, None, None)
-            self._values = values
-            self._pending = trajectory
+            values[parameter.name] = value
+        reason = params.check_snapshot(values)
+        if reason:
+            return self._refuse(reason)
+        trajectory = self._pending
+        replan = any(values[name] != self._values[name] for name in params.MOVEMENT)
         if replan:
-            self._publish_path(trajectory, self.get_clock().now().nanoseconds)
-            self.get_logger().info(
-                f'accepted movement to {_fmt(values["goal"])} m: '
-                f'{motion.plan_summary(trajectory)}')
+            try:
+                trajectory = self._plan_next(values, [p.name for p in owned])
+            except ValueError as error:
+                return self._refuse(str(error))
+        self._staged[threading.get_ident()] = (
+            tuple(p.name for p in parameters), values, trajectory, replan)
         return SetParametersResult(successful=True)
+
+    def _commit_parameters(self, parameters):
+        """Post-set callback: rclpy has stored the values; take what was validated."""
+        staged = self._staged.pop(threading.get_ident(), None)
+        if staged is None or staged[0] != tuple(p.name for p in parameters):
+            return  # not ours (declarations, foreign parameters)
+        _, values, trajectory, replan = staged
+        if values['frame_id'] != self._values['frame_id']:
+            with self._path_lock:
+                self._path_cache = (None, None, None)
+        self._values = values
+        self._pending = trajectory
+        if replan:
+            self._publish_path(trajectory, self._now_ns())
+            self.get_logger().info(
+                f'accepted movement to {_fmt(values["goal"])} m: {plan_summary(trajectory)}')
 
     def _refuse(self, reason):
         # (rclpy has already written the refused values' types into the descriptors;
@@ -219,11 +258,11 @@ class MinJerkNode(Node):
         if values['start']:
             start, origin = values['start'], 'start'
         else:
-            running = self._motion
-            if running is not None:
-                base, origin = motion.pad3(running.trajectory.goal), 'goal of the running movement'
+            state = self._reference.state
+            if isinstance(state, Movement):
+                base, origin = motion.pad3(state.trajectory.goal), 'goal of the running movement'
             else:
-                base, origin = self._rest, 'current reference position'
+                base, origin = state.position, 'current reference position'
             try:
                 start = motion.project(base, dim, origin)
             except ValueError as error:
@@ -241,158 +280,147 @@ class MinJerkNode(Node):
 
     # --- services -------------------------------------------------------------
 
-    def _state_at(self, running, now_ns):
-        """Return (position, velocity, acceleration) 3-vectors of a movement at now."""
-        t = (now_ns - running.start_ns) * 1e-9
-        trajectory = running.trajectory
-        return (motion.pad3(trajectory.position(t)), motion.pad3(trajectory.velocity(t)),
-                motion.pad3(trajectory.acceleration(t)))
-
-    def _settle(self, now_ns):
-        """Drop a movement that has ended; return the running one or None (lock held)."""
-        running = self._motion
-        if running is not None and \
-                (now_ns - running.start_ns) * 1e-9 >= running.trajectory.duration:
-            self._rest = motion.pad3(running.trajectory.goal)
-            self._motion = running = None
-        return running
+    def _no_clock_yet(self):
+        """Return True while use_sim_time is on and no /clock has been received."""
+        clock = self.get_clock()
+        return clock.ros_time_is_active and clock.now().nanoseconds == 0
 
     def _on_start(self, request, response):
-        now_ns = self.get_clock().now().nanoseconds
-        with self._lock:
-            values = self._values
-            dim = len(values['goal'])
-            running = self._settle(now_ns)
-            try:
-                if running is not None:
-                    p, v, a = self._state_at(running, now_ns)
-                    what = 'moving reference'
-                    trajectory = plan(
-                        motion.project(p, dim, what), values['goal'], values['duration'],
-                        params.via_point_list(values),
-                        start_velocity=motion.project(v, dim, 'velocity of the ' + what),
-                        start_acceleration=motion.project(a, dim, 'acceleration of the ' + what))
-                    how = ', re-planned from the moving reference'
-                else:
-                    trajectory, how = self._pending, ''
-                    start = values['start'] or motion.project(
-                        self._rest, dim, 'current reference position')
-                    if not np.array_equal(trajectory.start, np.asarray(start)):
-                        trajectory = plan(start, values['goal'], values['duration'],
-                                          params.via_point_list(values))
-            except ValueError as error:  # PlanningError is a ValueError
-                response.success = False
-                response.message = f'not started: {error}'
-                self.get_logger().warning(response.message)
-                return response
-            self._motion = motion.Motion(trajectory, now_ns)
-        self._publish_path(trajectory, now_ns)
+        if self._no_clock_yet():
+            response.success = False
+            response.message = ('not started: use_sim_time is true and no /clock message '
+                                'has been received yet (the node clock reads 0); start the '
+                                'clock source first')
+            self.get_logger().warning(response.message)
+            return response
+        values = self._values
+        goal, duration = values['goal'], values['duration']
+        via = params.via_point_list(values)
+
+        def planner(start, velocity, acceleration):
+            return plan(start, goal, duration, via,
+                        start_velocity=velocity, start_acceleration=acceleration)
+
+        try:
+            outcome = self._reference.start(
+                len(goal), planner, start=values['start'] or None, ready=self._pending)
+        except ValueError as error:  # PlanningError is a ValueError
+            response.success = False
+            response.message = f'not started: {error}'
+            self.get_logger().warning(response.message)
+            return response
+        movement = outcome.state
+        trajectory = movement.trajectory
+        self._publish_path(trajectory, movement.start_ns)
+        how = ', re-planned from the moving reference' if outcome.replanned else ''
         response.success = True
         response.message = (f'started to {_fmt(trajectory.goal)} m: '
-                            f'{motion.plan_summary(trajectory)}{how}')
+                            f'{plan_summary(trajectory)}{how}')
         self.get_logger().info(response.message)
         return response
 
     def _on_stop(self, request, response):
-        now_ns = self.get_clock().now().nanoseconds
-        stop_duration = self._values['stop_duration']
-        trajectory = None
-        with self._lock:
-            running = self._settle(now_ns)
-            if running is None:
-                response.message = f'already at rest at {_fmt(self._rest)} m'
-            else:
-                p, v, a = self._state_at(running, now_ns)
-                dim = running.trajectory.dim
-                if stop_duration > 0.0:
-                    goal = motion.stop_goal(p, v, a, stop_duration)
-                    try:
-                        trajectory = plan(p[:dim], goal[:dim], stop_duration,
-                                          start_velocity=v[:dim], start_acceleration=a[:dim])
-                    except ValueError as error:  # PlanningError is a ValueError
-                        self.get_logger().warning(f'smooth stop impossible ({error})')
-                if trajectory is not None:
-                    self._motion = motion.Motion(trajectory, now_ns)
-                    response.message = (f'stopping in {stop_duration:g} s, at rest at '
-                                        f'{_fmt(trajectory.goal)} m')
-                else:
-                    self._motion = None
-                    self._rest = p
-                    response.message = f'stopped at {_fmt(p[:dim])} m'
-        if trajectory is None:
-            self.publish_zero()
+        outcome = self._reference.stop(self._values['stop_duration'])
+        state = outcome.state
+        if isinstance(state, Movement):
+            self._publish_path(state.trajectory, state.start_ns)
+            response.message = (f'stopping in {state.trajectory.duration!r} s, at rest at '
+                                f'{_fmt(state.trajectory.goal)} m')
+        elif outcome.replanned:
+            response.message = f'stopped at {_fmt(state.position[:state.dim])} m'
         else:
-            self._publish_path(trajectory, now_ns)
+            response.message = f'already at rest at {_fmt(state.position[:state.dim])} m'
         response.success = True
         self.get_logger().info(response.message)
         return response
 
-    # --- publishing -----------------------------------------------------------
+    # --- the stream thread -------------------------------------------------------
 
-    def _tick(self):
-        """Publish a sample if one is due: from the timer, and after each request."""
-        if not self._tick_lock.acquire(blocking=False):
-            return  # another thread is publishing this sample
+    def _stream_loop(self):
+        """Publish the sample of every grid instant until stop_stream() (own thread)."""
+        clock = self.get_clock()
+        reference = self._reference
+        wake = self._wake
+        stop = self._stream_stop
         try:
-            now = self.get_clock().now()
-            now_ns, due, period = now.nanoseconds, self._next_due_ns, self._period_ns
-            if due is not None and due - 2 * period <= now_ns < due - period // 2:
-                return  # not due yet (samples stay within half a period of the grid)
-            late = due is None or now_ns - due > period or due - now_ns >= 2 * period
-            # On time: keep the grid. Late by more than a period, or the clock
-            # jumped back (use_sim_time): restart the grid at now.
-            self._next_due_ns = now_ns + period if late else due + period
-            self._sample(now)
-        finally:
-            self._tick_lock.release()
+            while not stop.is_set():
+                wake.clear()
+                now_ns = clock.now().nanoseconds
+                sim = clock.ros_time_is_active
+                if sim and now_ns == 0:  # no /clock yet: no grid, nothing to publish
+                    wake.wait(SIM_CLOCK_POLL)
+                    continue
+                sample = reference.sample(now_ns)
+                if sample is not None:
+                    self._emit(sample, sim)
+                    continue
+                if sim:
+                    wake.wait(SIM_CLOCK_POLL)  # set by the jump callback of every /clock
+                else:
+                    wake.wait(max(0, reference.next_due_ns() - now_ns) / NS)
+        except Exception as error:  # the context was shut down under us, or a defect
+            if self.context.ok() and not stop.is_set():
+                self.get_logger().fatal(f'publishing thread failed: {error!r}')
+                raise
 
-    def _sample(self, now):
-        running = self._motion
-        if running is None:
-            if self._values['publish_when_idle']:
-                self._publish(now, _ZERO3, self._rest)
-            return
-        t = (now.nanoseconds - running.start_ns) * 1e-9
-        trajectory = running.trajectory
-        if t < trajectory.duration:
-            self._publish(now, trajectory.velocity(t), trajectory.position(t))
-            return
-        with self._lock:
-            if self._motion is not running:
+    def _emit(self, sample, sim):
+        """Publish one sample (stream thread)."""
+        state = sample.state
+        if isinstance(state, Rest) and sample.ended is None:
+            first = state is not self._announced and state.after is not None
+            self._announced = state
+            if not (first or self._values['publish_when_idle']):
                 return
-            self._motion = None
-            self._rest = motion.pad3(trajectory.goal)
-        self._publish(now, _ZERO3, self._rest)
-        self.get_logger().info(f'movement ended at rest at {_fmt(trajectory.goal)} m')
+        self._publish(sample.t_ns, sample.velocity, sample.position)
+        if sample.ended is None:
+            return
+        self._announced = state
+        trajectory = sample.ended.trajectory
+        end_ns = sample.ended.start_ns + int(round(trajectory.duration * NS))
+        previous_ns = sample.t_ns - sample.skipped_ns - self._period_ns
+        if sample.skipped_ns > 0 and end_ns < sample.t_ns - self._period_ns:
+            what = 'the clock jumped forward' if sim else 'the stream resumed late'
+            self.get_logger().warning(
+                f'{what} by {(sample.t_ns - previous_ns) / NS!r} s (from '
+                f'{previous_ns / NS!r} s to {sample.t_ns / NS!r} s), past the end of the '
+                f'movement at {end_ns / NS!r} s: it ends at the goal '
+                f'{_fmt(trajectory.goal)} m')
+        else:
+            self.get_logger().info(f'movement ended at rest at {_fmt(trajectory.goal)} m')
 
-    def _publish(self, now, velocity, position):
+    def _publish(self, t_ns, velocity, position):
         msg = self._velocity_msg
         pose = self._pose_msg
         frame_id = self._values['frame_id']
-        stamp = now.to_msg()
+        stamp = _stamp(t_ns)
         if self._stamped:
             msg.header.stamp = stamp
             msg.header.frame_id = frame_id
             linear = msg.twist.linear
         else:
             linear = msg.linear
-        n = len(velocity)
-        linear.x = float(velocity[0])
-        linear.y = float(velocity[1]) if n > 1 else 0.0
-        linear.z = float(velocity[2]) if n > 2 else 0.0
-        n = len(position)
+        linear.x, linear.y, linear.z = velocity
         point = pose.pose.position
-        point.x = float(position[0])
-        point.y = float(position[1]) if n > 1 else 0.0
-        point.z = float(position[2]) if n > 2 else 0.0
+        point.x, point.y, point.z = position
         pose.header.stamp = stamp
         pose.header.frame_id = frame_id
         self._velocity_pub.publish(msg)
         self._pose_pub.publish(pose)
 
+    def stop_stream(self, timeout=2.0):
+        """End the stream thread (idempotent); True once it has ended."""
+        thread = self._stream_thread
+        if thread is None:
+            return True
+        self._stream_stop.set()
+        self._wake.set()
+        if thread is not threading.current_thread():
+            thread.join(timeout)
+        return not thread.is_alive()
+
     def publish_zero(self, acked_timeout=0.0):
         """
-        Publish one zero velocity (stop, movement end, shutdown); no-op after shutdown.
+        Publish one zero velocity (shutdown); no-op after shutdown.
 
         With ``acked_timeout`` > 0 (seconds), wait up to that long until every
         subscriber has acknowledged it: at shutdown the process would otherwise
@@ -409,6 +437,12 @@ class MinJerkNode(Node):
         self._velocity_pub.publish(msg)
         if acked_timeout > 0.0:
             self._velocity_pub.wait_for_all_acked(Duration(seconds=acked_timeout))
+
+    def destroy_node(self):
+        """Stop the stream thread, then destroy the node."""
+        if self._stream_thread is not None:
+            self.stop_stream()
+        return super().destroy_node()
 
     def _publish_path(self, trajectory, start_ns):
         """Queue the sampled plan for ~/path, sent within PATH_PERIOD (_flush_path)."""
@@ -473,8 +507,20 @@ class MinJerkNode(Node):
 
     @property
     def running_motion(self):
-        """Return the running movement as ``Motion(trajectory, start_ns)``, or None at rest."""
-        return self._motion
+        """Return the running movement (``.trajectory``, ``.start_ns``), or None at rest."""
+        state = self._reference.state
+        return state if isinstance(state, Movement) else None
+
+    @property
+    def last_sample_ns(self):
+        """Return the grid instant of the stream's last sample (ns), None before the first."""
+        return self._reference.last_sample_ns
+
+
+def _one_line(error):
+    """Return an exception's message on one line, without rcl's source locations."""
+    text = re.sub(r',? at \S+\.(?:c|cpp|hpp):\d+', '', str(error))
+    return ' '.join(text.split()) or type(error).__name__
 
 
 def main(args=None):
@@ -482,7 +528,6 @@ def main(args=None):
     # rclpy's own handlers shut the context down from the signal, so the final zero
     # velocity could not be published (and SIGTERM can surface as an RCLError).
     # Ours only ask the spin loop to end.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     requested = []
 
     def request_exit(signum, frame):
@@ -493,14 +538,20 @@ def main(args=None):
     executor = None
     status = 0
     try:
+        # rcl logs its own '[ERROR] ... [rcl]: Failed to parse ...' before raising;
+        # the one line below says it better.
+        rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.FATAL)
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        finally:
+            rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.UNSET)
+        # The stream thread must get the interpreter soon after it wakes (module docstring).
+        sys.setswitchinterval(SWITCH_INTERVAL)
         node = MinJerkNode()
         # Everything allocated so far lives as long as the node: keep it out of
         # the garbage collector's full passes, so that a collection during the
         # stream only walks what was allocated since.
         gc.freeze()
-        # Single-threaded: rclpy's multi-threaded executor costs so much per
-        # callback that the stream lost 3-19 % of its ticks at 1 kHz
-        # (BENCHMARKS.md); requests cannot starve the stream anyway (_tick).
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not requested and rclpy.ok():
@@ -508,13 +559,19 @@ def main(args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as error:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {error}')
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {_one_line(error)}')
+        status = 1
+    except Exception as error:  # rcl: unknown ros-args, a malformed params file, ...
+        argv = sys.argv if args is None else args
+        print(f'minjerk_node: {_one_line(params.explain_startup_error(error, argv))}',
+              file=sys.stderr)
         status = 1
     finally:
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
-            node.publish_zero(acked_timeout=1.0)
+            node.stop_stream()
+            node.publish_zero(acked_timeout=ACK_TIMEOUT)
             node.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():

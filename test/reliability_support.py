@@ -54,15 +54,24 @@ class SimClock:
         assert wait_until(lambda: self.publisher.get_subscription_count() > 0, timeout=5.0)
 
     def set_time(self, t_ns, timeout=5.0):
-        """Publish ``t_ns`` until the node's clock reads it (best-effort subscription)."""
+        """
+        Publish ``t_ns`` until the node's clock reads it (best-effort subscription).
+
+        Returns once the node's stream has taken the sample of that instant
+        (published or, at rest with ``publish_when_idle`` false, skipped), so
+        what a request does next never races the stream.
+        """
         from builtin_interfaces.msg import Time
         msg = self._clock_type(clock=Time(sec=t_ns // NS, nanosec=t_ns % NS))
-        clock = self.h.node.get_clock()
+        node = self.h.node
+        clock = node.get_clock()
         deadline = time.monotonic() + timeout
         while clock.now().nanoseconds != t_ns:
             assert time.monotonic() < deadline, f'node clock did not reach {t_ns} ns'
             self.publisher.publish(msg)
             wait_until(lambda: clock.now().nanoseconds == t_ns, timeout=0.2, step=0.0005)
+        assert wait_until(lambda: node.last_sample_ns == t_ns, timeout=timeout, step=0.0005), \
+            f'the stream did not take the sample at {t_ns} ns (last {node.last_sample_ns})'
         self.now_ns = t_ns
 
     def sample(self, t_ns, since, timeout=5.0):

@@ -109,10 +109,10 @@ def _record_run(h, clock, disturb=None):
     """Start the movement, tick to its end; return [(t_ns, velocity, position)]."""
     response = h.trigger('start')
     assert response.success, response.message
-    start_ns = clock.now_ns
+    start_ns = h.node.running_motion.start_ns  # the next sample's instant
     samples = []
     steps = int(round(DURATION * RATE))
-    for k in range(1, steps + 1):  # the last tick, at t = duration, is the final zero
+    for k in range(steps + 1):  # the first tick is the start, the last (t = duration) zero
         if disturb is not None:
             disturb(k)
         msg = clock.tick()

@@ -66,7 +66,7 @@ def test_parameters_declared_with_descriptors(harness):
         assert node.describe_parameter(name).read_only, name
     for name in ('goal', 'via_points', 'duration', 'start', 'frame_id', 'publish_when_idle'):
         assert not node.describe_parameter(name).read_only, name
-    for name, low, high in (('duration', 0.01, 3600.0), ('rate_hz', 1.0, 2000.0),
+    for name, low, high in (('duration', 0.0, 3600.0), ('rate_hz', 1.0, 2000.0),
                             ('stop_duration', 0.0, 10.0)):
         (fp_range,) = node.describe_parameter(name).floating_point_range
         assert (fp_range.from_value, fp_range.to_value) == (low, high)
@@ -80,7 +80,7 @@ def test_parameters_declared_with_descriptors(harness):
 def test_params_file_reproduces_the_chapter_example(ros_context):
     from minjerk_ros.node import MinJerkNode
     with open(CONFIG) as stream:
-        config = yaml.safe_load(stream)['minjerk']['ros__parameters']
+        config = yaml.safe_load(stream)['/**']['ros__parameters']
     node = MinJerkNode(context=ros_context, cli_args=['--ros-args', '--params-file', CONFIG])
     try:
         for name, value in config.items():

@@ -7,6 +7,7 @@ params file; the test talks to it only through ROS: parameter services,
 ``~/start``, and the published topics.
 """
 
+import re
 import signal
 import subprocess
 import time
@@ -114,7 +115,10 @@ def test_installed_node_streams_the_plan(node_process):
     response = proc.call(proc.start.call_async(Trigger.Request()))
     round_trip = time.perf_counter() - began
     assert response.success, response.message
-    assert 'tau1=0.5245' in response.message, response.message
+    # Every number at full precision: the response gives tau1 exactly, as repr.
+    tau1 = float(re.search(r'tau1=(\S+),', response.message).group(1))
+    assert tau1 == expected.via_times[0] / expected.duration, response.message
+    assert tau1 == pytest.approx(0.5245, abs=5e-5)
     assert wait_until(lambda: len(proc.paths) > paths_before)
     start_ns = _stamp_ns(proc.paths[-1].header.stamp)
     time.sleep(duration + 0.5)

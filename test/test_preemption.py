@@ -8,8 +8,9 @@ point, duration) and the ticks at which each next start preempts the
 running one. Properties, for every chain:
 
 * the stream is sample for sample the chain of plans the node must run:
-  each re-plan starts from the previous plan's state (position, velocity,
-  acceleration) at the moment of the call (computed here with
+  each movement starts at the sample after the call (the clock is paused
+  meanwhile), and a re-plan from the previous plan's state (position,
+  velocity, acceleration) at that instant (computed here with
   ``trajectory.plan``, compared bit for bit);
 * velocity is continuous: per axis, no sample-to-sample change exceeds the
   largest acceleration of the plans involved times the sample period;
@@ -82,11 +83,13 @@ def test_starts_at_random_moments_keep_the_stream_smooth(harness):
         trajectory = plan(state['rest'], values['goal'], values['duration'], _via(values))
         response = h.trigger('start')
         assert response.success, response.message
-        start_ns = clock.now_ns
+        # A movement starts at the next sample: with the clock paused, one period on.
+        start_ns = clock.now_ns + clock.period_ns
+        assert h.node.running_motion.start_ns == start_ns
         for spec, when in chain + [(None, None)]:
             trajectories.append(trajectory)
             steps = int(round(trajectory.duration * RATE))
-            stop_at = steps if spec is None else int(when * steps)
+            stop_at = steps + 1 if spec is None else int(when * steps)
             for _ in range(stop_at):
                 msg = clock.tick()
                 t = (clock.now_ns - start_ns) * 1e-9
@@ -95,18 +98,18 @@ def test_starts_at_random_moments_keep_the_stream_smooth(harness):
                                  pad3(trajectory.position(t))[0]))
             if spec is None:
                 break
-            # Preempt at this sample: the node re-plans from the current state.
+            # Preempt after this sample: the node re-plans from the state at the next one.
             set_movement(spec)
-            p, v, a = trajectory.state((clock.now_ns - start_ns) * 1e-9)
             response = h.trigger('start')
             assert response.success, response.message
             assert 're-planned' in response.message, response.message
             state['preemptions'] += 1
+            running = h.node.running_motion
+            assert running.start_ns == clock.now_ns + clock.period_ns
+            p, v, a = trajectory.state((running.start_ns - start_ns) * 1e-9)
             trajectory = plan(p, values['goal'], values['duration'], _via(values),
                               start_velocity=v, start_acceleration=a)
-            start_ns = clock.now_ns
-            running = h.node.running_motion
-            assert running.start_ns == start_ns
+            start_ns = running.start_ns
         assert h.node.running_motion is None
 
         # The stream is the chain of plans, bit for bit.
@@ -147,14 +150,14 @@ def test_refused_restart_leaves_the_running_movement_alone(harness):
                                    duration=0.5).successful
     first = plan([0.0, 0.0], [0.3, 0.1], 0.5, [[0.1, 0.2]])
     assert h.trigger('start').success
-    start_ns = clock.now_ns
+    start_ns = clock.now_ns + clock.period_ns
     # Accepted: from the running movement's goal the new via point is fine.
     assert h.set_params_atomically(via_points=[0.0, 0.0]).successful
     response = h.trigger('start')
     assert not response.success
     assert 'via_points[0]' in response.message and 'coincides' in response.message
     assert h.node.running_motion.start_ns == start_ns
-    for _ in range(int(round(0.5 * RATE))):
+    for _ in range(int(round(0.5 * RATE)) + 1):
         msg = clock.tick()
         t = (clock.now_ns - start_ns) * 1e-9
         assert np.array_equal(linear(msg), pad3(first.velocity(t))[0])

@@ -1,4 +1,10 @@
-"""With use_sim_time the stream follows a test-published /clock, and pauses with it."""
+"""
+With use_sim_time the stream follows a test-published /clock, and pauses with it.
+
+A movement starts at the grid instant of the first sample due after ~/start
+has planned it: with the clock paused at ``now`` (whose sample has been
+taken), that is ``now + period``, and its first sample is its start state.
+"""
 
 import time
 
@@ -19,18 +25,21 @@ def test_stream_follows_the_clock_sample_by_sample(harness):
     expected = plan(**CHAPTER)
     response = h.trigger('start')
     assert response.success, response.message
-    start_ns = clock.now_ns
-    assert h.node.running_motion.start_ns == start_ns
+    start_ns = h.node.running_motion.start_ns
+    assert start_ns == clock.now_ns + clock.period_ns
     assert wait_until(lambda: h.paths and stamp_ns(h.paths[-1]) == start_ns)
     steps = int(round(expected.duration * RATE))
-    for k in range(1, steps):
+    for k in range(steps):
         msg = clock.tick()
-        t = (stamp_ns(msg) - start_ns) * 1e-9  # the node's own arithmetic
         assert stamp_ns(msg) == start_ns + k * clock.period_ns
+        t = (stamp_ns(msg) - start_ns) * 1e-9  # the node's own arithmetic
         # Sampled at the sim time itself: exactly the plan, bit for bit.
         assert np.array_equal(linear(msg), pad3(expected.velocity(t))[0]), k
         assert np.array_equal(position(clock.pose_at(clock.now_ns)),
                               pad3(expected.position(t))[0]), k
+        if k == 0:  # the first sample is the start state
+            assert np.all(linear(msg) == 0.0)
+            assert np.array_equal(position(clock.pose_at(clock.now_ns)), [0.0, 0.0, 0.0])
     # The end: one zero sample at the goal, then silence (publish_when_idle false).
     final = clock.tick()
     assert np.all(linear(final) == 0.0)
@@ -47,8 +56,8 @@ def test_stream_pauses_when_the_clock_pauses(harness):
     h, clock = sim_harness(harness, RATE)
     expected = plan(**CHAPTER)
     assert h.trigger('start').success
-    start_ns = clock.now_ns
-    for _ in range(30):
+    start_ns = h.node.running_motion.start_ns
+    for _ in range(31):
         clock.tick()
     # Clock paused: wall time passes, no sample is published, the movement is frozen.
     count = len(h.velocities)
@@ -73,22 +82,54 @@ def test_stream_pauses_when_the_clock_pauses(harness):
     assert np.all(linear(clock.tick()) == 0.0)
 
 
-def test_a_clock_jump_past_the_end_lands_at_the_goal_at_rest(harness):
+def test_a_clock_jump_past_the_end_lands_at_the_goal_at_rest(harness, capfd):
     h, clock = sim_harness(harness, RATE)
     assert h.trigger('start').success
-    clock.tick()
+    start_ns = h.node.running_motion.start_ns
+    clock.tick()  # the first sample, at start_ns
     # Ten seconds of sim time in one message: one sample, at rest at the goal.
     final = clock.tick(periods=1000)
     assert np.all(linear(final) == 0.0)
     assert np.array_equal(position(clock.pose_at(clock.now_ns)), [0.0, 0.3, 0.0])
     assert h.node.running_motion is None
+    # ... with a warning that names the jump.
+    jump = f'the clock jumped forward by {10.0!r} s (from {start_ns / NS!r} s to ' \
+        f'{clock.now_ns / NS!r} s), past the end of the movement'
+    err = []
+    assert wait_until(lambda: err.append(capfd.readouterr().err) or jump in ''.join(err), 2.0)
     # A new movement back to the origin starts from there, at the new sim time.
     assert h.set_params_atomically(goal=[0.0, 0.0], via_points=[]).successful
     assert h.trigger('start').success
-    assert h.node.running_motion.start_ns == clock.now_ns
+    start_ns = h.node.running_motion.start_ns
+    assert start_ns == clock.now_ns + clock.period_ns
     back = plan([0.0, 0.3], [0.0, 0.0], 1.0)
-    start_ns = clock.now_ns
     msg = clock.tick(periods=25)
     t = (stamp_ns(msg) - start_ns) * 1e-9
+    assert t == pytest.approx(0.24)
     assert np.array_equal(linear(msg), pad3(back.velocity(t))[0])
     assert clock.now_ns == 10 * NS + 1026 * clock.period_ns
+
+
+def test_start_before_the_first_clock_is_refused(harness):
+    h = harness(use_sim_time=True, stamped=True, rate_hz=RATE, publish_when_idle=False)
+    response = h.trigger('start')
+    assert not response.success
+    assert 'use_sim_time' in response.message and '/clock' in response.message
+    assert h.node.running_motion is None
+    # No clock: no grid, no sample, even when idle publishing is on.
+    assert h.set_params(publish_when_idle=True)[0].successful
+    time.sleep(0.3)
+    assert h.velocities == []
+    # Once a clock arrives the stream starts there, and so can a movement.
+    from reliability_support import SimClock
+    clock = SimClock(h, RATE)
+    clock.set_time(1000 * NS)
+    assert wait_until(lambda: h.velocities, 2.0)
+    assert stamp_ns(h.velocities[0][1]) == 1000 * NS
+    response = h.trigger('start')
+    assert response.success, response.message
+    assert h.node.running_motion.start_ns == 1000 * NS + clock.period_ns
+    msg = clock.tick()
+    assert np.all(linear(msg) == 0.0)  # the start state, not a movement already over
+    msg = clock.tick(periods=30)
+    assert np.any(linear(msg) != 0.0)

@@ -1,0 +1,324 @@
+"""
+The reference's movement state machine, ROS-free: rest, moving, stopping, and the grid.
+
+No ROS imports: the node (``node.py``) is the adapter that feeds this module
+its clock and publishes what it returns; the tests drive it with a fake clock.
+
+The reference is always in one immutable state, swapped whole:
+
+* ``Rest(position, dim, after, start_ns, before)``: holding ``position`` (a
+  3-tuple, unused axes zero); ``dim`` is how many axes the last movement had
+  (messages show only those); ``after`` is the movement that came to rest
+  here (None at start-up).
+* ``Movement(trajectory, start_ns, kind, before)``: ``kind`` is ``'moving'``
+  or ``'stopping'``; sampled at ``(t_ns - start_ns) * 1e-9`` seconds of the
+  trajectory. Ended once a sample at or after its end has been taken.
+
+Both take effect at ``start_ns``; a sample before that instant is the
+``before`` state's (the one replaced, kept until its successor is in effect),
+so a state may be swapped in ahead of its start instant.
+
+Samples are taken on a fixed time grid of the node clock: instants
+``last + k * period_ns``, where ``last`` is the instant of the previous
+sample. ``sample(now_ns)`` takes the latest grid instant not after ``now_ns``
+(skipping missed ones, which keeps the grid); a clock that went backwards
+(``use_sim_time`` restarted) restarts the grid at ``now_ns``.
+
+Movement timing: a movement starts at the grid instant of the first sample
+due after its planning has finished, so its first sample is its start
+state. From rest the plan does not depend on that instant: plan, then take
+the next instant. A re-plan while moving starts from the moving reference's
+state at its start instant, which must be chosen before planning: the
+instant is predicted (now + the last planning time, times ``MARGIN``), the
+plan is made from the state there, and if the sample at that instant has
+been taken by the time planning ends, the plan is made again from a later
+instant (``MAX_ATTEMPTS`` in all). The handover is one reference swap under
+a lock held for a few bytecodes by either side, so a sample never waits for
+planning.
+"""
+
+from collections import namedtuple
+import threading
+
+from minjerk_ros import motion
+from minjerk_ros.trajectory import plan as _plan
+import numpy as np
+
+NS = 1_000_000_000
+MAX_ATTEMPTS = 5  # plans made for one re-plan before it is refused
+MARGIN = 1.5  # predicted planning time = MARGIN * the last one measured
+
+Rest = namedtuple('Rest', 'position dim after start_ns before')
+Movement = namedtuple('Movement', 'trajectory start_ns kind before')
+# One published sample: grid instant, 3-vectors, the state it came from, and
+# whether it ended a movement (``ended`` is that Movement, else None);
+# ``skipped_ns`` is the time skipped since the previous sample beyond one period.
+Sample = namedtuple('Sample', 't_ns velocity position state ended skipped_ns')
+# What ~/start or ~/stop did: the new state (or the unchanged one), whether the
+# movement was re-planned from a moving reference, and how many plans it took.
+Outcome = namedtuple('Outcome', 'state replanned attempts')
+
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+def _tuple3(vector):
+    return tuple(float(v) for v in motion.pad3(vector))
+
+
+def fmt(vector):
+    """Return ``[x, y]`` with every number at full precision (repr)."""
+    return '[' + ', '.join(repr(float(v)) for v in vector) + ']'
+
+
+def plan_summary(trajectory):
+    """Return a plan's duration, tau and passage times as text, numbers at full precision."""
+    duration = trajectory.duration
+    times = [float(t) for t in trajectory.via_times]
+    text = f'duration={duration!r} s'
+    if not times:
+        return text + ', straight (no via points)'
+    taus = [t / duration for t in times]
+    return (f'{text}, tau1={taus[0]!r}, tau={fmt(taus)}, '
+            f'passage times={fmt(times)} s')
+
+
+class PlanningOverrun(ValueError):
+    """Re-planning kept taking longer than predicted; the running state is unchanged."""
+
+
+class Reference:
+    """
+    The movement state machine and the sample grid; thread-safe, ROS-free.
+
+    ``clock_ns`` returns the node clock's time in nanoseconds (the grid's
+    clock); ``plan`` is ``trajectory.plan`` (injectable, e.g. a slow one in
+    tests). One thread calls ``sample`` (the stream); requests may come from
+    any thread.
+    """
+
+    def __init__(self, position, period_ns, clock_ns, plan=_plan):
+        if period_ns <= 0:
+            raise ValueError(f'period_ns must be > 0, got {period_ns!r}')
+        self.period_ns = int(period_ns)
+        self._clock_ns = clock_ns
+        self._plan = plan
+        self._lock = threading.Lock()
+        self._state = Rest(_tuple3(position), len(position), None, None, None)
+        self._last_ns = None  # grid instant of the last sample taken
+        self._estimate_ns = 0  # predicted planning time of a re-plan, clock ns
+
+    # --- reading ------------------------------------------------------------
+
+    @property
+    def state(self):
+        """Get the Rest or Movement the reference is in now."""
+        return self._state
+
+    @property
+    def last_sample_ns(self):
+        """Get the grid instant of the last sample taken, or None before the first."""
+        return self._last_ns
+
+    def due_after(self, now_ns):
+        """Return the first grid instant at or after ``now_ns`` whose sample is not taken."""
+        last = self._last_ns
+        if last is None or now_ns < last:
+            return now_ns
+        periods = max(1, -(-(now_ns - last) // self.period_ns))
+        return last + periods * self.period_ns
+
+    @staticmethod
+    def in_effect(state, t_ns):
+        """Return the state that holds at ``t_ns``: ``state``, or one it replaced."""
+        while state.before is not None and state.start_ns is not None and \
+                t_ns < state.start_ns:
+            state = state.before
+        return state
+
+    @classmethod
+    def evaluate(cls, state, t_ns):
+        """Return ``(velocity, position)`` 3-tuples of ``state`` at ``t_ns`` on its clock."""
+        state = cls.in_effect(state, t_ns)
+        if isinstance(state, Rest):
+            return _ZERO3, state.position
+        trajectory = state.trajectory
+        t = (t_ns - state.start_ns) * 1e-9
+        if t >= trajectory.duration:
+            return _ZERO3, _tuple3(trajectory.goal)
+        return _tuple3(trajectory.velocity(t)), _tuple3(trajectory.position(t))
+
+    @classmethod
+    def state_at(cls, state, t_ns):
+        """Return position, velocity, acceleration (3-vectors) of ``state`` at ``t_ns``."""
+        state = cls.in_effect(state, t_ns)
+        if isinstance(state, Rest):
+            return np.array(state.position), np.zeros(3), np.zeros(3)
+        trajectory = state.trajectory
+        p, v, a = trajectory.state((t_ns - state.start_ns) * 1e-9)
+        return motion.pad3(p), motion.pad3(v), motion.pad3(a)
+
+    @classmethod
+    def ends_by(cls, state, t_ns):
+        """Return True if ``state`` is at rest at ``t_ns`` (a Rest, or a movement ended)."""
+        state = cls.in_effect(state, t_ns)
+        return isinstance(state, Rest) or \
+            (t_ns - state.start_ns) * 1e-9 >= state.trajectory.duration
+
+    @classmethod
+    def rest_of(cls, state, t_ns=None):
+        """Return where ``state`` (in effect at ``t_ns``) comes to rest, as a Rest."""
+        if t_ns is not None:
+            state = cls.in_effect(state, t_ns)
+        if isinstance(state, Rest):
+            return state
+        trajectory = state.trajectory
+        return Rest(_tuple3(trajectory.goal), trajectory.dim, state, None, None)
+
+    @staticmethod
+    def _pruned(state, last_ns):
+        """Return ``state`` without what no sample at or after ``last_ns`` needs."""
+        if isinstance(state, Rest) and state.after is not None:
+            state = state._replace(after=None)
+        if state.before is None:
+            return state
+        if last_ns is not None and state.start_ns <= last_ns:
+            return state._replace(before=None)
+        return state._replace(before=Reference._pruned(state.before, last_ns))
+
+    # --- the stream ---------------------------------------------------------
+
+    def sample(self, now_ns):
+        """
+        Take the sample due at ``now_ns``; return a Sample, or None if none is due.
+
+        Called by the publishing thread only. A sample at or after a movement's
+        end is the goal at rest, and ends it (the state becomes its Rest).
+        """
+        period = self.period_ns
+        with self._lock:
+            last = self._last_ns
+            if last is None or now_ns < last:
+                t_ns, skipped = now_ns, 0  # first sample, or the clock went back
+            else:
+                periods = (now_ns - last) // period
+                if periods == 0:
+                    return None
+                t_ns, skipped = last + periods * period, (periods - 1) * period
+            self._last_ns = t_ns
+            state = self._state
+        velocity, position = self.evaluate(state, t_ns)
+        ended = None
+        if isinstance(state, Movement) and \
+                (t_ns - state.start_ns) * 1e-9 >= state.trajectory.duration:
+            with self._lock:
+                if self._state is state:  # a request may have swapped in a new one
+                    self._state = self.rest_of(state)
+                    ended = state
+                    return Sample(t_ns, velocity, position, self._state, ended, skipped)
+        return Sample(t_ns, velocity, position, self.in_effect(state, t_ns), ended, skipped)
+
+    def next_due_ns(self):
+        """Return the grid instant of the next sample (None before the first)."""
+        last = self._last_ns
+        return None if last is None else last + self.period_ns
+
+    # --- requests -----------------------------------------------------------
+
+    def start(self, dim, planner, start=None, ready=None):
+        """
+        Start a movement of ``dim`` axes; return an Outcome.
+
+        ``planner(start, velocity, acceleration)`` returns the Trajectory from
+        that state (``dim`` values each; velocity and acceleration None from
+        rest). At rest the movement starts at ``start`` if given, else where
+        the reference rests; ``ready`` is used instead of planning when it
+        starts there. While moving, the new movement is planned from the
+        reference's state at its start instant (``start`` is ignored). Raises
+        ValueError (with the reason; nothing changed) if it cannot be planned.
+        """
+        what = 'moving reference'
+
+        def make(state, t_ns):
+            if self.ends_by(state, t_ns):
+                origin = np.asarray(start, dtype=float) if start else motion.project(
+                    self.rest_of(state, t_ns).position, dim, 'current reference position')
+                if ready is not None and np.array_equal(ready.start, origin):
+                    return ready, False
+                return planner(origin, None, None), False
+            p, v, a = self.state_at(state, t_ns)
+            return planner(motion.project(p, dim, what),
+                           motion.project(v, dim, 'velocity of the ' + what),
+                           motion.project(a, dim, 'acceleration of the ' + what)), True
+
+        return self._replace(make, 'moving', predict=True)
+
+    def stop(self, stop_duration):
+        """
+        Bring the reference to rest; return an Outcome.
+
+        At rest nothing changes (``Outcome.state`` is the Rest). With
+        ``stop_duration`` > 0 the minimum-jerk stop from the state at the
+        stop's start instant (motion.stop_goal); with 0, or if that stop
+        cannot be planned, rest at the position of that instant (velocity
+        zero at once). Never raises for a valid ``stop_duration``.
+        """
+        def make(state, t_ns):
+            if self.ends_by(state, t_ns):
+                return None, False
+            p, v, a = self.state_at(state, t_ns)
+            dim = self.in_effect(state, t_ns).trajectory.dim
+            if stop_duration > 0.0:
+                goal = motion.stop_goal(p, v, a, stop_duration)
+                try:
+                    return self._plan(p[:dim], goal[:dim], stop_duration,
+                                      start_velocity=v[:dim],
+                                      start_acceleration=a[:dim]), True
+                except ValueError:  # PlanningError is a ValueError
+                    pass
+            return Rest(_tuple3(p), dim, self.in_effect(state, t_ns), None, None), True
+
+        return self._replace(make, 'stopping', predict=stop_duration > 0.0)
+
+    def _replace(self, make, kind, predict):
+        """
+        Swap in what ``make(state, t_ns)`` builds from ``state`` at instant ``t_ns``.
+
+        ``make`` returns ``(built, from_moving)``: a Trajectory, a Rest, or None
+        (nothing to do: at rest by then); ``from_moving`` when it was built from
+        the moving state at ``t_ns``, which then must still be untaken when it
+        is swapped in. ``predict``: choose ``t_ns`` after the predicted planning
+        time (a plan), else the next instant (no planning).
+        """
+        for attempt in range(1, MAX_ATTEMPTS + 1):
+            state = self._state
+            began = self._clock_ns()
+            moving = predict and not self.ends_by(state, began)
+            predicted = self.due_after(began + (self._estimate_ns if moving else 0))
+            built, from_moving = make(state, predicted)
+            finished = self._clock_ns()
+            if from_moving and predict:
+                self._estimate_ns = int(MARGIN * max(0, finished - began))
+            with self._lock:
+                current = self._state
+                if current is not state and not (
+                        isinstance(current, Rest) and current.after is state):
+                    continue  # changed meanwhile (another request): again from the new one
+                if built is None:  # it ends before the instant: nothing to stop
+                    return Outcome(self.rest_of(current, predicted), False, attempt)
+                last = self._last_ns
+                if from_moving:
+                    if last is not None and last >= predicted:
+                        continue  # planning overran the instant: again from a later one
+                    t0 = predicted
+                else:
+                    t0 = self.due_after(max(finished, predicted))
+                before = self._pruned(current, last)
+                if isinstance(built, Rest):
+                    new = built._replace(start_ns=t0, before=before)
+                else:
+                    new = Movement(built, t0, kind if from_moving else 'moving', before)
+                self._state = new
+                return Outcome(new, from_moving, attempt)
+        raise PlanningOverrun(
+            f'planning took {max(0, finished - began) * 1e-6!r} ms, longer than predicted '
+            f'{MAX_ATTEMPTS} times in a row; the reference goes on unchanged')

@@ -1,0 +1,241 @@
+"""
+The movement state machine without ROS: a fake clock, a stream simulated sample by sample.
+
+A slow planner advances the fake clock while it plans and lets the "stream"
+take every sample that comes due meanwhile, as the publishing thread does
+while a request plans; the properties are checked on what it took.
+"""
+
+from minjerk_ros import motion
+from minjerk_ros.reference import (
+    fmt, Movement, plan_summary, PlanningOverrun, Reference, Rest)
+from minjerk_ros.trajectory import plan
+import numpy as np
+import pytest
+
+PERIOD = 2_000_000  # ns: 500 Hz
+NS = 1_000_000_000
+
+
+class World:
+    """A fake node clock, the Reference on it, and every sample the stream took."""
+
+    def __init__(self, position=(0.0, 0.0), t0=10 * NS):
+        self.now = t0
+        self.samples = []
+        self.ref = Reference(list(position), PERIOD, lambda: self.now)
+
+    def run(self, ns):
+        """Let ``ns`` of clock time pass, the stream taking each sample as it comes due."""
+        end = self.now + ns
+        while True:
+            due = self.ref.next_due_ns()
+            if due is None:
+                due = self.now
+            if due > end:
+                break
+            self.now = due
+            sample = self.ref.sample(self.now)
+            assert sample is not None and sample.t_ns == due
+            self.samples.append(sample)
+        self.now = end
+
+    def slow(self, delay_ns, calls=None):
+        """Return a planner for ``goal`` that takes ``delay_ns`` of clock time per call."""
+        def planner(start, velocity, acceleration, goal=(0.3, 0.1), duration=1.0, via=()):
+            if calls is not None:
+                calls.append(self.now)
+            self.run(delay_ns)
+            return plan(start, list(goal), duration, list(via),
+                        start_velocity=velocity, start_acceleration=acceleration)
+        return planner
+
+
+def _velocities(samples):
+    return np.array([s.velocity for s in samples]), np.array([s.t_ns for s in samples])
+
+
+def test_grid_keeps_its_phase_skips_missed_instants_and_restarts_after_a_jump_back():
+    ref = Reference([0.0], PERIOD, lambda: 0)
+    assert ref.due_after(123) == 123  # no grid yet: it starts where the first sample is
+    first = ref.sample(5_000_001)
+    assert first.t_ns == 5_000_001 and first.skipped_ns == 0
+    assert ref.sample(5_000_001 + PERIOD - 1) is None  # not due
+    assert ref.due_after(5_000_002) == 5_000_001 + PERIOD
+    late = ref.sample(5_000_001 + 3 * PERIOD + 7)  # two instants missed: the grid stays
+    assert late.t_ns == 5_000_001 + 3 * PERIOD and late.skipped_ns == 2 * PERIOD
+    back = ref.sample(1_000)  # the clock went back (sim time restarted): a new grid
+    assert back.t_ns == 1_000 and ref.next_due_ns() == 1_000 + PERIOD
+    with pytest.raises(ValueError, match='period_ns'):
+        Reference([0.0], 0, lambda: 0)
+
+
+def test_a_start_at_rest_begins_at_the_first_sample_due_after_planning():
+    world = World()
+    world.run(0)  # the stream's first sample, at rest
+    calls = []
+    outcome = world.ref.start(2, world.slow(int(3.5 * PERIOD), calls))
+    assert not outcome.replanned and outcome.attempts == 1
+    movement = outcome.state
+    assert isinstance(movement, Movement) and movement.kind == 'moving'
+    # Planning began at 10 s, took 3.5 periods; the samples meanwhile were at rest.
+    assert calls == [10 * NS]
+    assert movement.start_ns == 10 * NS + 4 * PERIOD
+    assert all(s.velocity == (0.0, 0.0, 0.0) for s in world.samples)
+    world.run(PERIOD)
+    first = world.samples[-1]
+    assert first.t_ns == movement.start_ns and first.state is movement
+    assert first.velocity == (0.0, 0.0, 0.0) and first.position == (0.0, 0.0, 0.0)
+    world.run(PERIOD)
+    assert np.any(np.array(world.samples[-1].velocity) != 0.0)
+
+
+@pytest.mark.parametrize('delay_periods', [0.3, 2.5, 40.0])
+def test_a_slow_replan_starts_from_the_moving_state_at_its_start_instant(delay_periods):
+    world = World()
+    world.run(0)
+    world.ref.start(2, world.slow(0))
+    world.run(200 * PERIOD)  # moving at full speed
+    old = world.ref.state
+    before = len(world.samples)
+    outcome = world.ref.start(2, lambda s, v, a: world.slow(int(delay_periods * PERIOD))(
+        s, v, a, goal=(0.0, 0.4), duration=1.5, via=[(0.2, 0.2)]))
+    new = outcome.state
+    assert outcome.replanned and new.before is not None
+    # The new plan starts from the old one's state at the new start instant, exactly.
+    p, v, a = old.trajectory.state((new.start_ns - old.start_ns) * 1e-9)
+    assert new.trajectory.start.tolist() == p.tolist()
+    assert new.trajectory.start_velocity.tolist() == v.tolist()
+    assert new.trajectory.start_acceleration.tolist() == a.tolist()
+    # The first try (no estimate yet) overran whenever planning took a period or more.
+    assert outcome.attempts == (1 if delay_periods < 1 else 2)
+    assert world.ref.last_sample_ns < new.start_ns
+    world.run(int(1.6 * NS))
+    during = world.samples[before:]
+    # Every sample before the start instant is the old movement's, from it the new one's.
+    for sample in during:
+        if sample.t_ns < new.start_ns:
+            want = old.trajectory.velocity((sample.t_ns - old.start_ns) * 1e-9)
+        else:
+            want = new.trajectory.velocity((sample.t_ns - new.start_ns) * 1e-9)
+        assert sample.velocity == tuple(motion.pad3(want))
+    # No velocity step: each change within what the plans' accelerations allow.
+    velocities, stamps = _velocities(world.samples[before - 5:])
+    times = np.linspace(0.0, 1.5, 6001)
+    bound = max(np.linalg.norm(t.acceleration(times), axis=1).max()
+                for t in (old.trajectory, new.trajectory))
+    steps = np.linalg.norm(np.diff(velocities, axis=0), axis=1)
+    assert np.all(steps <= 1.01 * bound * np.diff(stamps) * 1e-9)
+    assert isinstance(world.ref.state, Rest)
+    assert world.ref.state.position == (0.0, 0.4, 0.0)
+
+
+def test_a_replan_that_always_overruns_is_refused_and_changes_nothing():
+    world = World()
+    world.run(0)
+    world.ref.start(2, world.slow(0))
+    world.run(100 * PERIOD)
+    running = world.ref.state
+    delays = iter([PERIOD * 2 ** k for k in range(1, 20)])  # always twice the last one
+
+    def slower(start, velocity, acceleration):
+        return world.slow(next(delays))(start, velocity, acceleration)
+
+    with pytest.raises(PlanningOverrun, match='longer than predicted'):
+        world.ref.start(2, slower)
+    assert world.ref.state is running
+
+
+def test_a_refused_plan_leaves_the_running_movement_alone():
+    world = World()
+    world.run(0)
+    world.ref.start(2, world.slow(0))
+    world.run(10 * PERIOD)
+    running = world.ref.state
+
+    def bad(start, velocity, acceleration):
+        return plan(start, [0.3, 0.1], -1.0)
+
+    with pytest.raises(ValueError, match='duration'):
+        world.ref.start(2, bad)
+    with pytest.raises(ValueError, match='a 2-axis plan would drop z=0.2'):
+        Reference([0.0, 0.0, 0.2], PERIOD, lambda: 0).start(2, bad)
+    assert world.ref.state is running
+
+
+def test_a_start_at_rest_uses_the_ready_plan_or_the_start_parameter():
+    world = World(position=(0.1, 0.0))
+    world.run(0)
+    ready = plan([0.1, 0.0], [0.3, 0.1], 1.0)
+    calls = []
+    outcome = world.ref.start(2, world.slow(PERIOD, calls), ready=ready)
+    assert outcome.state.trajectory is ready and calls == []
+    world.run(2 * NS)
+    # An explicit start (a different dimension is fine then) is planned.
+    outcome = world.ref.start(3, lambda s, v, a: plan(s, [0.0, 0.0, 0.1], 1.0),
+                              start=[0.0, 0.0, 0.0])
+    assert outcome.state.trajectory.start.tolist() == [0.0, 0.0, 0.0]
+
+
+@pytest.mark.parametrize('stop_duration', [0.0, 0.2])
+def test_stop_from_the_moving_state_at_its_instant(stop_duration):
+    world = World()
+    world.run(0)
+    world.ref.start(2, world.slow(0))
+    world.run(150 * PERIOD)
+    moving = world.ref.state
+    outcome = world.ref.stop(stop_duration)
+    assert outcome.replanned
+    state = outcome.state
+    at = state.start_ns
+    p, v, a = (motion.pad3(x) for x in
+               moving.trajectory.state((at - moving.start_ns) * 1e-9))
+    if stop_duration == 0.0:
+        assert isinstance(state, Rest) and state.position == tuple(p) and state.dim == 2
+    else:
+        assert state.kind == 'stopping'
+        assert state.trajectory.goal.tolist() == \
+            motion.stop_goal(p, v, a, stop_duration)[:2].tolist()
+    count = len(world.samples)
+    world.run(NS)
+    assert world.samples[count].t_ns == at  # the stop starts at the next sample
+    assert isinstance(world.ref.state, Rest)
+    assert world.samples[-1].velocity == (0.0, 0.0, 0.0)
+    # At rest a stop changes nothing and says where the reference rests (2 axes).
+    rest = world.ref.state
+    outcome = world.ref.stop(stop_duration)
+    assert outcome.state is rest and not outcome.replanned and rest.dim == 2
+
+
+def test_a_clock_jump_past_the_end_ends_the_movement_at_its_goal():
+    world = World()
+    world.run(0)
+    movement = world.ref.start(2, world.slow(0)).state
+    world.run(PERIOD)
+    sample = world.ref.sample(world.now + 1000 * PERIOD)
+    assert sample.ended is movement and sample.skipped_ns == 999 * PERIOD
+    assert sample.velocity == (0.0, 0.0, 0.0) and sample.position == (0.3, 0.1, 0.0)
+    assert isinstance(world.ref.state, Rest) and world.ref.state.after is movement
+
+
+def test_replaced_states_are_not_kept_forever():
+    world = World()
+    world.run(0)
+    for k in range(200):
+        world.ref.start(2, lambda s, v, a, k=k: plan(s, [0.3, 0.1 * (k % 3)], 1.0,
+                                                     start_velocity=v, start_acceleration=a))
+        world.run(3 * PERIOD)
+    depth, state = 0, world.ref.state
+    while state.before is not None:
+        depth, state = depth + 1, state.before
+    assert depth <= 1
+
+
+def test_messages_show_numbers_at_full_precision():
+    curved = plan([0.0, 0.0], [0.3, 0.0], 1.0, [[0.2, 0.2]])
+    tau1 = float(curved.via_times[0])
+    assert plan_summary(curved) == (
+        f'duration=1.0 s, tau1={tau1!r}, tau=[{tau1!r}], passage times=[{tau1!r}] s')
+    assert float(repr(tau1)) == tau1
+    assert plan_summary(plan([0.0], [1.0], 2.0)) == 'duration=2.0 s, straight (no via points)'
+    assert fmt([1e308, 0.1, 3]) == '[1e+308, 0.1, 3.0]'
