@@ -1,12 +1,41 @@
 """
 The planned movement: an immutable piecewise quintic, evaluated at any time.
 
-No ROS imports. ``trajectory.plan`` builds it; this module only evaluates.
+No ROS imports. ``trajectory.plan`` builds it; this module evaluates it and
+finds its exact peaks.
+
+Everything evaluation needs is computed once, when the trajectory is built:
+for each derivative order k (0 to 5) a table of the coefficients of
+``u**m`` in each segment's local time ``u = t - t_seg`` (seconds), already
+multiplied by the falling factorials and divided by the powers of the
+segment length, plus one extra "rest" segment after the end (the goal, all
+derivatives zero). A time is then evaluated by one Horner recurrence in
+``u``: in Python floats for one time (``sample``, ``state_at`` and the
+float case of every method), in numpy over the samples for arrays. Both
+paths perform the same floating-point operations in the same order, so a
+time gives bit-identical results either way.
 """
+
+from bisect import bisect_right
 
 import numpy as np
 
 __all__ = ['Trajectory']
+
+# Above this many (segments x samples) the array path gathers each sample's
+# coefficients with take() instead of a product with a one-hot matrix.
+_ONE_HOT_LIMIT = 1 << 16
+_POWERS = np.arange(6)
+_POWERS_16 = np.arange(16.0)
+# _FALLING[k, j] = j! / (j - k)!: d^k/du^k u^j = _FALLING[k, j] u^(j - k).
+_FALLING = np.array([[float(np.prod(np.arange(j - k + 1, j + 1))) if j >= k else 0.0
+                      for j in range(6)] for k in range(6)])
+# _SHIFT[6 k + m, j] = _FALLING[k, j] when j = m + k: coefficient j of a
+# polynomial to coefficient m of its k-th derivative.
+_SHIFT = np.zeros((36, 6))
+for _k in range(6):
+    for _m in range(6 - _k):
+        _SHIFT[6 * _k + _m, _m + _k] = _FALLING[_k, _m + _k]
 
 
 class Trajectory:
@@ -16,17 +45,23 @@ class Trajectory:
     Evaluation methods accept a float ``t`` (result shape ``(dim,)``) or an
     array-like of times (result shape ``(len(t), dim)``), in seconds. Before
     ``t = 0`` the trajectory is evaluated at ``t = 0`` (the start state);
-    after ``t = duration`` it rests at the goal: position ``goal``, all
-    derivatives zero.
+    from ``t = duration`` on it rests at the goal: position ``goal``, all
+    derivatives zero. At a via point the segment that starts there is used
+    (only the fifth derivative differs from the left).
+
+    For the per-tick path ``sample(t)`` and ``state_at(t)`` return tuples of
+    Python floats for one time, without numpy arrays.
     """
 
     __slots__ = ('_knots', '_steps', '_coefficients', '_cost', '_goal',
-                 '_start', '_via_points', '_start_velocity', '_start_acceleration')
+                 '_start', '_via_points', '_start_velocity', '_start_acceleration',
+                 '_end', '_inner', '_via_list', '_seg_starts', '_local', '_rows', '_rest',
+                 '_tables', '_peaks')
 
     def __init__(self, knots, coefficients, cost, start, goal, via_points,
                  start_velocity, start_acceleration):
         self._knots = _frozen(knots)
-        self._steps = _frozen(knots[1:] - knots[:-1])
+        self._steps = _frozen(self._knots[1:] - self._knots[:-1])
         self._coefficients = _frozen(coefficients)
         self._cost = float(cost)
         self._start = _frozen(start)
@@ -34,11 +69,57 @@ class Trajectory:
         self._via_points = _frozen(via_points)
         self._start_velocity = _frozen(start_velocity)
         self._start_acceleration = _frozen(start_acceleration)
+        self._end = float(self._knots[-1])
+        self._peaks = {}
+        self._rows = None     # evaluation tables, built at the first evaluation
+        self._tables = None
+
+    def _build_tables(self):
+        """Build the Python-float tables; return rows (see the module docstring)."""
+        knots, steps, dim = self._knots, self._steps, self._goal.shape[0]
+        segments = len(steps)
+        self._inner = _frozen(knots[1:])               # via times and the end
+        self._via_list = tuple(knots[1:-1].tolist())
+        self._seg_starts = tuple(knots.tolist())       # segment starts; the rest starts at end
+        # scaled[j, seg, axis] = coefficient of u**j of the position; the last
+        # segment is the rest after the end.
+        scaled = np.zeros((6, segments + 1, dim))
+        scaled[:, :-1] = (np.swapaxes(self._coefficients, 0, 1)
+                          / steps[None, :, None] ** _POWERS[:, None, None])
+        scaled[0, -1] = self._goal
+        # local[order, m, seg, axis] = coefficient of u**m of the order-th
+        # derivative (zero for m > 5 - order): one exact product (one term each).
+        local = (_SHIFT @ scaled.reshape(6, -1)).reshape(6, 6, segments + 1, dim)
+        self._local = local
+        self._rest = tuple(tuple(values) for values in local[:, 0, -1].tolist())
+        # rows[order][seg][axis] = the six coefficients as Python floats.
+        rows = self._rows = local.transpose(0, 2, 3, 1).tolist()
+        return rows
+
+    def _array_tables(self):
+        """Return (table per order, position-velocity-acceleration table); built once."""
+        tables = self._tables
+        if tables is None:
+            if self._rows is None:
+                self._build_tables()
+            local = self._local
+            columns = local.shape[2]
+            per_order = []
+            for order in range(6):
+                # Row 0 the segment start, then row 1 + m * dim + axis.
+                table = np.empty((1 + (6 - order) * local.shape[3], columns))
+                table[0] = self._knots
+                table[1:] = np.swapaxes(local[order, :6 - order], 1, 2).reshape(-1, columns)
+                per_order.append(_frozen(table))
+            combined = _frozen(np.concatenate([per_order[0], per_order[1][1:],
+                                               per_order[2][1:]]))
+            tables = self._tables = (tuple(per_order), combined)
+        return tables
 
     @property
     def duration(self):
         """Movement duration in seconds."""
-        return float(self._knots[-1])
+        return self._end
 
     @property
     def via_times(self):
@@ -123,38 +204,258 @@ class Trajectory:
         return self._evaluate(t, order)
 
     def state(self, t):
-        """Return ``(position, velocity, acceleration)`` at time ``t``."""
-        return self._evaluate(t, 0), self._evaluate(t, 1), self._evaluate(t, 2)
+        """Return ``(position, velocity, acceleration)`` at time(s) ``t`` (arrays)."""
+        if isinstance(t, (float, int)):
+            return tuple(np.array(values) for values in self.state_at(t))
+        times = self._times(t)
+        gathered = self._gather(self._array_tables()[1], times)
+        dim = self._goal.shape[0]
+        local = times - gathered[0]
+        position = _horner(gathered[1:1 + 6 * dim], local, dim)
+        velocity = _horner(gathered[1 + 6 * dim:1 + 11 * dim], local, dim)
+        acceleration = _horner(gathered[1 + 11 * dim:], local, dim)
+        if np.ndim(t) == 0:
+            return position[0], velocity[0], acceleration[0]
+        return position, velocity, acceleration
+
+    def sample(self, t):
+        """
+        Return ``(position, velocity)`` at time(s) ``t`` (s): the per-tick path.
+
+        For one time (a Python or numpy float, or an int) each is a tuple of
+        ``dim`` Python floats (m, m/s), computed without creating numpy
+        arrays. For an array of times each is an array ``(len(t), dim)``,
+        both from one gather of the segments' coefficients. Values are
+        bit-identical to ``position(t)`` and ``velocity(t)``.
+        """
+        if not isinstance(t, (float, int)) and np.ndim(t) != 0:
+            times = self._times(t)
+            gathered = self._gather(self._array_tables()[1], times)
+            dim = self._goal.shape[0]
+            local = times - gathered[0]
+            return (_horner(gathered[1:1 + 6 * dim], local, dim),
+                    _horner(gathered[1 + 6 * dim:1 + 11 * dim], local, dim))
+        t = float(t)
+        rows = self._rows or self._build_tables()
+        if t >= self._end:
+            return self._rest[0], self._rest[1]
+        if t < 0.0:
+            t = 0.0
+        segment = bisect_right(self._via_list, t)
+        u = t - self._seg_starts[segment]
+        return (tuple(((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
+                      for c0, c1, c2, c3, c4, c5 in rows[0][segment]),
+                tuple((((c4 * u + c3) * u + c2) * u + c1) * u + c0
+                      for c0, c1, c2, c3, c4, _ in rows[1][segment]))
+
+    def state_at(self, t):
+        """
+        Return ``(position, velocity, acceleration)`` at one time ``t`` (s).
+
+        Tuples of ``dim`` Python floats (m, m/s, m/s^2), bit-identical to
+        ``position(t)``, ``velocity(t)`` and ``acceleration(t)``: the state
+        a re-plan starts from.
+        """
+        t = float(t)
+        rows = self._rows or self._build_tables()
+        if t >= self._end:
+            return self._rest[0], self._rest[1], self._rest[2]
+        if t < 0.0:
+            t = 0.0
+        segment = bisect_right(self._via_list, t)
+        u = t - self._seg_starts[segment]
+        return (tuple(((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
+                      for c0, c1, c2, c3, c4, c5 in rows[0][segment]),
+                tuple((((c4 * u + c3) * u + c2) * u + c1) * u + c0
+                      for c0, c1, c2, c3, c4, _ in rows[1][segment]),
+                tuple(((c3 * u + c2) * u + c1) * u + c0
+                      for c0, c1, c2, c3, _, _ in rows[2][segment]))
+
+    # --- exact peaks -----------------------------------------------------------
+
+    def peak_speed(self):
+        """Return the exact maximum of ``||velocity(t)||`` over ``[0, duration]`` in m/s."""
+        return self.peak(1)[0]
+
+    def peak_acceleration(self):
+        """Return the exact maximum of ``||acceleration(t)||`` over ``[0, duration]``, m/s^2."""
+        return self.peak(2)[0]
+
+    def peak(self, order):
+        """
+        Return ``(value, time)``: the maximum over ``[0, duration]`` of the norm.
+
+        ``value`` is the exact maximum of the Euclidean norm of the
+        ``order``-th derivative (0 to 5; 1 = speed in m/s, 2 = acceleration
+        magnitude in m/s^2), ``time`` (s) the first time it is reached. Per
+        segment the squared norm is a polynomial in the segment's normalised
+        time; its maximum lies at an end of the segment or at a real root of
+        its derivative (companion-matrix roots refined by a Newton step), and
+        the norm is evaluated there. Not a maximum over samples. Each segment
+        counts on its closed interval: for the jerk and higher orders, which
+        need not vanish at the goal, a peak reached as ``t`` approaches the
+        end (where evaluation switches to the rest) or a via point from the
+        left (order 5) counts. Computed once and cached.
+        """
+        if order not in range(6):
+            raise ValueError(f'order must be an integer from 0 to 5, got {order!r}')
+        cached = self._peaks.get(order)
+        if cached is None:
+            cached = self._peaks[order] = _peak(self._coefficients, self._knots, order)
+        return cached
+
+    # --- arrays ----------------------------------------------------------------
 
     def _evaluate(self, t, order):
+        if isinstance(t, (float, int)):
+            return np.array(self._scalar(float(t), order))
+        times = self._times(t)
+        gathered = self._gather(self._array_tables()[0][order], times)
+        result = _horner(gathered[1:], times - gathered[0], self._goal.shape[0])
+        return result[0] if np.ndim(t) == 0 else result
+
+    def _scalar(self, t, order):
+        rows = self._rows or self._build_tables()
+        if t >= self._end:
+            return self._rest[order]
+        if t < 0.0:
+            t = 0.0
+        segment = bisect_right(self._via_list, t)
+        u = t - self._seg_starts[segment]
+        if order == 0:
+            return tuple(((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
+                         for c0, c1, c2, c3, c4, c5 in rows[0][segment])
+        if order == 1:
+            return tuple((((c4 * u + c3) * u + c2) * u + c1) * u + c0
+                         for c0, c1, c2, c3, c4, _ in rows[1][segment])
+        values = []
+        for axis in rows[order][segment]:
+            value = axis[5 - order]
+            for c in reversed(axis[:5 - order]):
+                value = value * u + c
+            values.append(value)
+        return tuple(values)
+
+    def _times(self, t):
         times = np.asarray(t, dtype=float)
-        scalar = times.ndim == 0
-        times = np.atleast_1d(times)
-        if times.ndim != 1:
+        if times.ndim > 1:
             raise ValueError(f't must be a float or a 1-D array of times, got shape '
                              f'{np.shape(t)}')
-        segment = np.searchsorted(self._knots, times, side='right') - 1
-        segment = np.clip(segment, 0, len(self._steps) - 1)
-        step = self._steps[segment]
-        local = np.clip((times - self._knots[segment]) / step, 0.0, 1.0)
-        # d^k/dt^k of sum_j c_j s^j with s = (t - t_k) / h_k.
-        powers = np.arange(6 - order)
-        falling = np.ones(6 - order)
-        for i in range(order):
-            falling = falling * (powers + order - i)
-        coefficients = self._coefficients[segment, order:, :] * falling[None, :, None]
-        result = coefficients[:, -1, :]
-        for j in range(coefficients.shape[1] - 2, -1, -1):
-            result = result * local[:, None] + coefficients[:, j, :]
-        result = result / step[:, None] ** order
-        after = times >= self._knots[-1]
-        if after.any():
-            result[after] = self._goal if order == 0 else 0.0
-        return result[0] if scalar else result
+        times = np.maximum(times.reshape(-1), 0.0)
+        return np.minimum(times, self._end, out=times)
+
+    def _gather(self, table, times):
+        """Return ``table``'s column of each time's segment, shape ``(rows, len(times))``."""
+        segments = table.shape[1]
+        if segments * times.shape[0] > _ONE_HOT_LIMIT:
+            return table.take(np.searchsorted(self._inner, times, side='right'), axis=1)
+        # One-hot selection as a matrix product (exact: one term is x * 1.0,
+        # the others x * 0.0, all finite). steps[j] = [times >= inner[j - 1]]
+        # with a leading 1 and a trailing 0; one-hot = steps[j] - steps[j + 1].
+        steps = np.empty((segments + 1, times.shape[0]))
+        steps[0] = 1.0
+        steps[-1] = 0.0
+        np.greater_equal(times, self._inner[:, None], out=steps[1:-1])
+        return table @ (steps[:-1] - steps[1:])
 
     def __repr__(self):
         return (f'Trajectory(dim={self.dim}, duration={self.duration!r}, '
                 f'via_times={self.via_times.tolist()!r}, cost={self._cost!r})')
+
+
+def _horner(rows, local, dim):
+    """Evaluate rows ``m * dim + axis`` (coefficients of u**m) at ``local``; ``(n, dim)``."""
+    degree = rows.shape[0] // dim - 1
+    out = np.empty((local.shape[0], dim))
+    if degree == 0:
+        out.T[...] = rows
+        return out
+    result = rows[degree * dim:] * local
+    for m in range(degree - 1, 0, -1):
+        result += rows[m * dim:(m + 1) * dim]
+        result *= local
+    np.add(result, rows[:dim], out=out.T)
+    return out
+
+
+def _peak(coefficients, knots, order):
+    """Return (max norm of the order-th derivative, a time it is reached) over all segments."""
+    steps = knots[1:] - knots[:-1]
+    degree = 5 - order
+    # d[seg, m, axis]: the order-th derivative in normalised time s, times h**order.
+    d = coefficients[:, order:, :] * _FALLING[order, order:, None]
+    candidates = np.tile([0.0, 1.0], (len(steps), 1))
+    if degree > 0:
+        scale = np.abs(d).max(axis=(1, 2), keepdims=True)
+        unit = d / np.where(scale > 0.0, scale, 1.0)
+        # Squared norm: coefficient n of ||sum_m unit[m] s^m||^2 sums i + j = n.
+        outer = np.einsum('sid,sjd->sij', unit, unit).reshape(len(steps), -1)
+        squared = outer @ _ANTIDIAGONALS[degree]
+        slope = squared[:, 1:] * np.arange(1, 2 * degree + 1)
+        roots = _real_parts_of_roots(slope)
+        roots = _newton(slope, np.minimum(np.maximum(roots, 0.0), 1.0))
+        candidates = np.concatenate([candidates, roots], axis=1)
+    # values[seg, candidate, axis] by Horner in s.
+    values = d[:, -1, None, :] * np.ones((1, candidates.shape[1], 1))
+    for m in range(degree - 1, -1, -1):
+        values = values * candidates[:, :, None] + d[:, m, None, :]
+    norms = np.sqrt((values * values).sum(axis=2)) / steps[:, None] ** order
+    segment, index = np.unravel_index(int(np.argmax(norms)), norms.shape)
+    return (float(norms[segment, index]),
+            float(knots[segment] + candidates[segment, index] * steps[segment]))
+
+
+def _real_parts_of_roots(slope):
+    """
+    Return the real parts of all roots of each row (ascending coefficients).
+
+    Rows whose leading coefficients are round-off (below 1e-12 of the row's
+    largest) are trimmed first. Missing roots are filled with 0.0 (a segment
+    end, which is a candidate anyway).
+    """
+    count, size = slope.shape
+    result = np.zeros((count, size - 1))
+    largest = np.abs(slope).max(axis=1)
+    significant = np.abs(slope) > 1e-12 * largest[:, None]
+    full = significant[:, -1]
+    if full.any():
+        # Companion matrices of the monic polynomials, all rows at once.
+        monic = slope[full, :-1] / slope[full, -1:]
+        companion = np.zeros((monic.shape[0], size - 1, size - 1))
+        companion[:, 1:, :-1] = np.eye(size - 2)
+        companion[:, :, -1] = -monic
+        result[full] = np.linalg.eigvals(companion).real
+    for row in np.flatnonzero(~full):
+        top = np.flatnonzero(significant[row])
+        if top.size and top[-1] > 0:
+            roots = np.polynomial.polynomial.polyroots(slope[row, :top[-1] + 1]).real
+            result[row, :roots.size] = roots
+    return result
+
+
+def _newton(slope, points):
+    """One Newton step on each row's roots ``points`` (kept in [0, 1]) unless it worsens one."""
+    size = slope.shape[1]
+    powers = points[:, :, None] ** _POWERS_16[:size]
+    value = np.einsum('skn,sn->sk', powers, slope)
+    curvature = np.einsum('skn,sn->sk', powers[:, :, :-1], slope[:, 1:] * _POWERS_16[1:size])
+    with np.errstate(divide='ignore', invalid='ignore'):
+        trial = np.minimum(np.maximum(points - value / curvature, 0.0), 1.0)
+    trial_value = np.einsum('skn,sn->sk', trial[:, :, None] ** _POWERS_16[:size], slope)
+    better = np.abs(trial_value) < np.abs(value)   # (False for nan)
+    return np.where(better, trial, points)
+
+
+def _antidiagonals(degree):
+    """Return the 0/1 matrix summing entry (i, j) of a flattened outer product into i + j."""
+    matrix = np.zeros(((degree + 1) ** 2, 2 * degree + 1))
+    for i in range(degree + 1):
+        for j in range(degree + 1):
+            matrix[i * (degree + 1) + j, i + j] = 1.0
+    return matrix
+
+
+_ANTIDIAGONALS = {degree: _antidiagonals(degree) for degree in range(1, 6)}
 
 
 def _frozen(array):
