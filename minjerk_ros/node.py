@@ -48,7 +48,7 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParam
 import rclpy
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import ParameterException, ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -80,11 +80,11 @@ def _stamp(nanoseconds):
     return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
-def _descriptor(name, spec):
+def _descriptor(name, spec, read_only=None):
     descriptor = ParameterDescriptor(
         name=name,
         description=spec.description + (f' Unit: {spec.unit}.' if spec.unit else ''),
-        read_only=spec.read_only,
+        read_only=spec.read_only if read_only is None else read_only,
         # Types are checked by the node itself, so that a refusal always names the
         # parameter, integers are accepted for doubles and [] for empty arrays.
         dynamic_typing=True)
@@ -110,14 +110,28 @@ def _canonical(parameter):
     return parameter
 
 
+class _UnknownParameters(ParameterNotDeclaredException):
+    """rclpy's refusal of undeclared parameters, with a message naming them."""
+
+    def __init__(self, message):
+        # (rclpy's own message lists the names from a spent generator: often '[]'.)
+        Exception.__init__(self, message)
+
+
 class MinJerkNode(Node):
     """Plan minimum-jerk movements on request and publish their reference velocity."""
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
+        # The command lines this node's parameters come from, read again at start-up
+        # for what ROS 2 changes silently (_check_overrides): its own cli_args and,
+        # as rclpy.init takes them by default, the process's arguments.
+        self._ros_argv = list(kwargs.get('cli_args') or ()) + (
+            list(sys.argv) if kwargs.get('use_global_arguments', True) else [])
         super().__init__(node_name, **kwargs)
         self._path_lock = threading.Lock()
         self._path_cache = (None, None, None)
         self._path_request = None
+        self._path_last = None  # the last (trajectory, start_ns) queued for ~/path
         self._path_msg = Path()
         self._path_poses = []
         self._staged = {}  # thread id -> what _validate_parameters accepted, to commit
@@ -131,16 +145,23 @@ class MinJerkNode(Node):
     # --- setup ----------------------------------------------------------------
 
     def _setup(self):
+        # Read-only parameters are declared writable, stored with their canonical
+        # type below (-p rate_hz:=100 is stored as 100.0), then made read-only.
         for name, spec in params.SPECS.items():
             default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
-            self.declare_parameter(name, default, _descriptor(name, spec))
+            self.declare_parameter(name, default, _descriptor(name, spec, read_only=False))
+        self._check_overrides()
         values = {}
         for name in params.SPECS:
-            value, reason = params.check_value(name, self.get_parameter(name).value)
+            value, reason = params.check_initial(name, self.get_parameter(name).value)
             if reason:
                 raise ValueError(reason)
             values[name] = value
-        reason = params.check_snapshot(values)
+        # At start-up the values change from the defaults: a goal of another dimension
+        # needs its via points from the same files and rules.
+        given = set(self._parameter_overrides) & set(params.SPECS)
+        reason = (params.check_snapshot(values) or
+                  params.check_dimension_change(params.defaults(), values, given))
         if reason:
             raise ValueError(reason)
         self._values = values
@@ -148,10 +169,14 @@ class MinJerkNode(Node):
         self._reference = Reference(
             values['initial_position'], self._period_ns, self._now_ns)
         self._pending = self._plan_next(values)
-        # Store our parameters with their canonical types (e.g. [] as double[]).
+        # Store our parameters with their canonical types ([] as double[], 100 as 100.0).
         self.set_parameters([
-            _canonical(self.get_parameter(name)) for name, spec in params.SPECS.items()
-            if not spec.read_only])
+            Parameter(name, _CANONICAL_TYPE[spec.kind],
+                      list(values[name]) if isinstance(values[name], tuple) else values[name])
+            for name, spec in params.SPECS.items()])
+        for name, spec in params.SPECS.items():
+            if spec.read_only:
+                self.set_descriptor(name, _descriptor(name, spec))
         self.add_pre_set_parameters_callback(self._on_pre_set_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._commit_parameters)
@@ -201,7 +226,27 @@ class MinJerkNode(Node):
 
     # --- parameters -----------------------------------------------------------
 
+    def _check_overrides(self):
+        """Refuse start-up values this node would not use as they were written."""
+        # Unknown names: a typo (durration) would silently leave the default.
+        # (rclpy keeps params-file and -p values in _parameter_overrides; the names
+        # it has not declared by now are nobody's.)
+        declared = self.list_parameters([], 0).names
+        unknown = set(self._parameter_overrides) - set(declared)
+        if unknown:
+            raise ValueError(params.unknown_reason(
+                unknown, declared, f' for {self.get_fully_qualified_name()}, from a params '
+                f'file or -p (remove it or correct its name)'))
+        # Nested lists and control characters, which ROS 2 changes before we see them.
+        reasons = params.scan_arguments(self._ros_argv, self.get_fully_qualified_name())
+        if reasons:
+            raise ValueError('; '.join(reasons))
+
     def _on_pre_set_parameters(self, parameters):
+        unknown = [p.name for p in parameters if not self.has_parameter(p.name)]
+        if unknown:
+            raise _UnknownParameters(
+                params.unknown_reason(unknown, self.list_parameters([], 0).names))
         return [_canonical(parameter) for parameter in parameters]
 
     def _validate_parameters(self, parameters):
@@ -216,7 +261,8 @@ class MinJerkNode(Node):
             if reason:
                 return self._refuse(reason)
             values[parameter.name] = value
-        reason = params.check_snapshot(values)
+        reason = (params.check_snapshot(values) or params.check_dimension_change(
+            self._values, values, {p.name for p in owned}))
         if reason:
             return self._refuse(reason)
         trajectory = self._pending
@@ -236,11 +282,14 @@ class MinJerkNode(Node):
         if staged is None or staged[0] != tuple(p.name for p in parameters):
             return  # not ours (declarations, foreign parameters)
         _, values, trajectory, replan = staged
-        if values['frame_id'] != self._values['frame_id']:
+        reframed = values['frame_id'] != self._values['frame_id']
+        if reframed:
             with self._path_lock:
                 self._path_cache = (None, None, None)
         self._values = values
         self._pending = trajectory
+        if reframed and not replan and self._path_last is not None:
+            self._publish_path(*self._path_last)  # again, in the new frame
         if replan:
             self._publish_path(trajectory, self._now_ns())
             self.get_logger().info(
@@ -446,7 +495,7 @@ class MinJerkNode(Node):
 
     def _publish_path(self, trajectory, start_ns):
         """Queue the sampled plan for ~/path, sent within PATH_PERIOD (_flush_path)."""
-        self._path_request = (trajectory, start_ns)
+        self._path_request = self._path_last = (trajectory, start_ns)
 
     def _flush_path(self):
         """Publish the queued ~/path, each pose stamped when the reference passes it."""
