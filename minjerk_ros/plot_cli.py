@@ -7,6 +7,13 @@ Examples::
     minjerk_plot --goal 0 0.3 --via 0.1 0.2 --duration 1
     minjerk_plot --goal 0.3 0.2 0.1 --via 0.1 0.2 0.3 --via 0.25 0.1 0.2 --duration 1.5
     minjerk_plot --example 1 --recorded trial.csv --output out/
+    minjerk_plot --example 1 --recorded fixed.csv --label fixed
+        --recorded adaptive.csv --label adaptive
+
+A ``--recorded`` file with the robot's velocity (``minjerk_record --actual``)
+is drawn as reference against robot per axis with the error ``e(t)``, and its
+trial metrics are printed (:mod:`minjerk_ros.trial_metrics`); several such
+files become the columns of one figure.
 """
 
 import argparse
@@ -14,7 +21,7 @@ import math
 import os
 import sys
 
-from minjerk_ros import plotting
+from minjerk_ros import plotting, trial_metrics
 
 PROG = 'minjerk_plot'
 
@@ -73,8 +80,16 @@ def build_parser():
                         '(default: the current directory)')
     parser.add_argument('--name', metavar='STEM',
                         help='file name of a --goal movement without .png (default: movement)')
-    parser.add_argument('--recorded', metavar='FILE.csv',
-                        help='a CSV written by minjerk_record, overlaid on the plan')
+    parser.add_argument('--recorded', metavar='FILE.csv', action='append',
+                        help='a CSV written by minjerk_record, overlaid on the plan; with '
+                        "the robot's velocity (--actual), repeatable: one column each")
+    parser.add_argument('--label', action='append', metavar='TEXT',
+                        help='name of the --recorded file of the same position (default: '
+                        'the file name)')
+    parser.add_argument('--goal-tolerance', type=_finite_float, metavar='M',
+                        default=trial_metrics.GOAL_TOLERANCE,
+                        help='distance to the goal (m) that counts as reached (default '
+                        f'{trial_metrics.GOAL_TOLERANCE:g})')
     parser.add_argument('--time-offset', type=_finite_float, metavar='S',
                         help='recorded time (s) at which the plan starts; default: fitted')
     parser.add_argument('--samples', type=_positive_int, default=plotting.SAMPLES,
@@ -128,14 +143,25 @@ def main(argv=None):
         parser.error('--recorded overlays one movement: give one --example or a --goal')
     if args.time_offset is not None and args.recorded is None:
         parser.error('--time-offset goes with --recorded')
+    if args.label is not None and len(args.label) != len(args.recorded or ()):
+        parser.error(f'--label given {len(args.label)} times for '
+                     f'{len(args.recorded or ())} --recorded files')
+    if not args.goal_tolerance > 0.0:
+        parser.error(f'--goal-tolerance must be > 0, got {args.goal_tolerance:g}')
 
-    recorded = None
-    if args.recorded is not None:
+    recordings = []
+    for name in args.recorded or ():
         try:
-            recorded = plotting.load_recorded(args.recorded)
+            recordings.append(plotting.load_recorded(name))
         except (OSError, ValueError) as e:
             print(f'{PROG}: error: cannot read --recorded: {e}', file=sys.stderr)
             return 1
+    with_actual = [rec.has_actual for rec in recordings]
+    if len(recordings) > 1 and not all(with_actual):
+        missing = [n for n, has in zip(args.recorded, with_actual) if not has]
+        parser.error("several --recorded files need the robot's velocity in each "
+                     f'(minjerk_record --actual); {", ".join(missing)} has none')
+    recorded = recordings[0] if recordings and not with_actual[0] else None
 
     planned = []
     for stem, (start, goal, duration, vias), taus, caption in movements:
@@ -152,16 +178,40 @@ def main(argv=None):
         print(f'{PROG}: error: cannot create --output {args.output}: {e}', file=sys.stderr)
         return 1
     for stem, traj, taus, caption in planned:
+        path = os.path.join(args.output, stem + '.png')
+        if recordings and recorded is None:
+            status = _draw_trials(args, traj, recordings, caption, path)
+            if status:
+                return status
+            continue
         data = plotting.figure_data(traj, samples=max(args.samples, 2), recorded=recorded,
                                     reference_taus=taus, time_offset=args.time_offset,
                                     caption=caption)
-        path = os.path.join(args.output, stem + '.png')
         try:
             plotting.save_png(data, path, dpi=args.dpi)
         except OSError as e:
             print(f'{PROG}: error: cannot write {path}: {e}', file=sys.stderr)
             return 1
         print(f'{path}: {_summary(data)}')
+    return 0
+
+
+def _draw_trials(args, traj, recordings, caption, path):
+    """Print the metrics of each recorded trial and draw them into one PNG; return status."""
+    labels = args.label or [os.path.basename(name) for name in args.recorded]
+    trials = []
+    for name, label, rec in zip(args.recorded, labels, recordings):
+        metrics = trial_metrics.trial_metrics(rec, traj, offset=args.time_offset,
+                                              goal_tolerance=args.goal_tolerance)
+        trials.append((rec, metrics))
+        print(f'{name}: {label}: {metrics.summary()}')
+    fig = plotting.draw_trials(traj, trials, labels=labels, caption=caption, dpi=args.dpi)
+    try:
+        fig.savefig(path, format='png', dpi=args.dpi)
+    except OSError as e:
+        print(f'{PROG}: error: cannot write {path}: {e}', file=sys.stderr)
+        return 1
+    print(f'{path}: {len(trials)} trial(s) against the plan')
     return 0
 
 

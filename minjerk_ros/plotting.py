@@ -519,3 +519,75 @@ def save_png(data, path, *, figsize=FIGSIZE, dpi=DPI):
     fig = draw(data, figsize=figsize, dpi=dpi)
     fig.savefig(path, format='png', dpi=dpi)
     return path
+
+
+# --- trials: the robot's velocity against the reference --------------------------------
+
+TRIAL_FIGSIZE = (12.0, 7.0)
+
+
+def draw_trials(traj, trials, *, labels=None, caption='', figsize=TRIAL_FIGSIZE, dpi=DPI):
+    """
+    Draw recorded trials of ``traj`` side by side; return a matplotlib Figure.
+
+    ``trials`` is a list of ``(RecordedStream, TrialMetrics)`` (the recording
+    and :func:`minjerk_ros.trial_metrics.trial_metrics` of it), one column
+    each. Top: per axis the planned reference velocity (solid) and the
+    robot's (dashed), in the plan's time. Bottom: the velocity error ``e``
+    per axis and ``|e|`` (black), with the statistics window shaded. Each
+    column's title carries its metrics.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    if not trials:
+        raise ValueError('draw_trials needs at least one trial')
+    labels = list(labels) if labels else [f'trial {k + 1}' for k in range(len(trials))]
+    fig = Figure(figsize=figsize, dpi=dpi, layout='constrained')
+    FigureCanvasAgg(fig)
+    grid = fig.add_gridspec(2, len(trials), height_ratios=(1.4, 1.0))
+    dim = traj.dim
+    t_plan = np.linspace(0.0, float(traj.duration), SAMPLES)
+    v_plan = _planned(traj, 1, t_plan)
+    first = None
+    for col, ((rec, metrics), label) in enumerate(zip(trials, labels)):
+        ax_v = fig.add_subplot(grid[0, col], sharey=first)
+        ax_e = fig.add_subplot(grid[1, col], sharex=ax_v, sharey=None if first is None
+                               else fig.axes[1])
+        first = first or ax_v
+        t_lo, t_hi = -0.1 * traj.duration, metrics.window[1]
+        t_plot = np.r_[t_lo, t_plan, t_hi]
+        v_plot = np.vstack([v_plan[:1] * 0.0, v_plan, v_plan[-1:] * 0.0])
+        actual_t = np.asarray(rec.actual_time, dtype=float) - metrics.offset
+        actual_v = np.asarray(rec.actual_velocity, dtype=float)[:, :dim]
+        for i in range(dim):
+            ax_v.plot(t_plot, v_plot[:, i], color=AXIS_COLORS[i], lw=1.8,
+                      label=f'reference {AXIS_NAMES[i]}')
+            ax_v.plot(actual_t, actual_v[:, i], '--', color=AXIS_COLORS[i], lw=1.4,
+                      label=f'robot {AXIS_NAMES[i]}')
+            ax_e.plot(metrics.t, metrics.error[:, i], color=AXIS_COLORS[i], lw=1.2,
+                      label=f'$e_{AXIS_NAMES[i]}$')
+        ax_e.plot(metrics.t, np.linalg.norm(metrics.error, axis=1), color='k', lw=1.4,
+                  label='|e|')
+        ax_e.axvspan(*metrics.window, color='0.9', zorder=0)
+        if np.isfinite(metrics.time_to_goal):
+            for ax in (ax_v, ax_e):
+                ax.axvline(metrics.time_to_goal, color='tab:red', ls=':', lw=1.2,
+                           label='goal reached' if ax is ax_v else None)
+        ax_v.set_xlim(t_lo, t_hi)
+        ax_v.set_ylabel('velocity (m/s)')
+        ax_e.set_ylabel('error $e = v_{ref} - v$ (m/s)')
+        ax_e.set_xlabel('time $t$ (s), plan time')
+        ax_v.tick_params(labelbottom=False)
+        for ax in (ax_v, ax_e):
+            ax.grid(True, alpha=0.35)
+            ax.legend(loc='best', fontsize='x-small', framealpha=0.85, ncol=2)
+        reached = (f'goal at {metrics.time_to_goal:.2f} s'
+                   if np.isfinite(metrics.time_to_goal) else 'goal not reached')
+        ratio = metrics.jerk_cost / metrics.plan_jerk_cost
+        ax_v.set_title(f'{label}\nRMS |e| = {metrics.rms_error:.3f} m/s, peak '
+                       f'{metrics.peak_error:.3f} m/s, {reached}\njerk cost '
+                       f'{metrics.jerk_cost:.3g} (plan {metrics.plan_jerk_cost:.3g}, '
+                       f'\u00d7{ratio:.2g})', fontsize='medium')
+    fig.suptitle(movement_title(traj, caption=caption).split('\n')[0], fontsize='medium')
+    return fig

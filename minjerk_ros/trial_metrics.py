@@ -59,12 +59,12 @@ class TrialMetrics:
     def summary(self):
         """Return the metrics as one line of text."""
         ratio = self.jerk_cost / self.plan_jerk_cost if self.plan_jerk_cost > 0 else math.nan
-        reached = (f'{self.time_to_goal:.3f} s' if math.isfinite(self.time_to_goal)
+        reached = (f'reached at {self.time_to_goal:.3f} s' if math.isfinite(self.time_to_goal)
                    else 'not reached')
         return (f'RMS |e| {self.rms_error:.4f} m/s, peak |e| {self.peak_error:.4f} m/s at '
                 f'{self.peak_error_time:.3f} s, jerk cost {self.jerk_cost:.4g} m^2/s^5 '
-                f'(plan {self.plan_jerk_cost:.4g}, x{ratio:.3g}), goal within '
-                f'{self.goal_tolerance * 1e3:g} mm at {reached}')
+                f'(plan {self.plan_jerk_cost:.4g}, x{ratio:.3g}), goal (within '
+                f'{self.goal_tolerance * 1e3:g} mm) {reached}')
 
 
 def velocity_error(reference_t, reference_v, actual_t, actual_v):

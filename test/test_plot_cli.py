@@ -180,3 +180,63 @@ def test_installed_console_scripts(installed, tmp_path):
     assert result.returncode == 2
     assert 'minjerk_record: error: --count must be >= 1' in result.stderr
     assert 'Traceback' not in result.stderr
+
+
+def _trial_csv(path, lag, gain=1.0):
+    """Write a minjerk_record --actual file: example 1, the robot delayed by lag."""
+    from test_trial_metrics import _csv
+    from minjerk_ros.trajectory import plan
+    goal, vias, duration, _, _ = plot_cli.EXAMPLES['1']
+    traj = plan((0.0, 0.0), goal, duration, vias)
+    _csv(path, traj, 500.0, lag, gain=gain)
+    return traj
+
+
+def test_trials_with_the_robot_velocity_print_metrics_and_one_figure(tmp_path, capsys):
+    from minjerk_ros.trial_metrics import trial_metrics
+    traj = _trial_csv(tmp_path / 'fixed.csv', 0.08)
+    _trial_csv(tmp_path / 'adaptive.csv', 0.03, gain=0.95)
+    status = plot_cli.main(['--example', '1', '--recorded', str(tmp_path / 'fixed.csv'),
+                            '--label', 'fixed', '--recorded', str(tmp_path / 'adaptive.csv'),
+                            '--label', 'adaptive', '--output', str(tmp_path)])
+    out = capsys.readouterr().out
+    assert status == 0, out
+    for name in ('fixed', 'adaptive'):
+        expected = trial_metrics(plotting.load_recorded(tmp_path / f'{name}.csv'), traj)
+        assert f'{tmp_path / name}.csv: {name}: {expected.summary()}' in out
+    png = tmp_path / 'example_1.png'
+    assert png.is_file()
+    assert mpimg.imread(png).shape[:2] == (round(plotting.TRIAL_FIGSIZE[1] * plotting.DPI),
+                                           round(plotting.TRIAL_FIGSIZE[0] * plotting.DPI))
+
+
+def test_draw_trials_shows_reference_robot_and_error(tmp_path):
+    from minjerk_ros.trial_metrics import trial_metrics
+    traj = _trial_csv(tmp_path / 'a.csv', 0.05)
+    rec = plotting.load_recorded(tmp_path / 'a.csv')
+    metrics = trial_metrics(rec, traj)
+    fig = plotting.draw_trials(traj, [(rec, metrics)], labels=['lagging'])
+    ax_v, ax_e = fig.axes[:2]
+    robot = [line for line in ax_v.get_lines() if line.get_label().startswith('robot')]
+    assert [line.get_label() for line in robot] == ['robot x', 'robot y']
+    np.testing.assert_array_equal(robot[1].get_ydata(), rec.actual_velocity[:, 1])
+    np.testing.assert_allclose(robot[1].get_xdata(), rec.actual_time - metrics.offset)
+    norm = [line for line in ax_e.get_lines() if line.get_label() == '|e|'][0]
+    np.testing.assert_allclose(norm.get_ydata(), np.linalg.norm(metrics.error, axis=1))
+    assert 'lagging' in ax_v.get_title() and f'{metrics.rms_error:.3f}' in ax_v.get_title()
+
+
+@pytest.mark.parametrize('extra,message', [
+    (['--label', 'a', '--label', 'b'], '--label given 2 times for 1 --recorded files'),
+    (['--goal-tolerance', '0'], '--goal-tolerance must be > 0'),
+    (['--recorded', 'PLAIN'], "several --recorded files need the robot's velocity"),
+])
+def test_bad_trial_arguments_exit_2(tmp_path, extra, message):
+    _trial_csv(tmp_path / 'a.csv', 0.05)
+    plain = tmp_path / 'plain.csv'
+    plain.write_text(','.join(plotting.RECORD_COLUMNS) + '\n1.0,,0.1,0,0,,,,\n')
+    extra = [str(plain) if e == 'PLAIN' else e for e in extra]
+    result = run_cli('--example', '1', '--recorded', str(tmp_path / 'a.csv'), *extra,
+                     '--output', str(tmp_path))
+    assert result.returncode == 2, result.stderr
+    assert message in result.stderr and 'Traceback' not in result.stderr

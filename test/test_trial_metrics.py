@@ -74,7 +74,7 @@ def test_time_to_goal_by_hand():
 
 
 def _csv(path, traj, start, lag, gain=1.0, rate=100.0, actual_rate=200.0, stamped=True):
-    """A recording: the reference from start, the robot = gain * reference delayed by lag."""
+    """Write a recording: reference from start, robot = gain * reference delayed by lag."""
     ref_t = start - 0.2 + np.arange(int(2.5 * rate)) / rate
     act_t = start - 0.2 + np.arange(int(2.5 * actual_rate)) / actual_rate + 0.0013
 
@@ -126,7 +126,7 @@ def test_trial_metrics_of_a_recording(tmp_path, stamped):
     position = traj.position(local - lag)
     near = np.linalg.norm(position - traj.goal, axis=1) <= 0.005
     assert m.time_to_goal == pytest.approx(local[np.argmax(near & (local >= 0))], abs=0.006)
-    assert 'RMS |e|' in m.summary() and 'goal within 5 mm at' in m.summary()
+    assert 'RMS |e|' in m.summary() and 'goal (within 5 mm) reached at' in m.summary()
 
 
 def test_trial_metrics_needs_the_actual_stream(tmp_path):
