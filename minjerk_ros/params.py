@@ -259,13 +259,13 @@ def check_dimension_change(old, new, changed):
             f'request (set_parameters_atomically, or the same params file)')
 
 
-def unknown_reason(names, known):
+def unknown_reason(names, known, where=''):
     """Name parameters this node does not have, each with the closest known name."""
     shown = []
     for name in sorted(names):
         close = difflib.get_close_matches(name, known, n=1)
         shown.append(f'{name!r}' + (f' (did you mean {close[0]!r}?)' if close else ''))
-    return (f'unknown parameter{"s" if len(shown) > 1 else ""} {", ".join(shown)}; '
+    return (f'unknown parameter{"s" if len(shown) > 1 else ""} {", ".join(shown)}{where}; '
             f'this node has: {", ".join(sorted(known))}')
 
 

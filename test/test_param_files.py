@@ -9,11 +9,15 @@ Parameter files and -p rules as rclpy really reads them, and the node's answers.
 
 import re
 
+from conftest import call_future
 from minjerk_ros import params
+import numpy as np
 import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+import yaml
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -127,3 +131,224 @@ def test_section_matching_agrees_with_rclpy(tmp_path, key, namespace):
     applied = 'duration' in _overrides(['prog', '--ros-args', '--params-file', path], namespace)
     fqn = f'{namespace or ""}/minjerk'
     assert params.node_pattern_matches(key, fqn) is applied
+
+
+# --- the node's answers ---------------------------------------------------------
+
+
+class Running:
+    """A MinJerkNode from command-line style arguments, a client, and a spinning executor."""
+
+    def __init__(self, context, spin_thread, cli_args, namespace=''):
+        from minjerk_ros.node import MinJerkNode
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter_client import AsyncParameterClient
+        self.node = MinJerkNode(context=context, cli_args=['--ros-args', *cli_args])
+        self.fqn = self.node.get_fully_qualified_name()
+        self.client = rclpy.create_node('param_files_client', context=context)
+        self.parameters = AsyncParameterClient(self.client, self.fqn)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.client)
+        self.thread = spin_thread(self.executor)
+        assert self.parameters.wait_for_services(timeout_sec=10.0)
+
+    def dump(self):
+        """Return what ``ros2 param dump`` prints for the node, as ros2cli builds it."""
+        # ros2param/verb/dump.py (Humble and later): list_parameters, then get_parameters
+        # of the sorted names, each value by ros2param.api.get_value, nested at '.',
+        # under the node's full name; yaml.dump(default_flow_style=False).
+        names = sorted(call_future(self.parameters.list_parameters()).result.names)
+        values = call_future(self.parameters.get_parameters(names)).values
+        tree = {}
+        for name, value in zip(names, values):
+            *parents, last = name.split('.')
+            branch = tree
+            for parent in parents:
+                branch = branch.setdefault(parent, {})
+            branch[last] = _get_value(value)
+        return yaml.dump({self.fqn: {'ros__parameters': tree}}, default_flow_style=False)
+
+    def close(self):
+        self.thread.stop()
+        self.executor.shutdown(timeout_sec=2.0)
+        self.client.destroy_node()
+        self.node.destroy_node()
+
+
+def _get_value(value):
+    """ros2param.api.get_value: the Python value of a ParameterValue message."""
+    from rcl_interfaces.msg import ParameterType as T
+    fields = {T.PARAMETER_BOOL: 'bool_value', T.PARAMETER_INTEGER: 'integer_value',
+              T.PARAMETER_DOUBLE: 'double_value', T.PARAMETER_STRING: 'string_value',
+              T.PARAMETER_BYTE_ARRAY: 'byte_array_value',
+              T.PARAMETER_BOOL_ARRAY: 'bool_array_value',
+              T.PARAMETER_INTEGER_ARRAY: 'integer_array_value',
+              T.PARAMETER_DOUBLE_ARRAY: 'double_array_value',
+              T.PARAMETER_STRING_ARRAY: 'string_array_value'}
+    if value.type not in fields:
+        return None
+    got = getattr(value, fields[value.type])
+    return got if value.type <= T.PARAMETER_STRING else list(got)
+
+
+@pytest.fixture
+def running(spin_thread):
+    """Yield a factory of Running nodes, each in a context of its own; all closed after."""
+    made = []
+
+    def start(*cli_args):
+        context = Context()
+        rclpy.init(context=context)
+        try:
+            made.append((Running(context, spin_thread, cli_args), context))
+        except BaseException:
+            rclpy.try_shutdown(context=context)
+            raise
+        return made[-1][0]
+
+    yield start
+    for item, context in made:
+        try:
+            item.close()
+        finally:
+            rclpy.try_shutdown(context=context)
+
+
+def _stored(node):
+    """Return {name: (type name, value)} of every parameter a node holds."""
+    names = node.list_parameters([], 0).names
+    return {name: (node.get_parameter(name).type_.name, _plain(node.get_parameter(name).value))
+            for name in names}
+
+
+def _plain(value):
+    return list(value) if isinstance(value, (list, tuple)) or hasattr(value, 'tolist') else value
+
+
+def _same_plan(a, b):
+    return (np.array_equal(a.breakpoints, b.breakpoints) and
+            np.array_equal(a.coefficients, b.coefficients))
+
+
+DUMPED_CASES = {
+    # Every value a dump can hold for us, including [] (which ROS 2 reads back untyped)
+    # and read-only parameters given as integers.
+    'defaults': [],
+    'straight, empty start, integers': [
+        'straight.yaml', 'minjerk:\n  ros__parameters:\n    goal: [0.25, 0.05]\n'
+        '    via_points: []\n    start: []\n    duration: 2\n    rate_hz: 250\n'
+        '    stop_duration: 0\n    frame_id: map\n    publish_when_idle: false\n'
+        '    stamped: true\n    initial_position: [0, 0]\n'],
+    '3-D with a start, namespaced': [
+        'three.yaml', '/**:\n  ros__parameters:\n    goal: [0.1, 0.2, 0.3]\n'
+        '    via_points: [0.05, 0.1, 0.05, 0.1, 0.15, 0.2]\n    start: [0.0, 0.0, 0.1]\n'
+        '    initial_position: [0.0, 0.0, 0.0]\n    duration: 1.5\n', '-r', '__ns:=/left'],
+}
+
+
+@pytest.mark.parametrize('case', DUMPED_CASES)
+def test_a_dump_loads_again_and_gives_the_same_node(running, tmp_path, case):
+    args = list(DUMPED_CASES[case])
+    if args:
+        args[:2] = ['--params-file', _write(tmp_path, args[1], args[0])]
+    first = running(*args)
+    dump = first.dump()
+    before, plan_before = _stored(first.node), first.node.pending_trajectory
+    fqn = first.fqn
+    first.close()
+    path = _write(tmp_path, dump, 'dump.yaml')
+    # A dump is keyed by the full node name: it needs the same namespace to apply.
+    namespace = ['-r', f'__ns:={fqn.rsplit("/", 1)[0]}'] if fqn.count('/') > 1 else []
+    second = running('--params-file', path, *namespace)
+    assert second.fqn == fqn
+    assert _stored(second.node) == before, dump
+    assert _same_plan(second.node.pending_trajectory, plan_before)
+    # And what a dump holds is typed as the node declares it: doubles, never integers.
+    loaded = yaml.safe_load(dump)[fqn]['ros__parameters']
+    for name, spec in params.SPECS.items():
+        if spec.kind == 'seconds':
+            assert isinstance(loaded[name], float), (name, loaded[name])
+    assert second.dump() == dump
+
+
+@pytest.mark.parametrize('args', [
+    ['--params-file', 'FILE:minjerk:\n  ros__parameters:\n    via_points: []\n    start: []\n'],
+    ['-p', 'via_points:=[]', '-p', 'start:=[]'],
+])
+def test_empty_lists_mean_what_the_readme_says(running, tmp_path, args):
+    if args[1].startswith('FILE:'):
+        args[1] = _write(tmp_path, args[1][5:])
+    h = running(*args)
+    for name in ('via_points', 'start'):
+        stored = h.node.get_parameter(name)
+        assert (stored.type_.name, list(stored.value)) == ('DOUBLE_ARRAY', [])
+    trajectory = h.node.pending_trajectory
+    assert trajectory.via_times.size == 0  # straight
+    assert trajectory.start.tolist() == [0.0, 0.0]  # from the reference position
+
+
+@pytest.mark.parametrize('args', [
+    ['--params-file', 'FILE:minjerk:\n  ros__parameters:\n    rate_hz: 100\n    duration: 2\n'
+     '    stop_duration: 0\n    goal: [0, 1]\n    initial_position: [0, 0]\n'
+     '    via_points: [0, 2]\n    max_velocity: 10\n'],
+    ['-p', 'rate_hz:=100', '-p', 'duration:=2', '-p', 'stop_duration:=0', '-p', 'goal:=[0, 1]',
+     '-p', 'initial_position:=[0, 0]', '-p', 'via_points:=[0, 2]', '-p', 'max_velocity:=10'],
+])
+def test_integers_are_stored_as_doubles(running, tmp_path, args):
+    if args[1].startswith('FILE:'):
+        args[1] = _write(tmp_path, args[1][5:])
+    h = running(*args)
+    stored = _stored(h.node)
+    assert stored['rate_hz'] == ('DOUBLE', 100.0)
+    assert stored['duration'] == ('DOUBLE', 2.0)
+    assert stored['stop_duration'] == ('DOUBLE', 0.0)
+    assert stored['goal'] == ('DOUBLE_ARRAY', [0.0, 1.0])
+    assert stored['initial_position'] == ('DOUBLE_ARRAY', [0.0, 0.0])
+    assert stored['via_points'] == ('DOUBLE_ARRAY', [0.0, 2.0])
+    # Read-only stays read-only, and remote clients see the double too.
+    assert h.node.describe_parameter('rate_hz').read_only
+    (value,) = call_future(h.parameters.get_parameters(['rate_hz'])).values
+    assert (value.type, value.double_value) == (Parameter.Type.DOUBLE.value, 100.0)
+    (result,) = call_future(h.parameters.set_parameters(
+        [Parameter('rate_hz', Parameter.Type.DOUBLE, 50.0)])).results
+    assert not result.successful and 'rate_hz' in result.reason
+
+
+@pytest.mark.parametrize('text, rules, match', [
+    # Nested lists: ROS 2 would flatten them; refused, with the flat list to write.
+    ('goal: [[0.0, 0.3]]', [],
+     r'^--params-file .*\(/minjerk\): goal: \[\[0\.0, 0\.3\]\] is a nested list, which ROS 2 '
+     r'would silently flatten; write one flat list: goal: \[0\.0, 0\.3\]$'),
+    ('', ['-p', 'via_points:=[[0.1, 0.2]]'], r'^-p via_points:=\[\[0\.1, 0\.2\]\]: via_points: '),
+    # A NUL would cut the frame id short ('a'); control characters are refused.
+    ('frame_id: "a\\x00b"', [], r"frame_id='a\\x00b': control characters \('\\x00'\) are not "
+                                r"allowed \(ROS 2 would store 'a'\)$"),
+    ('frame_id: "a\\tb"', [], r"frame_id='a\\tb': control characters \('\\t'\)"),
+    # Unknown parameters (a typo would otherwise leave the default silently).
+    ('durration: 5.0', [],
+     r"^unknown parameter 'durration' \(did you mean 'duration'\?\) for /minjerk, from a "
+     r'params file or -p \(remove it or correct its name\); this node has: duration, '),
+    ('', ['-p', 'via_point:=[0.1, 0.2]'], r"'via_point' \(did you mean 'via_points'\?\)"),
+    # [] where a number is wanted.
+    ('duration: []', [], r'^duration: got an empty list \[\], expected a number$'),
+    # A dimension change without its via points (the defaults are 2-D).
+    ('goal: [0.3]', [], r'^goal=\[0\.3\]: changes the dimension from 2 to 1, but '
+                        r'via_points=\[0\.1, 0\.2\] were not given'),
+])
+def test_start_up_refusals_name_the_cause(ros_context, tmp_path, text, rules, match):
+    from minjerk_ros.node import MinJerkNode
+    args = ['--ros-args', *rules]
+    if text:
+        args += ['--params-file', _write(tmp_path, HEAD + '    ' + text + '\n')]
+    with pytest.raises(ValueError) as refused:
+        MinJerkNode(context=ros_context, cli_args=args)
+    assert re.search(match, str(refused.value)), str(refused.value)
+    assert '\n' not in str(refused.value)
+
+
+def test_a_dimension_change_with_its_via_points_starts(running, tmp_path):
+    h = running('--params-file', _write(
+        tmp_path, HEAD + '    goal: [0.3]\n    via_points: [0.1]\n    initial_position: [0.0]\n'))
+    assert h.node.pending_trajectory.dim == 1
+    assert h.node.pending_trajectory.via_times.size == 1
