@@ -37,8 +37,8 @@ from minjerk_ros.timegrid import nanoseconds, on_nanosecond_grid, seconds
 import numpy as np
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-__all__ = ['JOINT_NAME', 'nanoseconds', 'on_nanosecond_grid', 'plan_message', 'seconds',
-           'stamp_nanoseconds', 'trajectory_from_message']
+__all__ = ['JOINT_NAME', 'hold_message', 'nanoseconds', 'on_nanosecond_grid', 'plan_message',
+           'seconds', 'stamp_nanoseconds', 'trajectory_from_message']
 
 # The one multi-DOF "joint" of the plan: the reference point.
 JOINT_NAME = 'minjerk'
@@ -116,6 +116,29 @@ def plan_message(trajectory, frame_id, start_stamp):
             transforms=[transform], velocities=[velocity], accelerations=[acceleration],
             time_from_start=_duration_msg(nanoseconds(knot))))
     msg.points = points
+    return msg
+
+
+def hold_message(position, frame_id, start_stamp):
+    """
+    Return the plan of a reference held at ``position`` from ``start_stamp`` on.
+
+    One point at ``time_from_start`` 0 with zero velocity and acceleration
+    (what trajectory consumers read as "hold here"): the node's ``~/plan``
+    after an immediate stop. ``trajectory_from_message`` refuses it (a plan
+    needs two points); ``position`` has 1 to 3 coordinates.
+    """
+    msg = MultiDOFJointTrajectory()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = _time_msg(start_stamp)
+    msg.joint_names = [JOINT_NAME]
+    transform = Transform()
+    (transform.translation.x, transform.translation.y,
+     transform.translation.z) = _pad3(np.asarray(position, dtype=float)[None])[0]
+    transform.rotation.w = 1.0
+    msg.points = [MultiDOFJointTrajectoryPoint(
+        transforms=[transform], velocities=[Twist()], accelerations=[Twist()],
+        time_from_start=_duration_msg(0))]
     return msg
 
 

@@ -40,7 +40,9 @@ import threading
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from minjerk_ros import motion, params
+from minjerk_ros.messages import hold_message, plan_message
 from minjerk_ros.reference import fmt as _fmt, Movement, NS, plan_summary, Reference, Rest
+from minjerk_ros.timegrid import on_nanosecond_grid
 from minjerk_ros.trajectory import plan
 from nav_msgs.msg import Path
 import numpy as np
@@ -55,6 +57,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 NODE_NAME = 'minjerk'
 PATH_SAMPLES_MAX = 101  # poses in ~/path, evenly spaced in time
@@ -78,6 +81,12 @@ _CANONICAL_TYPE = {
 
 def _stamp(nanoseconds):
     return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def _plan_on_grid(*args, **kwargs):
+    # Every plan the node runs has its breakpoints on whole nanoseconds, the
+    # resolution of ROS time: then ~/plan carries it exactly (messages.py).
+    return on_nanosecond_grid(plan(*args, **kwargs))
 
 
 def _descriptor(name, spec, read_only=None):
@@ -167,7 +176,7 @@ class MinJerkNode(Node):
         self._values = values
         self._period_ns = int(round(NS / values['rate_hz']))
         self._reference = Reference(
-            values['initial_position'], self._period_ns, self._now_ns)
+            values['initial_position'], self._period_ns, self._now_ns, plan=_plan_on_grid)
         self._pending = self._plan_next(values)
         # Store our parameters with their canonical types ([] as double[], 100 as 100.0).
         self.set_parameters([
@@ -190,6 +199,12 @@ class MinJerkNode(Node):
         self._pose_pub = self.create_publisher(PoseStamped, 'reference_pose', 10)
         self._path_pub = self.create_publisher(
             Path, '~/path', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        # ~/plan: the movement that runs, stamped with its start on the node clock;
+        # ~/plan_preview: the accepted plan ~/start would run from rest, stamp zero.
+        plan_qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._plan_pub = self.create_publisher(MultiDOFJointTrajectory, '~/plan', plan_qos)
+        self._preview_pub = self.create_publisher(
+            MultiDOFJointTrajectory, '~/plan_preview', plan_qos)
         self._trigger_services = [
             self.create_service(Trigger, '~/start', self._on_start),
             self.create_service(Trigger, '~/stop', self._on_stop)]
@@ -200,6 +215,7 @@ class MinJerkNode(Node):
             PATH_PERIOD, self._flush_path, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._publish_path(self._pending, self._now_ns())
         self._flush_path()
+        self._preview_pub.publish(plan_message(self._pending, values['frame_id'], 0))
 
         # The stream thread (see the module docstring).
         self._announced = self._reference.state
@@ -288,6 +304,7 @@ class MinJerkNode(Node):
                 self._path_cache = (None, None, None)
         self._values = values
         self._pending = trajectory
+        self._preview_pub.publish(plan_message(trajectory, values['frame_id'], 0))
         if reframed and not replan and self._path_last is not None:
             self._publish_path(*self._path_last)  # again, in the new frame
         if replan:
@@ -318,8 +335,8 @@ class MinJerkNode(Node):
                 raise ValueError(f'goal={_fmt(values["goal"])}: {error}; give start with '
                                  f'{dim} values to change dimension') from None
         try:
-            return plan(start, values['goal'], values['duration'],
-                        params.via_point_list(values))
+            return _plan_on_grid(start, values['goal'], values['duration'],
+                                 params.via_point_list(values))
         except ValueError as error:  # PlanningError is a ValueError
             shown = ', '.join(f'{name}={values[name]!r}' if name == 'duration' else
                               f'{name}={_fmt(values[name])}'
@@ -347,8 +364,8 @@ class MinJerkNode(Node):
         via = params.via_point_list(values)
 
         def planner(start, velocity, acceleration):
-            return plan(start, goal, duration, via,
-                        start_velocity=velocity, start_acceleration=acceleration)
+            return _plan_on_grid(start, goal, duration, via,
+                                 start_velocity=velocity, start_acceleration=acceleration)
 
         try:
             outcome = self._reference.start(
@@ -361,10 +378,11 @@ class MinJerkNode(Node):
         movement = outcome.state
         trajectory = movement.trajectory
         self._publish_path(trajectory, movement.start_ns)
+        stamp = self._publish_plan(plan_message, trajectory, movement.start_ns)
         how = ', re-planned from the moving reference' if outcome.replanned else ''
         response.success = True
         response.message = (f'started to {_fmt(trajectory.goal)} m: '
-                            f'{plan_summary(trajectory)}{how}')
+                            f'{plan_summary(trajectory)}{how}; {stamp}')
         self.get_logger().info(response.message)
         return response
 
@@ -373,10 +391,12 @@ class MinJerkNode(Node):
         state = outcome.state
         if isinstance(state, Movement):
             self._publish_path(state.trajectory, state.start_ns)
+            stamp = self._publish_plan(plan_message, state.trajectory, state.start_ns)
             response.message = (f'stopping in {state.trajectory.duration!r} s, at rest at '
-                                f'{_fmt(state.trajectory.goal)} m')
+                                f'{_fmt(state.trajectory.goal)} m; {stamp}')
         elif outcome.replanned:
-            response.message = f'stopped at {_fmt(state.position[:state.dim])} m'
+            stamp = self._publish_plan(hold_message, state.position[:state.dim], state.start_ns)
+            response.message = f'stopped at {_fmt(state.position[:state.dim])} m; {stamp}'
         else:
             response.message = f'already at rest at {_fmt(state.position[:state.dim])} m'
         response.success = True
@@ -492,6 +512,12 @@ class MinJerkNode(Node):
         if self._stream_thread is not None:
             self.stop_stream()
         return super().destroy_node()
+
+    def _publish_plan(self, build, what, start_ns):
+        """Publish ``build(what, frame_id, start_ns)`` on ~/plan; return its stamp as text."""
+        self._plan_pub.publish(build(what, self._values['frame_id'], start_ns))
+        # Exact, so a client can tell this plan from earlier ones (client.py).
+        return f'~/plan stamp {start_ns // NS}.{start_ns % NS:09d} s'
 
     def _publish_path(self, trajectory, start_ns):
         """Queue the sampled plan for ~/path, sent within PATH_PERIOD (_flush_path)."""

@@ -197,7 +197,7 @@ def test_on_grid_rounds_the_duration_and_keeps_the_start_state():
 
 
 def test_breakpoints_closer_than_a_nanosecond_are_refused():
-    tight = plan([0.0], [1.0], 1.0, [[0.4], [0.5]], via_times=[0.5, 0.5 + 2e-10])
+    tight = plan([0.0], [1.0], 1e-4, [[0.4], [0.5]], via_times=[5e-5, 5e-5 + 2e-10])
     with pytest.raises(PlanningError, match='closer than 1 ns'):
         timegrid.on_nanosecond_grid(tight)
 
@@ -281,3 +281,17 @@ def test_bad_dim_is_refused():
     with pytest.raises(ValueError, match='dim must be 1, 2 or 3'):
         messages.trajectory_from_message(messages.plan_message(_case('straight'), 'w', 0),
                                          dim=4)
+
+
+def test_hold_message_is_one_point_at_rest():
+    msg = messages.hold_message([0.1, 0.2], 'world', 5 * 10 ** 9)
+    assert msg.joint_names == ['minjerk'] and msg.header.frame_id == 'world'
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (5, 0)
+    (point,) = msg.points
+    translation = point.transforms[0].translation
+    assert (translation.x, translation.y, translation.z) == (0.1, 0.2, 0.0)
+    assert point.transforms[0].rotation.w == 1.0
+    assert messages.stamp_nanoseconds(point.time_from_start) == 0
+    assert point.velocities[0].linear.x == 0.0 and point.accelerations[0].linear.y == 0.0
+    with pytest.raises(ValueError, match='at least 2 points'):
+        messages.trajectory_from_message(msg)

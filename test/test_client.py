@@ -1,0 +1,187 @@
+"""MinJerkClient against the real node: with and without an executor thread, refusals, limits."""
+
+import threading
+import time
+
+from conftest import wait_until
+from minjerk_ros.client import MinJerkClient, MinJerkError
+from minjerk_ros.trajectory import plan
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+
+pytestmark = pytest.mark.timeout(90)
+
+EXACT = 1e-12
+
+
+def _relative_error(expected, actual):
+    scale = np.abs(expected).max()
+    return np.abs(actual - expected).max() / (scale if scale > 0.0 else 1.0)
+
+
+def _assert_same_curve(expected, actual, tolerance=EXACT):
+    times = np.concatenate([np.linspace(0.0, expected.duration, 2001), expected.breakpoints])
+    for name in ('position', 'velocity', 'acceleration'):
+        error = _relative_error(getattr(expected, name)(times), getattr(actual, name)(times))
+        assert error <= tolerance, f'{name}: relative error {error:.3g}'
+
+
+def _running(h):
+    return h.node.running_motion
+
+
+def _check_chapter_result(h, result):
+    # The node's own running plan, and plan() with the passage time the node chose.
+    running = _running(h)
+    assert running is not None
+    assert result.start_time.nanoseconds == running.start_ns
+    _assert_same_curve(running.trajectory, result.trajectory)
+    expected = plan([0.0, 0.0], [0.0, 0.3], 1.0, [[0.1, 0.2]],
+                    via_times=result.passage_times)
+    _assert_same_curve(expected, result.trajectory)
+    # ... which is the least-cost one, rounded to the nanosecond.
+    free = plan([0.0, 0.0], [0.0, 0.3], 1.0, [[0.1, 0.2]])
+    assert abs(result.passage_times[0] - free.via_times[0]) <= 0.5e-9 + 1e-15
+    assert result.duration == 1.0
+    np.testing.assert_allclose(result.tau, result.passage_times / 1.0, rtol=0, atol=0)
+    assert result.tau[0] == pytest.approx(0.5531, abs=5e-5)
+    assert 'started' in result.message
+
+
+def test_move_with_the_node_spun_in_another_thread(harness):
+    h = harness()
+    # h.client is in the harness's executor, spun by its thread: the client only waits.
+    client = MinJerkClient(h.client, 'minjerk')
+    assert h.client.executor is h.executor
+    result = client.move([0.0, 0.3], [[0.1, 0.2]], 1.0)
+    _check_chapter_result(h, result)
+    assert client.wait_until_done(timeout=5.0)
+    assert wait_until(lambda: _running(h) is None, timeout=2.0)
+
+
+def test_move_without_an_executor_spins_the_node_itself(harness, ros_context):
+    h = harness()
+    bare = rclpy.create_node('bare_caller', context=ros_context)
+    try:
+        assert bare.executor is None
+        client = MinJerkClient(bare, 'minjerk')
+        result = client.move([0.0, 0.3], [[0.1, 0.2]], 1.0)
+        _check_chapter_result(h, result)
+        assert client.wait_until_done(timeout=5.0)
+        # A second movement from where the first ended, straight.
+        again = client.move([0.3, 0.0], (), 1.0)
+        np.testing.assert_array_equal(again.trajectory.start, [0.0, 0.3])
+        assert len(again.passage_times) == 0
+        client.destroy()
+    finally:
+        bare.destroy_node()
+
+
+def test_move_from_a_callback_of_a_multithreaded_executor(harness, ros_context):
+    h = harness()
+    caller = rclpy.create_node('callback_caller', context=ros_context)
+    executor = MultiThreadedExecutor(num_threads=2, context=ros_context)
+    executor.add_node(caller)
+    client = MinJerkClient(caller, 'minjerk')
+    outcome = {}
+    done = threading.Event()
+
+    def once():
+        timer.cancel()
+        try:
+            outcome['result'] = client.move([0.0, 0.3], [[0.1, 0.2]], 1.0)
+        except Exception as error:  # reported below
+            outcome['error'] = error
+        done.set()
+
+    timer = caller.create_timer(0.01, once)
+    stop = threading.Event()
+    thread = threading.Thread(
+        target=lambda: [executor.spin_once(timeout_sec=0.05) for _ in iter(stop.is_set, True)],
+        daemon=True)
+    thread.start()
+    try:
+        assert done.wait(10.0)
+        assert 'error' not in outcome, outcome.get('error')
+        _check_chapter_result(h, outcome['result'])
+    finally:
+        stop.set()
+        thread.join(5.0)
+        executor.shutdown(timeout_sec=2.0)
+        caller.destroy_node()
+
+
+def test_refusals_raise_with_the_node_reason_and_change_nothing(harness):
+    h = harness()
+    client = MinJerkClient(h.client, 'minjerk')
+    first = client.move([0.0, 0.3], [[0.1, 0.2]], 1.0)
+    state = h.node._reference.state
+    pending = h.node.pending_trajectory
+    with pytest.raises(MinJerkError, match=r'via_points.*coincides|coincides'):
+        client.move([0.0, 0.3], [[0.0, 0.3]], 1.0)
+    with pytest.raises(MinJerkError, match='duration'):
+        client.move([0.0, 0.3], (), -1.0)
+    assert h.node._reference.state is state
+    assert h.node.pending_trajectory is pending
+    assert client.latest_plan is first.plan
+
+
+def test_via_times_is_refused_clearly(harness):
+    h = harness()
+    client = MinJerkClient(h.client, 'minjerk')
+    with pytest.raises(MinJerkError, match='no via_times parameter'):
+        client.move([0.0, 0.3], [[0.1, 0.2]], 1.0, via_times=[0.5])
+    assert _running(h) is None
+
+
+def test_no_node_raises_within_the_timeout(ros_context, spin_thread):
+    lonely = rclpy.create_node('lonely_caller', context=ros_context)
+    try:
+        client = MinJerkClient(lonely, 'nobody_here')
+        began = time.monotonic()
+        with pytest.raises(MinJerkError, match='not available'):
+            client.move([0.0, 0.3], timeout=0.5)
+        assert time.monotonic() - began < 5.0
+    finally:
+        lonely.destroy_node()
+
+
+def test_stop_returns_where_it_comes_to_rest(harness):
+    h = harness(stop_duration=0.2)
+    client = MinJerkClient(h.client, 'minjerk')
+    moved = client.move([0.0, 0.3], [[0.1, 0.2]], 1.0)
+    time.sleep(0.3)
+    stopped = client.stop()
+    assert stopped.trajectory is not None
+    running = _running(h)
+    _assert_same_curve(running.trajectory, stopped.trajectory)
+    assert stopped.start_time.nanoseconds == running.start_ns
+    np.testing.assert_array_equal(stopped.position, stopped.trajectory.goal)
+    # It continues the movement from the state at its start instant.
+    t = (stopped.start_time.nanoseconds - moved.start_time.nanoseconds) * 1e-9
+    for a, b in zip(moved.trajectory.state(t), stopped.trajectory.state(0.0)):
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
+    assert client.wait_until_done(timeout=5.0)
+    again = client.stop()
+    assert again.trajectory is None and 'rest' in again.message
+
+
+def test_single_threaded_executor_owner_can_use_the_client_between_spins(harness, ros_context):
+    # A node in a SingleThreadedExecutor that nobody spins while move() waits:
+    # the client must not hang forever; it reports the timeout.
+    h = harness()
+    idle = rclpy.create_node('idle_caller', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(idle)
+    try:
+        client = MinJerkClient(idle, 'minjerk')
+        began = time.monotonic()
+        with pytest.raises(MinJerkError, match='no answer'):
+            client.move([0.0, 0.3], [[0.1, 0.2]], 1.0, timeout=1.0)
+        assert time.monotonic() - began < 5.0
+        del h
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        idle.destroy_node()

@@ -1,0 +1,172 @@
+"""~/plan and ~/plan_preview through ROS: received, rebuilt, compared with plan() to 1e-12."""
+
+import time
+
+from conftest import wait_until
+from minjerk_ros import messages, motion
+from minjerk_ros.trajectory import plan
+import numpy as np
+import pytest
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+pytestmark = pytest.mark.timeout(90)
+
+EXACT = 1e-12
+PLAN_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _relative_error(expected, actual):
+    scale = np.abs(expected).max()
+    return np.abs(actual - expected).max() / (scale if scale > 0.0 else 1.0)
+
+
+def _assert_same_curve(expected, actual, tolerance=EXACT):
+    times = np.concatenate([[-0.1], np.linspace(0.0, expected.duration, 4001),
+                            expected.breakpoints, [expected.duration + 0.1]])
+    for name in ('position', 'velocity', 'acceleration'):
+        error = _relative_error(getattr(expected, name)(times), getattr(actual, name)(times))
+        assert error <= tolerance, f'{name}: relative error {error:.3g}'
+
+
+class PlanListener:
+    """Subscriptions to ~/plan and ~/plan_preview on a client node; messages kept in order."""
+
+    def __init__(self, node, name='minjerk'):
+        self.plans = []
+        self.previews = []
+        node.create_subscription(MultiDOFJointTrajectory, f'{name}/plan', self.plans.append,
+                                 PLAN_QOS)
+        node.create_subscription(MultiDOFJointTrajectory, f'{name}/plan_preview',
+                                 self.previews.append, PLAN_QOS)
+
+    def plan_stamped(self, stamp_ns, timeout=5.0):
+        """Return the ~/plan message with this header stamp (waits, bounded)."""
+        def find():
+            return next((m for m in reversed(self.plans)
+                         if messages.stamp_nanoseconds(m.header.stamp) == stamp_ns), None)
+        assert wait_until(lambda: find() is not None, timeout), \
+            f'no ~/plan stamped {stamp_ns} ns; got {[m.header.stamp for m in self.plans]}'
+        return find()
+
+
+def _started(h, listener, **values):
+    if values:
+        result = h.set_params_atomically(**values)
+        assert result.successful, result.reason
+    response = h.trigger('start')
+    assert response.success, response.message
+    running = h.node.running_motion
+    msg = listener.plan_stamped(running.start_ns)
+    assert f'~/plan stamp {running.start_ns // 10 ** 9}.{running.start_ns % 10 ** 9:09d} s' \
+        in response.message
+    return running, msg
+
+
+def _check_against_plan(msg, running, start, goal, duration, via, v0=None, a0=None):
+    dim = len(goal)
+    rebuilt = messages.trajectory_from_message(msg, dim=dim)
+    # 1. The node's own plan, the one it samples for the stream.
+    _assert_same_curve(running.trajectory, rebuilt)
+    # 2. plan() with the passage times the node chose (whole nanoseconds) ...
+    expected = plan(start, goal, duration, via, via_times=rebuilt.via_times,
+                    start_velocity=v0, start_acceleration=a0)
+    _assert_same_curve(expected, rebuilt)
+    # 3. ... which are the least-cost ones, rounded to the nanosecond.
+    free = plan(start, goal, duration, via, start_velocity=v0, start_acceleration=a0)
+    assert np.abs(rebuilt.via_times - free.via_times).max(initial=0.0) <= 0.5e-9 + 1e-15
+    assert rebuilt.cost() == pytest.approx(free.cost(), rel=1e-12)
+    assert msg.header.frame_id == 'world' and msg.joint_names == ['minjerk']
+    assert messages.stamp_nanoseconds(msg.header.stamp) == running.start_ns != 0
+    return rebuilt
+
+
+@pytest.mark.parametrize('name, values, via', [
+    ('straight', {'goal': [0.3, 0.0], 'via_points': []}, []),
+    ('one_via', {'goal': [0.0, 0.3], 'via_points': [0.1, 0.2]}, [[0.1, 0.2]]),
+    ('three_via', {'goal': [0.3, 0.1, 0.2], 'duration': 2.0,
+                   'via_points': [0.1, 0.05, 0.1, 0.2, -0.05, 0.15, 0.25, 0.1, 0.3]},
+     [[0.1, 0.05, 0.1], [0.2, -0.05, 0.15], [0.25, 0.1, 0.3]]),
+])
+def test_plan_message_is_the_plan(harness, name, values, via):
+    h = harness()
+    listener = PlanListener(h.client)
+    running, msg = _started(h, listener, **values)
+    goal = values['goal']
+    start = [0.0] * len(goal)
+    _check_against_plan(msg, running, start, goal, values.get('duration', 1.0), via)
+    assert len(msg.points) == len(via) + 2
+
+
+def test_replan_while_moving_and_smooth_stop(harness):
+    h = harness(stop_duration=0.2)
+    listener = PlanListener(h.client)
+    first, first_msg = _started(h, listener)
+    old = messages.trajectory_from_message(first_msg, dim=2)
+    time.sleep(0.3)
+    assert h.set_params_atomically(goal=[0.2, 0.1], via_points=[0.1, 0.0],
+                                   duration=1.5).successful
+    second, msg = _started(h, listener)
+    # The re-plan starts from the old plan's state at its start instant, exactly.
+    t = (second.start_ns - first.start_ns) * 1e-9
+    p, v, a = old.state(t)
+    rebuilt = _check_against_plan(msg, second, p, [0.2, 0.1], 1.5, [[0.1, 0.0]], v, a)
+    for expected, got in zip((p, v, a), rebuilt.state(0.0)):
+        np.testing.assert_allclose(got, expected, rtol=1e-13, atol=1e-15)
+    time.sleep(0.3)
+    response = h.trigger('stop')
+    assert response.success and 'stopping' in response.message, response.message
+    stop = h.node.running_motion
+    assert stop.kind == 'stopping'
+    stop_msg = listener.plan_stamped(stop.start_ns)
+    assert f'{stop.start_ns % 10 ** 9:09d} s' in response.message
+    t = (stop.start_ns - second.start_ns) * 1e-9
+    p, v, a = rebuilt.state(t)
+    duration = stop.trajectory.duration
+    goal = motion.stop_goal(p, v, a, duration)
+    stopped = messages.trajectory_from_message(stop_msg, dim=2)
+    _assert_same_curve(stop.trajectory, stopped)
+    expected = plan(p, goal, duration, start_velocity=v, start_acceleration=a)
+    _assert_same_curve(expected, stopped)
+    assert len(stop_msg.points) == 2
+
+
+def test_immediate_stop_publishes_a_hold(harness):
+    h = harness(stop_duration=0.0)
+    listener = PlanListener(h.client)
+    _started(h, listener)
+    time.sleep(0.2)
+    response = h.trigger('stop')
+    assert response.success and 'stopped at' in response.message
+    state = h.node._reference.state
+    msg = listener.plan_stamped(state.start_ns)
+    (point,) = msg.points
+    translation = point.transforms[0].translation
+    assert [translation.x, translation.y] == list(state.position[:2])
+    assert point.velocities[0].linear.x == point.velocities[0].linear.y == 0.0
+
+
+def test_preview_follows_accepted_parameters_with_stamp_zero(harness):
+    h = harness()
+    listener = PlanListener(h.client)
+    assert wait_until(lambda: listener.previews, timeout=5.0)  # transient local, from setup
+    first = listener.previews[-1]
+    assert messages.stamp_nanoseconds(first.header.stamp) == 0
+    _assert_same_curve(h.node.pending_trajectory, messages.trajectory_from_message(first, 2))
+    count = len(listener.previews)
+    result = h.set_params_atomically(goal=[0.3, 0.0], via_points=[0.2, 0.2])
+    assert result.successful
+    assert wait_until(lambda: len(listener.previews) > count, timeout=5.0)
+    preview = listener.previews[-1]
+    assert messages.stamp_nanoseconds(preview.header.stamp) == 0
+    rebuilt = messages.trajectory_from_message(preview, dim=2)
+    _assert_same_curve(h.node.pending_trajectory, rebuilt)
+    expected = plan([0.0, 0.0], [0.3, 0.0], 1.0, [[0.2, 0.2]], via_times=rebuilt.via_times)
+    _assert_same_curve(expected, rebuilt)
+    # A refusal publishes nothing; the running plan is not touched by a preview.
+    count = len(listener.previews)
+    (refused,) = h.set_params(via_points=[0.1])
+    assert not refused.successful
+    time.sleep(0.2)
+    assert len(listener.previews) == count
+    assert not listener.plans  # nothing started
