@@ -207,3 +207,156 @@ def exact_cost(coefficients, steps):
 # Gram matrix of the third derivatives of s^3, s^4, s^5 on [0, 1]:
 # integral of (6 c3 + 24 c4 s + 60 c5 s^2)^2 ds = c @ JERK_GRAM @ c.
 JERK_GRAM = np.array([[36.0, 72.0, 120.0], [72.0, 192.0, 360.0], [120.0, 360.0, 720.0]])
+
+
+# --- the well-conditioned solve: the knot derivatives up to the fourth ---------
+#
+# The curve is C4, so velocity, acceleration, jerk and snap are shared by the
+# two segments meeting at a knot. Taking all four as unknowns (not only the
+# velocity and acceleration) makes every segment's equations exact Taylor
+# relations between its end states with O(1) coefficients for any length
+# h <= 1, and a short segment a regular perturbation (its two knots merge).
+# The jerk and snap, hence the cost and the Hamiltonian condition, come out
+# of the solve directly instead of as a difference of large numbers
+# (docs/math.md, "Conditioning"). On a segment of length h, with
+# d5 = (s_R - s_L) / h its constant fifth derivative:
+#   j_R - j_L                           = (s_L + s_R) h / 2
+#   a_R - a_L - j_L h                   = (2 s_L + s_R) h^2 / 6
+#   v_R - v_L - a_L h - j_L h^2 / 2     = (3 s_L + s_R) h^3 / 24
+#   v_L + a_L h / 2 + j_L h^2 / 6 + (4 s_L + s_R) h^3 / 120 = (p_R - p_L) / h
+
+
+def knot_derivatives(steps, deltas, v0, a0):
+    """
+    Solve velocity, acceleration, jerk and snap at every knot.
+
+    ``steps`` has shape ``(batch, n + 1)`` (normalised segment lengths),
+    ``deltas`` ``(n + 1, dim)`` the position differences between consecutive
+    knots. Returns ``(batch, n + 2, 4, dim)``: for each knot (start, via
+    points, goal) the derivatives of order 1 to 4. Velocity and acceleration
+    are given at the start (v0, a0) and zero at the goal.
+
+    The data enter only as ``deltas / steps``: pass differences computed
+    from the original positions and times (exact for close points), not
+    differences of already rounded offsets, since a short segment's
+    derivatives are that sensitive to its end points.
+    """
+    slopes = deltas[None] / steps[:, :, None]
+    return _staircase(steps, slopes, v0, a0)
+
+
+def _staircase(steps, slopes, v0, a0):
+    """
+    Eliminate the segment relations knot by knot: O(n), vectorised over the batch.
+
+    The relations of a segment solved for its left knot (exact, by the same
+    Taylor identities read backwards)::
+
+        j_L = j_R - h (s_L + s_R) / 2
+        a_L = a_R - h j_R + h^2 (s_L + 2 s_R) / 6
+        v_L = slope - h a_R / 2 + h^2 j_R / 3 - h^3 (4 s_L + 11 s_R) / 120
+
+    and the one left over, on the right knot and s_L::
+
+        v_R - h a_R / 2 + h^2 j_R / 6 - h^3 (s_L + 4 s_R) / 120 = slope
+
+    Two relations on knot k are carried in (at the start v = v0, a = a0);
+    substituting the first three leaves three relations in (s_k, knot k + 1);
+    s_k is eliminated with partial pivoting among them, and the two left
+    become the relations carried to knot k + 1 (each scaled to unit size).
+    At the goal they fix its jerk and snap (v = a = 0). Every multiplier is
+    at most 1 in size: the growth bound of partial pivoting.
+    """
+    batch, segments = steps.shape
+    dim = slopes.shape[-1]
+    h = steps
+    h2, h3 = h * h, h * h * h
+    # Substitution: coefficients on (v, a, j, s)_k -> on (s_k, v, a, j, s)_{k+1}.
+    sub = np.zeros((batch, segments, 4, 5))
+    sub[:, :, 0, 0] = -h3 / 30.0
+    sub[:, :, 0, 2] = -0.5 * h
+    sub[:, :, 0, 3] = h2 / 3.0
+    sub[:, :, 0, 4] = -11.0 * h3 / 120.0
+    sub[:, :, 1, 0] = h2 / 6.0
+    sub[:, :, 1, 2] = 1.0
+    sub[:, :, 1, 3] = -h
+    sub[:, :, 1, 4] = h2 / 3.0
+    sub[:, :, 2, 0] = -0.5 * h
+    sub[:, :, 2, 3] = 1.0
+    sub[:, :, 2, 4] = -0.5 * h
+    sub[:, :, 3, 0] = 1.0
+    rows3 = np.zeros((batch, segments, 3, 5 + dim))
+    rows3[:, :, 2, 0] = -h3 / 120.0
+    rows3[:, :, 2, 1] = 1.0
+    rows3[:, :, 2, 2] = -0.5 * h
+    rows3[:, :, 2, 3] = h2 / 6.0
+    rows3[:, :, 2, 4] = -h3 / 30.0
+    rows3[:, :, 2, 5:] = slopes
+    carry = np.zeros((batch, 2, 4 + dim))
+    carry[:, 0, 0] = carry[:, 1, 1] = 1.0
+    carry[:, 0, 4:], carry[:, 1, 4:] = v0, a0
+    index = np.arange(batch)
+    for k in range(segments):
+        block = rows3[:, k]
+        block[:, :2, :5] = carry[:, :, :4] @ sub[:, k]
+        block[:, :2, 5:] = carry[:, :, 4:] - carry[:, :, :1] * slopes[:, k, None]
+        pivot = np.argmax(np.abs(block[:, :, 0]), axis=1)
+        chosen = block[index, pivot]
+        block[index, pivot] = block[:, 0]
+        block[:, 0] = chosen
+        block[:, 1:] -= (block[:, 1:, :1] / chosen[:, None, :1]) * chosen[:, None]
+        carry = block[:, 1:, 1:]
+        carry = carry / np.abs(carry[:, :, :4]).max(axis=2, keepdims=True)
+    states = np.empty((batch, segments + 1, 4, dim))
+    states[:, -1, :2] = 0.0
+    states[:, -1, 2:] = np.linalg.solve(carry[:, :, 2:4], carry[:, :, 4:])
+    for k in range(segments - 1, -1, -1):
+        after = states[:, k + 1]
+        pivot_row = rows3[:, k, 0]
+        snap = (pivot_row[:, 5:] - np.einsum('bi,bid->bd', pivot_row[:, 1:5], after)) \
+            / pivot_row[:, :1]
+        terms = sub[:, k, :3, 1:] @ after + sub[:, k, :3, :1] * snap[:, None]
+        states[:, k, 0] = terms[:, 0] + slopes[:, k]
+        states[:, k, 1:3] = terms[:, 1:]
+        states[:, k, 3] = snap
+    states[:, 0, 0], states[:, 0, 1] = v0, a0
+    return states
+
+
+def coefficients_from_derivatives(points, states, steps):
+    """Per-segment quintic coefficients (normalised time, ascending) from knot states."""
+    h = steps[:, None]
+    h2 = h * h
+    start = states[:-1]
+    coefficients = np.empty((len(steps), 6, points.shape[1]))
+    coefficients[:, 0] = points[:-1]
+    coefficients[:, 1] = start[:, 0] * h
+    coefficients[:, 2] = start[:, 1] * (0.5 * h2)
+    coefficients[:, 3] = start[:, 2] * (h2 * h / 6.0)
+    coefficients[:, 4] = start[:, 3] * (h2 * h2 / 24.0)
+    coefficients[:, 5] = (states[1:, 3] - start[:, 3]) * (h2 * h2 / 120.0)
+    return coefficients
+
+
+def costs_from_derivatives(steps, states):
+    """
+    Integral of the squared jerk for each batch entry, ``(batch,)``.
+
+    On a segment the jerk is ``j + s u + d u^2`` in ``u = t / h`` with
+    ``s = s_L h`` and ``d = (s_R - s_L) h / 2``; its squared integral is a
+    positive semidefinite form, so the result is never negative.
+    """
+    h = steps[:, :, None]
+    jerk = states[:, :-1, 2]
+    slope = states[:, :-1, 3] * h
+    curve = (states[:, 1:, 3] - states[:, :-1, 3]) * (0.5 * h)
+    density = (jerk * (jerk + slope + (2.0 / 3.0) * curve) + slope * (slope / 3.0 + 0.5 * curve)
+               + curve * curve / 5.0)
+    return (density.sum(axis=2) * steps).sum(axis=1)
+
+
+def gradient_from_derivatives(steps, states):
+    """Return d cost / d tau_i = 2 pi_i . v_i (Hamiltonian condition), ``(batch, n)``."""
+    fifth = (states[:, 1:, 3] - states[:, :-1, 3]) / steps[:, :, None]
+    jump = fifth[:, 1:] - fifth[:, :-1]
+    return 2.0 * (jump * states[:, 1:-1, 0]).sum(axis=-1)

@@ -20,8 +20,8 @@ from functools import lru_cache
 
 from minjerk_ros.curve import Trajectory
 from minjerk_ros.errors import PlanningError
-from minjerk_ros.fixed_times import exact_cost, knot_states, one_via_states, \
-    segment_coefficients
+from minjerk_ros.fixed_times import coefficients_from_derivatives, costs_from_derivatives, \
+    exact_cost, knot_derivatives, one_via_states, segment_coefficients
 from minjerk_ros.passage_times import optimal_passage_times
 from minjerk_ros.tau1 import tau1_polynomial
 import numpy as np
@@ -31,6 +31,16 @@ __all__ = ['PlanningError', 'Trajectory', 'plan', 'tau1_polynomial']
 MAX_DIM = 3
 # Two points closer than this (metres) are taken to coincide.
 COINCIDENCE_TOLERANCE = 1e-9
+# Shortest segment, as a fraction of the duration, that plan() represents;
+# the curve is verified to round-off down to it (docs/math.md,
+# "Conditioning"). Shorter passage-time gaps are refused.
+MIN_SEGMENT = 1e-6
+# One via point with both segments at least this long takes the 2 x 2
+# velocity-acceleration solve (cheaper, and as accurate there).
+_SHORTCUT_SEGMENT = 0.05
+# (A gap given as exactly MIN_SEGMENT of the duration may come out a few
+# ulps shorter after division by the duration.)
+_MIN_STEP = MIN_SEGMENT * (1.0 - 1e-9)
 
 
 def plan(start, goal, duration, via_points=(), *, via_times=None,
@@ -75,14 +85,19 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
     points = np.concatenate([start[None], vias, goal[None]])
     n = len(vias)
     # Solve in normalised units: time in units of the duration and lengths in
-    # units of the movement's extent, measured from the start. The problem is
-    # then equally well scaled for any duration and size (the search runs on
-    # a fixed simplex), and overflow can only happen when scaling back, where
-    # the finiteness checks below catch it.
+    # units of the movement's extent (a power of two, so that scaling is
+    # exact), measured from the start. The problem is then equally well
+    # scaled for any duration and size (the search runs on a fixed simplex),
+    # and overflow can only happen when scaling back, where the finiteness
+    # checks below catch it. The curve depends on the data only through
+    # position differences over time differences; both are taken from the
+    # inputs directly (exact for close points and close times), because a
+    # short segment's derivatives are as sensitive as that.
     with np.errstate(all='ignore'):
         if n:
             _check_distinct(points)
         offsets = points - start
+        deltas = points[1:] - points[:-1]
         # (0 * inf would be nan: a start at rest stays at rest for any duration.)
         v0 = velocity0 * duration if velocity0.any() else velocity0
         a0 = acceleration0 * duration ** 2 if acceleration0.any() else acceleration0
@@ -91,30 +106,34 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
             raise PlanningError(
                 f'start_velocity and start_acceleration are too large for duration '
                 f'{float(duration)!r} s to be represented in floating point')
-        scale = scale if scale > 0.0 else 1.0
-        offsets, v0, a0 = offsets / scale, v0 / scale, a0 / scale
+        scale = np.ldexp(1.0, np.frexp(scale)[1]) if scale > 0.0 else 1.0
+        offsets, deltas, v0, a0 = offsets / scale, deltas / scale, v0 / scale, a0 / scale
         if via_times is not None:
-            taus = _via_times(via_times, n, duration) / duration
+            times = _via_times(via_times, n, duration)
+            knots = np.concatenate([[0.0], times, [duration]])
         elif n == 0:
-            taus = np.empty(0)
+            knots = np.array([0.0, duration])
         else:
             taus = optimal_passage_times(offsets, v0, a0)
-        knots = np.concatenate([[0.0], taus, [1.0]])
-        steps = knots[1:] - knots[:-1]
-        if n == 0:
-            velocities = np.stack([v0, np.zeros(dim)])
-            accelerations = np.stack([a0, np.zeros(dim)])
-        elif n == 1:
-            velocities, accelerations = one_via_states(steps, offsets, v0, a0)
+            knots = np.concatenate([[0.0], taus * duration, [duration]])
+        steps = (knots[1:] - knots[:-1]) / duration
+        if n and via_times is not None and steps.min() < _MIN_STEP:
+            _refuse_short_segment(via_times, steps, duration)
+        if n == 0 or (n == 1 and steps.min() >= _SHORTCUT_SEGMENT):
+            if n == 0:
+                velocities = np.stack([v0, np.zeros(dim)])
+                accelerations = np.stack([a0, np.zeros(dim)])
+            else:
+                velocities, accelerations = one_via_states(steps, offsets, v0, a0)
+            coefficients = segment_coefficients(offsets, velocities, accelerations, steps)
+            cost = exact_cost(coefficients, steps)
         else:
-            velocities, accelerations, _ = knot_states(steps[None, :], offsets, v0, a0,
-                                                       with_cost=False)
-            velocities, accelerations = velocities[0], accelerations[0]
-        coefficients = segment_coefficients(offsets, velocities, accelerations, steps)
-        physical_cost = exact_cost(coefficients, steps) * (scale / duration ** 2.5) ** 2
+            states = knot_derivatives(steps[None], deltas, v0, a0)
+            coefficients = coefficients_from_derivatives(offsets, states[0], steps)
+            cost = float(costs_from_derivatives(steps[None], states)[0])
+        physical_cost = cost * (scale / duration ** 2.5) ** 2
         coefficients *= scale
-        coefficients[:, 0, :] += start
-        knots = knots * duration
+        coefficients[:, 0, :] = points[:-1]
     if not (np.isfinite(physical_cost) and np.isfinite(coefficients).all()
             and (knots[1:] > knots[:-1]).all()):
         raise PlanningError(
@@ -203,6 +222,15 @@ def _via_times(value, n, duration):
     if (times[1:] <= times[:-1]).any():
         raise PlanningError(f'via_times must be strictly increasing, got {times.tolist()}')
     return times
+
+
+def _refuse_short_segment(via_times, steps, duration):
+    shortest = int(np.argmin(steps))
+    raise PlanningError(
+        f'via_times={np.asarray(via_times, dtype=float).tolist()}: segment {shortest} lasts '
+        f'{float(steps[shortest] * duration)!r} s, shorter than {MIN_SEGMENT} of the duration '
+        f'({float(MIN_SEGMENT * duration)!r} s), the shortest segment plan() represents '
+        f'accurately')
 
 
 def _check_distinct(points):

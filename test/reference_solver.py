@@ -97,3 +97,81 @@ def optimal_cost(start, goal, vias, duration, v0=None, a0=None, grid=24):
             best_cost = result.fun
             best_times = np.cumsum(w / w.sum())[:-1] * duration
     return best_cost, best_times
+
+
+def solve_fixed_mp(start, goal, vias, times, duration, v0=None, a0=None, digits=50):
+    """
+    Solve the boundary-value problem of ``solve_fixed`` in ``digits``-digit arithmetic.
+
+    The inputs are taken as the exact binary numbers they are. Returns
+    ``(knots, coefficients, cost)`` as mpmath numbers: ``coefficients[k][d]``
+    lists the six coefficients of segment k, axis d, in powers of
+    ``t - knots[k]`` (seconds); ``cost`` is the exact integral of the squared
+    jerk.
+    """
+    import mpmath
+
+    with mpmath.workdps(digits):
+        mpf = mpmath.mpf
+        dim = np.size(start)
+        points = np.vstack([np.reshape(start, (1, dim)), np.reshape(vias, (-1, dim)),
+                            np.reshape(goal, (1, dim))])
+        knots = [mpf(0)] + [mpf(float(t)) for t in times] + [mpf(float(duration))]
+        m = len(knots) - 1
+        v0 = np.zeros(dim) if v0 is None else np.asarray(v0, float)
+        a0 = np.zeros(dim) if a0 is None else np.asarray(a0, float)
+
+        def row(k, s, order):
+            r = [mpf(0)] * (6 * m)
+            for j in range(order, 6):
+                factor = mpf(1)
+                for q in range(j - order + 1, j + 1):
+                    factor *= q
+                r[6 * k + j] = factor * s ** (j - order)
+            return r
+
+        coefficients = [[None] * dim for _ in range(m)]
+        cost = mpf(0)
+        for d in range(dim):
+            equations = [(row(0, 0, 0), points[0, d]), (row(0, 0, 1), v0[d]),
+                         (row(0, 0, 2), a0[d])]
+            last = knots[-1] - knots[-2]
+            equations += [(row(m - 1, last, 0), points[-1, d]), (row(m - 1, last, 1), 0.0),
+                          (row(m - 1, last, 2), 0.0)]
+            for i in range(1, m):
+                h = knots[i] - knots[i - 1]
+                equations.append((row(i - 1, h, 0), points[i, d]))
+                equations.append((row(i, 0, 0), points[i, d]))
+                for order in range(1, 5):
+                    equations.append(([a - b for a, b in zip(row(i - 1, h, order),
+                                                             row(i, 0, order))], 0.0))
+            matrix = mpmath.matrix([r for r, _ in equations])
+            rhs = mpmath.matrix([mpf(float(value)) for _, value in equations])
+            solution = mpmath.lu_solve(matrix, rhs)
+            for k in range(m):
+                c = [solution[6 * k + j] for j in range(6)]
+                coefficients[k][d] = c
+                h = knots[k + 1] - knots[k]
+                jerk = [6 * c[3], 24 * c[4], 60 * c[5]]  # in powers of (t - t_k)
+                cost += sum(jerk[i] * jerk[j] * h ** (i + j + 1) / (i + j + 1)
+                            for i in range(3) for j in range(3))
+        return knots, coefficients, cost
+
+
+def evaluate_mp(knots, coefficients, k, s, order):
+    """Evaluate the order-th time derivative of segment k at local time fraction s, as floats."""
+    import mpmath
+
+    with mpmath.workdps(50):
+        h = knots[k + 1] - knots[k]
+        t = mpmath.mpf(float(s)) * h
+        values = []
+        for c in coefficients[k]:
+            total = mpmath.mpf(0)
+            for j in range(order, 6):
+                factor = 1
+                for q in range(j - order + 1, j + 1):
+                    factor *= q
+                total += factor * c[j] * t ** (j - order)
+            values.append(float(total))
+        return np.array(values)

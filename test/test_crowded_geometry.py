@@ -1,0 +1,109 @@
+"""
+Crowded geometry: via points close to each other or to the start or the goal.
+
+The fixed-time curve is compared with the same boundary-value problem solved
+in 50-digit arithmetic (``reference_solver.solve_fixed_mp``, which shares no
+code with the package), the free passage times with a multi-start search by
+scipy over the passage times; the refusals below the representable limit are
+checked for their reason.
+"""
+
+from minjerk_ros.trajectory import MIN_SEGMENT, plan, PlanningError
+import numpy as np
+import pytest
+from reference_solver import evaluate_mp, solve_fixed_mp
+
+pytestmark = pytest.mark.filterwarnings('error')
+
+# Relative to the peak of each derivative over the movement (position,
+# velocity, acceleration, jerk), and for the cost.
+CURVE_TOLERANCE = 1e-9
+COST_TOLERANCE = 1e-9
+
+
+def curve_errors(traj, v0=None, a0=None):
+    """Worst error of orders 0-3 relative to their peaks, and the cost's relative error."""
+    knots, coefficients, cost = solve_fixed_mp(
+        traj.start, traj.goal, traj.via_points, traj.via_times, traj.duration, v0, a0)
+    fractions = np.linspace(0.0, 1.0, 9)
+    worst, peak = np.zeros(4), np.zeros(4)
+    for k in range(len(knots) - 1):
+        t0, t1 = traj.breakpoints[k], traj.breakpoints[k + 1]
+        # Inside the segment, so that evaluation picks this segment's polynomial.
+        times = t0 + (t1 - t0) * np.clip(fractions, 1e-3, 1 - 1e-3)
+        for order in range(4):
+            exact = np.array([evaluate_mp(knots, coefficients, k, (t - t0) / (t1 - t0), order)
+                              for t in times])
+            mine = traj.derivative(times, order)
+            worst[order] = max(worst[order], np.abs(mine - exact).max())
+            peak[order] = max(peak[order], np.abs(exact).max())
+    return worst / peak, abs(traj.cost() - float(cost)) / float(cost)
+
+
+# (start, goal, via points, passage times as fractions, v0, a0): one segment
+# r of the duration long, r down to MIN_SEGMENT.
+def crowded_cases():
+    rng = np.random.default_rng(20261214)
+    cases = []
+    for r in (1e-2, 1e-4, 1e-5, MIN_SEGMENT):
+        # A pair of via points, the second where a smooth path would be, and
+        # one 1 cm off it.
+        points = rng.uniform(-0.5, 0.5, (4, 2))
+        for offset in (r, 1e-2):
+            pair = points.copy()
+            pair[2] = pair[1] + offset * rng.uniform(-1, 1, 2)
+            cases.append((f'pair {offset:g} m, r={r:g}', pair, [0.3, 0.3 + r], None, None))
+        # A via point beside a moving start, and one beside the goal.
+        beside = rng.uniform(-0.5, 0.5, (4, 2))
+        beside[1] = beside[0] + r * rng.uniform(-1, 1, 2)
+        cases.append((f'beside start, r={r:g}', beside, [r, 0.5], rng.normal(size=2),
+                      rng.normal(size=2)))
+        end = rng.uniform(-0.5, 0.5, (4, 1))
+        end[2] = end[3] + r * rng.uniform(-1, 1, 1)
+        cases.append((f'beside goal, r={r:g}', end, [0.5, 1 - r], None, None))
+    return cases
+
+
+@pytest.mark.parametrize('label, points, fractions, v0, a0', crowded_cases(),
+                         ids=[case[0] for case in crowded_cases()])
+def test_fixed_times_curve_and_cost_match_50_digit_solution(label, points, fractions, v0, a0):
+    duration = 1.7
+    traj = plan(points[0], points[-1], duration, points[1:-1],
+                via_times=np.array(fractions) * duration, start_velocity=v0,
+                start_acceleration=a0)
+    errors, cost_error = curve_errors(traj, v0, a0)
+    assert errors.max() <= CURVE_TOLERANCE, errors
+    assert cost_error <= COST_TOLERANCE
+
+
+def test_three_via_points_a_micrometre_apart_match_50_digit_solution():
+    # Recorded-demonstration style: via points along a smooth path, 1 um and
+    # 1 us apart at 1 m/s, between ordinary ones.
+    start, goal = np.array([0.0, 0.0]), np.array([0.4, 0.1])
+    vias = np.array([[0.1, 0.05], [0.1 + 1e-6, 0.05], [0.1 + 2e-6, 0.05], [0.3, 0.2]])
+    times = np.array([0.25, 0.25 + 1e-6, 0.25 + 2e-6, 0.7])
+    traj = plan(start, goal, 1.0, vias, via_times=times)
+    errors, cost_error = curve_errors(traj)
+    assert errors.max() <= CURVE_TOLERANCE, errors
+    assert cost_error <= COST_TOLERANCE
+
+
+@pytest.mark.parametrize('times, shortest', [
+    ([0.4, 0.4 + 0.9e-6], 1),
+    ([0.5e-6, 0.5], 0),
+    ([0.5, 1.0 - 0.2e-6], 2),
+])
+def test_segments_shorter_than_the_limit_are_refused(times, shortest):
+    vias = [[0.1, 0.2], [0.1 + 1e-7, 0.2]] if shortest == 1 else [[1e-7, 0.0], [0.2, 0.2]]
+    if shortest == 2:
+        vias = [[0.1, 0.2], [0.3, 0.3 - 1e-8]]
+    with pytest.raises(PlanningError, match=rf'via_times=.*segment {shortest} lasts .* shorter '
+                                            rf'than 1e-06 of the duration'):
+        plan([0.0, 0.0], [0.3, 0.3], 1.0, vias, via_times=times)
+
+
+def test_segments_at_the_limit_are_planned():
+    traj = plan([0.0, 0.0], [0.3, 0.3], 1.0, [[0.1, 0.2], [0.1 + 1e-7, 0.2]],
+                via_times=[0.4, 0.4 + 1.0001e-6])
+    assert np.isfinite(traj.cost())
+    np.testing.assert_allclose(traj.position(traj.via_times), traj.via_points, atol=1e-13)
