@@ -236,7 +236,8 @@ def bounded_stop(position, velocity, acceleration, limits, stop_duration, *,
       nothing bounds the braking, and T is often ``min_duration``.
     * When no T keeps within the limits (the state already exceeds one, or
       braking that hard is impossible in the range), the stop with the
-      least excess (``excess``) is returned and ``reason`` says why.
+      least excess (``excess``; a 10 % scan of the range refined by golden
+      section) is returned and ``reason`` says why.
     * At rest (v = a = 0) the stop holds p (duration ``stop_duration``, or
       ``min_duration`` when that is 0).
 
@@ -396,10 +397,10 @@ def _first_feasible(ratio, lower, upper):
 
 
 def _least_excess(ratio, lower, upper):
-    """Return (T, ratio(T)) with the least ratio: the scan, then golden section."""
+    """Return (T, ratio(T)) with the least ratio: a 10 % scan, then golden section."""
     grid = [lower]
     while grid[-1] < upper:
-        grid.append(min(grid[-1] * SCAN_RATIO, upper))
+        grid.append(min(grid[-1] * 1.1, upper))
     values = [ratio(duration) for duration in grid]
     k = int(np.argmin(values))
     low, high = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
