@@ -25,6 +25,7 @@ setup(
             'minjerk_node = minjerk_ros.node:main',
             'minjerk_plot = minjerk_ros.plot_cli:main',
             'minjerk_record = minjerk_ros.record:main',
+            'minjerk_admittance_sim = minjerk_ros.admittance_sim:main',
         ],
     },
 )

@@ -1,0 +1,325 @@
+"""
+``minjerk_admittance_sim``: a virtual admittance robot guided by a simulated operator.
+
+The ROS adapter around :mod:`minjerk_ros.admittance` (the dynamics, the
+operator and the damping adaptation live there, without ROS). The robot
+``M dv/dt + D v = F`` (1 to 3 axes) is stepped exactly at ``rate_hz`` on the
+node clock. The operator intends the minimum-jerk movement given by this
+node's own ``goal``, ``via_points`` and ``duration`` from ``initial_position``
+(``trajectory.plan``, the same parameters as the minjerk node's), and starts
+it at the first ``reference_velocity`` message that moves: the reference is
+the controller's model of the person's intention, and its start is the cue
+both react to. The operator never reads the reference; the node uses it only
+for the velocity error ``e = v_ref - v`` that drives the optional damping
+adaptation. One movement per run: later starts of the reference only feed
+the error.
+
+Topics (relative names): subscribes ``reference_velocity`` (Twist or
+TwistStamped: ``reference_type``, or detected from its publishers);
+publishes ``actual_velocity`` (``geometry_msgs/msg/TwistStamped``),
+``actual_pose`` (``PoseStamped``), ``applied_force`` (``WrenchStamped``, the
+operator's force over the last step) and ``damping``
+(``std_msgs/msg/Float64MultiArray``, N s/m per axis), once per step, stamped
+with the simulation time of the state.
+"""
+
+import signal
+import sys
+
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped, WrenchStamped
+from minjerk_ros.admittance import AdaptationLaw, AdmittanceError, OperatorModel, \
+    VirtualRobot
+from minjerk_ros.trajectory import plan, PlanningError
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Float64MultiArray
+
+NODE_NAME = 'admittance_sim'
+MOVING = 1e-9  # m/s: a reference faster than this has started moving
+MAX_CATCH_UP = 1.0  # s of steps done at once when the timer is late; beyond, time is skipped
+REFERENCE_TYPES = {'twist': Twist, 'stamped': TwistStamped}
+TYPE_NAMES = {'geometry_msgs/msg/Twist': Twist, 'geometry_msgs/msg/TwistStamped': TwistStamped}
+_DOUBLE = Parameter.Type.DOUBLE
+_ARRAY = Parameter.Type.DOUBLE_ARRAY
+
+# name: (type, default, description, (low, high) or None)
+PARAMETERS = {
+    'goal': (_ARRAY, [0.0, 0.3], "the operator's intended goal, m; 1 to 3 axes", None),
+    'via_points': (_ARRAY, [0.1, 0.2], 'intended via points, flat, len(goal) values each, '
+                   'm; [] = straight', None),
+    'duration': (_DOUBLE, 1.0, 'intended movement time, s', (0.01, 3600.0)),
+    'initial_position': (_ARRAY, [0.0, 0.0], "the robot's start position (and the "
+                         "intention's start), m, len(goal) values", None),
+    'mass': (_DOUBLE, 3.0, 'virtual mass M of the admittance, kg', (0.001, 1e4)),
+    'damping': (_DOUBLE, 25.0, 'virtual damping D at start, N s/m (the fixed value '
+                'without adaptation)', (0.0, 1e5)),
+    'operator_stiffness': (_DOUBLE, 300.0, 'operator arm stiffness K, N/m', (0.0, 1e5)),
+    'operator_damping': (_DOUBLE, 15.0, 'operator arm damping B, N s/m', (0.0, 1e5)),
+    'reaction_delay': (_DOUBLE, 0.08, 'delay with which the operator sees the robot, s '
+                       '(rounded to whole steps)', (0.0, 2.0)),
+    'noise_std': (_DOUBLE, 0.0, 'standard deviation of the force noise per step and '
+                  'axis, N', (0.0, 1e4)),
+    'seed': (Parameter.Type.INTEGER, 0, 'seed of the force noise', (0, 2 ** 31 - 1)),
+    'adaptation': (Parameter.Type.BOOL, False, 'adapt the damping online from e = v_ref - v '
+                   '(D <- clip(D - gain e v dt, damping_min, damping_max), rate limited)',
+                   None),
+    'adaptation_gain': (_DOUBLE, 400.0, 'gain of the adaptation, kg/m^2', (0.0, 1e7)),
+    'damping_min': (_DOUBLE, 5.0, 'lower bound of the adapted damping, N s/m', (0.0, 1e5)),
+    'damping_max': (_DOUBLE, 60.0, 'upper bound of the adapted damping, N s/m', (0.0, 1e5)),
+    'damping_rate_max': (_DOUBLE, 100.0, 'largest change of the damping, N s/m per s',
+                         (0.0, 1e7)),
+    'rate_hz': (_DOUBLE, 200.0, 'simulation and publishing rate, Hz', (1.0, 5000.0)),
+    'frame_id': (Parameter.Type.STRING, 'world', 'frame of the published stamped messages',
+                 None),
+    'reference_type': (Parameter.Type.STRING, 'auto', 'type of reference_velocity: twist, '
+                       'stamped, or auto (the type its publishers use)', None),
+}
+
+
+def _descriptor(name, kind, description, bounds):
+    descriptor = ParameterDescriptor(name=name, type=kind.value, description=description,
+                                     read_only=True)
+    if kind in (_ARRAY, _DOUBLE):
+        # Accept integers ("mass: 3") and empty lists of any type ("via_points: []");
+        # build_robot checks the values and names the rule they break.
+        descriptor.dynamic_typing = True
+    if bounds is not None and kind == _DOUBLE:
+        descriptor.floating_point_range = [
+            FloatingPointRange(from_value=float(bounds[0]), to_value=float(bounds[1]))]
+    elif bounds is not None and kind == Parameter.Type.INTEGER:
+        descriptor.integer_range = [
+            IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]), step=1)]
+    return descriptor
+
+
+def _numbers(name, value):
+    if value is None:
+        return []  # rclpy's reading of an empty list ("[]") without a type
+    if isinstance(value, (str, bytes, bool)) or not hasattr(value, '__len__') or any(
+            isinstance(v, (str, bytes, bool)) for v in value):
+        raise AdmittanceError(f'{name}={value!r}: must be a list of numbers (m)')
+    return [float(v) for v in value]
+
+
+def _number(name, value, bounds):
+    if isinstance(value, (str, bytes, bool)) or not isinstance(value, (int, float)):
+        raise AdmittanceError(f'{name}={value!r}: must be a number')
+    value = float(value)
+    if not (np.isfinite(value) and bounds[0] <= value <= bounds[1]):
+        raise AdmittanceError(f'{name}={value!r}: must be finite, from {bounds[0]:g} to '
+                              f'{bounds[1]:g}')
+    return value
+
+
+def check_values(values):
+    """Return the parameter values with numbers as floats; raise AdmittanceError if invalid."""
+    checked = dict(values)
+    for name, (kind, _, _, bounds) in PARAMETERS.items():
+        if kind == _ARRAY:
+            checked[name] = _numbers(name, values[name])
+        elif kind == _DOUBLE:
+            checked[name] = _number(name, values[name], bounds)
+    return checked
+
+
+def build_robot(values):
+    """
+    Return ``(VirtualRobot, Trajectory)`` for a dict of this node's parameter values.
+
+    Raises ``ValueError`` (``PlanningError``, ``AdmittanceError``) naming the
+    parameter, its value and the rule when they do not make a simulation.
+    """
+    values = check_values(values)
+    goal = values['goal']
+    dim = len(goal)
+    if not 1 <= dim <= 3:
+        raise AdmittanceError(f'goal={goal!r}: must have 1 to 3 coordinates')
+    flat = values['via_points']
+    if len(flat) % dim:
+        raise AdmittanceError(f'via_points={flat!r}: has {len(flat)} values, not a multiple '
+                              f'of len(goal)={dim}')
+    start = values['initial_position']
+    if len(start) != dim:
+        raise AdmittanceError(f'initial_position={start!r}: needs len(goal)={dim} values')
+    if values['reference_type'] not in ('auto', *REFERENCE_TYPES):
+        raise AdmittanceError(f"reference_type={values['reference_type']!r}: must be auto, "
+                              'twist or stamped')
+    intention = plan(start, goal, values['duration'], np.reshape(flat, (-1, dim)))
+    adaptation = None
+    if values['adaptation']:
+        adaptation = AdaptationLaw(gain=values['adaptation_gain'],
+                                   damping_min=values['damping_min'],
+                                   damping_max=values['damping_max'],
+                                   rate_max=values['damping_rate_max'])
+        if not values['damping_min'] <= values['damping'] <= values['damping_max']:
+            raise AdmittanceError(
+                f"damping={values['damping']!r}: with adaptation it must lie in "
+                f"[damping_min, damping_max] = [{values['damping_min']!r}, "
+                f"{values['damping_max']!r}]")
+    operator = OperatorModel(stiffness=values['operator_stiffness'],
+                             damping=values['operator_damping'],
+                             delay=values['reaction_delay'], noise_std=values['noise_std'],
+                             seed=values['seed'])
+    robot = VirtualRobot(position=start, mass=values['mass'], damping=values['damping'],
+                         operator=operator, dt=1.0 / values['rate_hz'], intention=intention,
+                         adaptation=adaptation)
+    return robot, intention
+
+
+def _stamp(msg, ns, frame_id):
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(ns), 1_000_000_000)
+    msg.header.frame_id = frame_id
+    return msg
+
+
+class AdmittanceSim(Node):
+    """The virtual robot node; ``**kwargs`` go to ``Node`` (context, overrides)."""
+
+    def __init__(self, node_name=NODE_NAME, **kwargs):
+        super().__init__(node_name, **kwargs)
+        for name, (kind, default, description, bounds) in PARAMETERS.items():
+            self.declare_parameter(name, default, _descriptor(name, kind, description, bounds))
+        self.robot, self.intention = build_robot(
+            {name: self.get_parameter(name).value for name in PARAMETERS})
+        self.values = check_values({name: self.get_parameter(name).value
+                                    for name in PARAMETERS})
+        self.dim = self.robot.dim
+        self.frame_id = self.values['frame_id']
+        self.period_ns = int(round(1e9 / self.values['rate_hz']))
+        self.reference = np.zeros(self.dim)
+        self.reference_count = 0
+        self.started_at = None
+        self._origin_ns = None
+        qos = QoSProfile(depth=100)
+        self.velocity_pub = self.create_publisher(TwistStamped, 'actual_velocity', qos)
+        self.pose_pub = self.create_publisher(PoseStamped, 'actual_pose', qos)
+        self.force_pub = self.create_publisher(WrenchStamped, 'applied_force', qos)
+        self.damping_pub = self.create_publisher(Float64MultiArray, 'damping', qos)
+        self._reference_sub = None
+        self._reference_topic = self.resolve_topic_name('reference_velocity')
+        kind = self.values['reference_type']
+        if kind == 'auto':
+            self._detect_timer = self.create_timer(0.05, self._detect_reference_type)
+        else:
+            self._subscribe(REFERENCE_TYPES[kind])
+        self.timer = self.create_timer(1.0 / self.values['rate_hz'], self._tick)
+        law = self.robot.adaptation
+        self.get_logger().info(
+            f'virtual admittance robot, {self.dim} axes at {self.values["rate_hz"]:g} Hz: '
+            f'M={self.values["mass"]:g} kg, D={self.values["damping"]:g} N s/m '
+            + (f'adaptive in [{law.damping_min:g}, {law.damping_max:g}]' if law else 'fixed')
+            + f'; operator K={self.values["operator_stiffness"]:g} N/m, '
+            f'B={self.values["operator_damping"]:g} N s/m, delay '
+            f'{self.robot.delay_steps * self.robot.dt:g} s, noise '
+            f'{self.values["noise_std"]:g} N; intends {list(self.intention.goal)} m in '
+            f'{self.intention.duration:g} s; reference from {self._reference_topic} '
+            f'({kind}); publishing {self.resolve_topic_name("actual_velocity")}')
+
+    def _detect_reference_type(self):
+        types = {info.topic_type
+                 for info in self.get_publishers_info_by_topic(self._reference_topic)}
+        known = [TYPE_NAMES[t] for t in sorted(types) if t in TYPE_NAMES]
+        if len(known) == 1:
+            self._detect_timer.cancel()
+            self._subscribe(known[0])
+        elif types and len(known) != 1:
+            self._detect_timer.cancel()
+            self.get_logger().error(
+                f'{self._reference_topic} is published as {", ".join(sorted(types))}; set '
+                'reference_type to twist or stamped')
+
+    def _subscribe(self, msg_type):
+        self.get_logger().info(f'subscribing {self._reference_topic} as {msg_type.__name__}')
+        self._reference_sub = self.create_subscription(
+            msg_type, 'reference_velocity', self._on_reference, QoSProfile(depth=100))
+
+    def _on_reference(self, msg):
+        linear = msg.twist.linear if isinstance(msg, TwistStamped) else msg.linear
+        self.reference = np.array([linear.x, linear.y, linear.z])[:self.dim]
+        self.reference_count += 1
+        if self.started_at is None and np.any(np.abs(self.reference) > MOVING):
+            self.robot.start_intention()
+            self.started_at = self.robot.time
+            self.get_logger().info(
+                f'reference started moving: the operator starts the intended movement at '
+                f'simulation time {self.started_at:.3f} s')
+
+    def _tick(self):
+        now = self.get_clock().now().nanoseconds
+        if self._origin_ns is None:
+            self._origin_ns = now
+            self._publish()
+            return
+        due = (now - self._origin_ns) // self.period_ns - self.robot.steps
+        limit = int(MAX_CATCH_UP * self.values['rate_hz'])
+        if due > limit:
+            self.get_logger().warning(
+                f'{due} steps late; skipping {due - limit} of them (simulation time '
+                'falls behind the clock)')
+            self._origin_ns += (due - limit) * self.period_ns
+            due = limit
+        for _ in range(max(0, int(due))):
+            self.robot.step(self.reference)
+        if due > 0:
+            self._publish()
+
+    def _publish(self):
+        robot = self.robot
+        ns = self._origin_ns + robot.steps * self.period_ns
+        xyz = np.zeros(3)
+        velocity = TwistStamped()
+        xyz[:self.dim] = robot.velocity
+        velocity.twist.linear.x, velocity.twist.linear.y, velocity.twist.linear.z = \
+            (float(v) for v in xyz)
+        self.velocity_pub.publish(_stamp(velocity, ns, self.frame_id))
+        pose = PoseStamped()
+        xyz[:self.dim] = robot.position
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = \
+            (float(v) for v in xyz)
+        pose.pose.orientation.w = 1.0
+        self.pose_pub.publish(_stamp(pose, ns, self.frame_id))
+        wrench = WrenchStamped()
+        xyz[:self.dim] = robot.force
+        wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = \
+            (float(v) for v in xyz)
+        self.force_pub.publish(_stamp(wrench, ns, self.frame_id))
+        self.damping_pub.publish(Float64MultiArray(data=[float(d) for d in robot.damping]))
+
+
+def main(args=None):
+    """Run the virtual robot until SIGINT or SIGTERM; return the exit status."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    requested = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: requested.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    status = 0
+    try:
+        node = AdmittanceSim()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not requested and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, PlanningError, ParameterException) as error:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {error}')
+        status = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())
