@@ -452,11 +452,12 @@ def _key_at_line(path, line):
     return best
 
 
-def _mixed_fix(name, items):
+def _mixed_fix(name, items, written=None):
     """Return the reason and fix for a list that rcl refuses because it mixes types."""
     if isinstance(items, list) and all(_is_number(v) for v in items):
         return (f'{name}: {items!r} mixes integers and decimals, which ROS 2 refuses in a '
-                f'list; write every number with a decimal point: {name}: {_show(items)}')
+                f'list; write every number with a decimal point: '
+                f'{written or name + ": "}{_show(items)}')
     return (f'{name}: {items!r} mixes value types, which ROS 2 refuses in a list; give values '
             f'of one type' + (' (numbers with a decimal point)' if name in SPECS and
                               SPECS[name].kind != 'frame' else ''))
@@ -505,7 +506,7 @@ def explain_startup_error(error, args=()):
                 items = yaml.safe_load(raw)
             except yaml.YAMLError:
                 items = raw
-            return f'-p {rule}: ' + _mixed_fix(name, items)
+            return f'-p {rule}: ' + _mixed_fix(name, items, f'-p {target}:=')
         if not separator:
             return f'-p {rule}: not a parameter rule; write -p name:=value, e.g. -p duration:=2.0'
         return f'-p {rule}: {detail}'

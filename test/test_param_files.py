@@ -9,7 +9,7 @@ Parameter files and -p rules as rclpy really reads them, and the node's answers.
 
 import re
 
-from conftest import call_future
+from conftest import call_future, wait_until
 from minjerk_ros import params
 import numpy as np
 import pytest
@@ -19,7 +19,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 import yaml
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = pytest.mark.timeout(180)  # the first use of `installed` builds it
 
 HEAD = 'minjerk:\n  ros__parameters:\n'
 
@@ -108,9 +108,9 @@ def test_rcl_refusals_of_a_file_are_one_line_with_the_fix(tmp_path, text, line):
 
 @pytest.mark.parametrize('args, match', [
     (['-p', 'goal:=[0, 0.3]'], r'^-p goal:=\[0, 0\.3\]: goal: \[0, 0\.3\] mixes integers and '
-                               r'decimals.*: goal: \[0\.0, 0\.3\]$'),
+                               r'decimals.*: -p goal:=\[0\.0, 0\.3\]$'),
     (['-p', 'minjerk:start:=[0.0, 1]'],
-     r'^-p minjerk:start:=\[0\.0, 1\]: start: .*\[0\.0, 1\.0\]$'),
+     r'^-p minjerk:start:=\[0\.0, 1\]: start: .*: -p minjerk:start:=\[0\.0, 1\.0\]$'),
     (['-p', 'duration=2.0'], r'^-p duration=2\.0: not a parameter rule; write -p name:=value'),
     (['--params-file', '/nonexistent/x.yaml'],
      r'^--params-file /nonexistent/x\.yaml: cannot open the file'),
@@ -352,3 +352,109 @@ def test_a_dimension_change_with_its_via_points_starts(running, tmp_path):
         tmp_path, HEAD + '    goal: [0.3]\n    via_points: [0.1]\n    initial_position: [0.0]\n'))
     assert h.node.pending_trajectory.dim == 1
     assert h.node.pending_trajectory.via_times.size == 1
+
+
+# --- requests through the parameter services ---------------------------------------
+
+
+def test_unknown_and_deleted_parameters_are_named(harness):
+    from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    h = harness()
+    (result,) = h.set_params(durration=5.0)
+    assert not result.successful
+    assert result.reason.startswith(
+        "unknown parameter 'durration' (did you mean 'duration'?); this node has: duration, ")
+    result = h.set_params_atomically(goal=[0.3, 0.0], via_point=[0.2, 0.2])
+    assert not result.successful
+    assert result.reason.startswith("unknown parameter 'via_point' (did you mean 'via_points'?)")
+    assert list(h.node.get_parameter('goal').value) == [0.0, 0.3]  # nothing stored
+    # A delete request (type NOT_SET, what `ros2 param delete` sends) for our parameters.
+    client = h.client.create_client(SetParameters, 'minjerk/set_parameters')
+    assert client.wait_for_service(timeout_sec=5.0)
+    request = SetParameters.Request(parameters=[
+        ParameterMsg(name=name, value=ParameterValue(type=0)) for name in ('via_points',
+                                                                           'duration')])
+    via, duration = call_future(client.call_async(request)).results
+    assert (via.successful, duration.successful) == (False, False)
+    assert via.reason.startswith('via_points: cannot be unset or deleted; give a list')
+    assert duration.reason == 'duration: cannot be unset or deleted; give a number (s)'
+    assert h.node.has_parameter('via_points') and h.node.has_parameter('duration')
+
+
+def test_frame_id_control_characters_and_huge_numbers_through_the_service(harness):
+    h = harness()
+    (result,) = h.set_params(frame_id='arm\x01base')
+    assert not result.successful
+    assert result.reason == ("frame_id='arm\\x01base': control characters ('\\x01') are not "
+                             'allowed in a frame id')
+    # (A NUL never reaches the node: rclpy's message conversion copies the string up to
+    # it, so 'a\x00b' arrives as 'a', a valid frame id. Documented in the README.)
+    (result,) = h.set_params(duration=1e308)
+    # (rclpy checks the descriptor's range first: 'Parameter duration out of range ...'.)
+    assert not result.successful
+    assert 'duration' in result.reason and '1e+308' in result.reason
+    assert len(result.reason) < 100, result.reason
+    (result,) = h.set_params(goal=[1e308, -1e308])
+    assert not result.successful and 'goal=[1e+308, -1e+308]' in result.reason
+    assert len(result.reason) < 400, result.reason
+
+
+def test_a_dimension_change_needs_its_via_points_in_the_same_request(harness):
+    h = harness()
+    (result,) = h.set_params(goal=[0.3])  # the issue's case: via_points [0.1, 0.2] stored
+    assert not result.successful
+    assert result.reason.startswith('goal=[0.3]: changes the dimension from 2 to 1, but '
+                                    'via_points=[0.1, 0.2] were not given with it')
+    assert h.node.pending_trajectory.dim == 2
+    result = h.set_params_atomically(goal=[0.3], via_points=[0.1, 0.2])  # two 1-D points
+    assert result.successful, result.reason
+    assert h.node.pending_trajectory.via_times.size == 2
+    result = h.set_params_atomically(goal=[0.1, 0.2, 0.3], via_points=[])
+    assert result.successful, result.reason
+    (result,) = h.set_params(goal=[0.3, 0.1])  # no via points stored: nothing to misread
+    assert result.successful, result.reason
+    assert h.node.pending_trajectory.dim == 2
+
+
+def test_path_is_republished_in_the_new_frame(harness):
+    h = harness()
+    assert wait_until(lambda: h.paths, timeout=5.0)
+    before = h.paths[-1]
+    assert before.header.frame_id == 'world'
+    (result,) = h.set_params(frame_id='arm_base')
+    assert result.successful, result.reason
+    assert wait_until(lambda: h.paths[-1].header.frame_id == 'arm_base', timeout=5.0)
+    after = h.paths[-1]
+    assert {pose.header.frame_id for pose in after.poses} == {'arm_base'}
+    # The same plan, at the same stamps: only the frame changed.
+    assert after.header.stamp == before.header.stamp
+    assert [p.pose.position for p in after.poses] == [p.pose.position for p in before.poses]
+
+
+# --- the installed node: start-up failures are one line and status 1 ---------------
+
+
+@pytest.mark.parametrize('text, extra, names', [
+    # rcl refuses the file before the node exists (main() explains it).
+    ('goal: [0, 0.3]', [], ('--params-file', 'line 3', 'goal', '[0.0, 0.3]')),
+    # The node refuses what rcl would change silently, or does not know.
+    ('goal: [[0.0, 0.3]]', [], ('goal', 'nested list', 'goal: [0.0, 0.3]')),
+    ('durration: 5.0', [], ("'durration'", "did you mean 'duration'")),
+    ('duration: 1.0', ['-p', 'goal:=[0, 1.0]'], ('-p goal:=[0, 1.0]', '-p goal:=[0.0, 1.0]')),
+])
+def test_the_installed_node_exits_1_with_one_line(installed, tmp_path, text, extra, names):
+    import subprocess
+    from conftest import PACKAGE
+    path = _write(tmp_path, HEAD + '    ' + text + '\n')
+    executable = installed.prefix / 'lib' / PACKAGE / 'minjerk_node'
+    # (Every case fails at start-up; a node that started would be ended by the timeout.)
+    result = subprocess.run([str(executable), '--ros-args', '--params-file', path, *extra],
+                            env=installed.env, capture_output=True, text=True, timeout=60,
+                            cwd=tmp_path)
+    assert result.returncode == 1, result.stderr
+    lines = [line for line in (result.stderr + result.stdout).splitlines() if line.strip()]
+    assert len(lines) == 1, lines
+    assert 'Traceback' not in lines[0]
+    for name in names:
+        assert name in lines[0], lines[0]
