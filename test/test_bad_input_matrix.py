@@ -82,11 +82,13 @@ SINGLE = {
         (1, ('publish_when_idle',)), ('yes', ('publish_when_idle',)),
         (-0.1, ('stop_duration',)), (10.5, ('stop_duration',)), (NAN, ('stop_duration',)),
         (True, ('stamped',)), ([0.1, 0.1], ('initial_position',)),
+        # Control characters in a frame id.
+        ('arm\x01base', ('frame_id',)), ('arm\tbase', ('frame_id',)),
     ],
 }
 OTHER_NAMES = ['frame_id', 'frame_id', 'frame_id', 'publish_when_idle', 'publish_when_idle',
                'stop_duration', 'stop_duration', 'stop_duration', 'stamped',
-               'initial_position']
+               'initial_position', 'frame_id', 'frame_id']
 
 # Several parameters at once (set_parameters_atomically): refused as a whole.
 ATOMIC = [
@@ -102,6 +104,9 @@ ATOMIC = [
     ({'goal': [0.3, 0.0], 'duration': -1.0}, ('duration',)),
     ({'via_points': [], 'rate_hz': 5000.0}, ('rate_hz',)),
     ({'duration': 2.0, 'start': [NAN, 0.0]}, ('start',)),
+    # A dimension change without its via points: the stored 2-D via point would be
+    # read as two 1-D points.
+    ({'goal': [0.3], 'start': [0.0]}, ('goal', 'via_points')),
 ]
 
 
@@ -180,8 +185,12 @@ def test_bad_input_is_refused_and_the_stream_is_untouched(harness, group):
         assert t_a == t_b
         assert np.array_equal(v_a, v_b) and np.array_equal(p_a, p_b), t_a
         t = t_a * 1e-9
-        assert np.array_equal(v_a, pad3(expected.velocity(t))[0]), t
-        assert np.array_equal(p_a, pad3(expected.position(t))[0]), t
+        # The node's own plan, bit for bit; that plan is the independent one to 1e-9
+        # (the node may move passage times onto whole nanoseconds, < 0.5 ns).
+        assert np.array_equal(v_a, pad3(pending.velocity(t))[0]), t
+        assert np.array_equal(p_a, pad3(pending.position(t))[0]), t
+        assert v_a[:2] == pytest.approx(expected.velocity(t), abs=1e-9), t
+        assert p_a[:2] == pytest.approx(expected.position(t), abs=1e-9), t
     # Ends at the goal at rest.
     assert np.all(disturbed[-1][1] == 0.0)
     assert np.array_equal(disturbed[-1][2], [0.0, 0.3, 0.0])
