@@ -252,7 +252,7 @@ class Reference:
 
         return self._replace(make, 'moving', predict=True)
 
-    def stop(self, stop_duration):
+    def stop(self, stop_duration, stopper=None):
         """
         Bring the reference to rest; return an Outcome.
 
@@ -261,13 +261,20 @@ class Reference:
         stop's start instant (motion.stop_goal); with 0, or if that stop
         cannot be planned, rest at the position of that instant (velocity
         zero at once). Never raises for a valid ``stop_duration``.
+        ``stopper(p, v, a)`` (``dim`` values each), if given, makes the stop
+        trajectory instead (the node's bounded stop within the limits); None
+        from it means rest at once.
         """
         def make(state, t_ns):
             if self.ends_by(state, t_ns):
                 return None, False
             p, v, a = self.state_at(state, t_ns)
             dim = self.in_effect(state, t_ns).trajectory.dim
-            if stop_duration > 0.0:
+            if stopper is not None:
+                trajectory = stopper(p[:dim], v[:dim], a[:dim])
+                if trajectory is not None:
+                    return trajectory, True
+            elif stop_duration > 0.0:
                 goal = motion.stop_goal(p, v, a, stop_duration)
                 try:
                     return self._plan(p[:dim], goal[:dim], stop_duration,
@@ -277,7 +284,8 @@ class Reference:
                     pass
             return Rest(_tuple3(p), dim, self.in_effect(state, t_ns), None, None), True
 
-        return self._replace(make, 'stopping', predict=stop_duration > 0.0)
+        return self._replace(make, 'stopping',
+                             predict=stop_duration > 0.0 or stopper is not None)
 
     def _replace(self, make, kind, predict):
         """

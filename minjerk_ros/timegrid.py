@@ -7,11 +7,15 @@ in a message (``messages.plan_message``) and rebuilt exactly, and its passage
 instants are exact ROS times. ``on_nanosecond_grid`` makes any plan so.
 """
 
+import math
+
 from minjerk_ros.errors import PlanningError
+from minjerk_ros.limits import excess
 from minjerk_ros.trajectory import plan
 import numpy as np
 
-__all__ = ['nanoseconds', 'on_nanosecond_grid', 'seconds']
+__all__ = ['ceil_nanoseconds', 'nanoseconds', 'on_nanosecond_grid', 'seconds',
+           'shortest_on_grid']
 
 # A breakpoint within this many ulps of a whole nanosecond counts as on the grid
 # (plan() computes knots as (t / T) * T, which may be an ulp off t).
@@ -62,3 +66,42 @@ def on_nanosecond_grid(trajectory):
     return plan(trajectory.start, trajectory.goal, times[-1], trajectory.via_points,
                 via_times=times[1:-1], start_velocity=trajectory.start_velocity,
                 start_acceleration=trajectory.start_acceleration)
+
+
+def ceil_nanoseconds(time_s):
+    """Return the fewest whole nanoseconds ``n`` with ``seconds(n) >= time_s``."""
+    count = int(math.ceil(float(time_s) * 1e9))
+    while count > 0 and seconds(count - 1) >= time_s:
+        count -= 1
+    while seconds(count) < time_s:
+        count += 1
+    return count
+
+
+def shortest_on_grid(make, duration, limits, attempts=48):
+    """
+    Return ``make(T)`` for the shortest ``T >= duration`` on the grid tried within limits.
+
+    ``make(T)`` plans the movement of duration ``T`` (s) on the nanosecond
+    grid; ``duration`` is the shortest one within ``limits`` off the grid
+    (``limits.shortest_duration``). Rounding the duration up to whole
+    nanoseconds, and the passage times to the nearest, moves the peaks by
+    about 1e-9 relative, either way: ``T`` starts at ``duration`` rounded up
+    and grows by 1, 2, 4, ... ns until the plan is within the limits (the
+    check ``limits.excess`` makes, strictly).
+
+    Raises
+    ------
+    PlanningError
+        If no ``T`` tried (``attempts`` steps, the last ``2**(attempts - 1)``
+        ns beyond ``duration``) keeps within the limits.
+
+    """
+    count, step = ceil_nanoseconds(duration), 1
+    for _ in range(attempts):
+        trajectory = make(seconds(count))
+        if excess(trajectory, limits) <= 1.0:
+            return trajectory
+        count, step = count + step, step * 2
+    raise PlanningError(f'no duration on the nanosecond grid from {duration!r} s on keeps '
+                        f'the movement within the limits')

@@ -1,5 +1,6 @@
 """~/plan and ~/plan_preview through ROS: received, rebuilt, compared with plan() to 1e-12."""
 
+import re
 import time
 
 from conftest import wait_until
@@ -170,3 +171,55 @@ def test_preview_follows_accepted_parameters_with_stamp_zero(harness):
     time.sleep(0.2)
     assert len(listener.previews) == count
     assert not listener.plans  # nothing started
+
+
+def test_installed_node_plan_message_and_a_refusal(node_process):
+    # The colcon-installed minjerk_node with config/minjerk.yaml (limits 1 m/s, 6 m/s^2).
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+
+    proc = node_process('-p', 'stamped:=true')
+    listener = PlanListener(proc.client)
+    assert wait_until(lambda: listener.previews, timeout=10.0)
+    start, goal, via = [0.0, 0.0], [0.0, 0.3], [[0.1, 0.2]]
+    preview = messages.trajectory_from_message(listener.previews[-1], dim=2)
+    assert messages.stamp_nanoseconds(listener.previews[-1].header.stamp) == 0
+    _assert_same_curve(plan(start, goal, 1.0, via, via_times=preview.via_times), preview)
+
+    def set_duration(value):
+        (result,) = proc.call(proc.parameters.set_parameters([
+            Parameter('duration', Parameter.Type.DOUBLE, value)])).results
+        return result
+
+    refused = set_duration(0.3)
+    assert not refused.successful
+    assert 'exceeds max_velocity=1.0 m/s' in refused.reason, refused.reason
+    assert 'the shortest duration within the limits is' in refused.reason
+
+    count = len(proc.velocities)
+    response = proc.call(proc.start.call_async(Trigger.Request()))
+    assert response.success, response.message
+    match = re.search(r'~/plan stamp (\d+)\.(\d{9}) s', response.message)
+    assert match, response.message
+    stamp_ns = int(match.group(1)) * 10 ** 9 + int(match.group(2))
+    msg = listener.plan_stamped(stamp_ns, timeout=10.0)
+    rebuilt = messages.trajectory_from_message(msg, dim=2)
+    _assert_same_curve(plan(start, goal, 1.0, via, via_times=rebuilt.via_times), rebuilt)
+    free = plan(start, goal, 1.0, via)
+    assert abs(rebuilt.via_times[0] - free.via_times[0]) <= 0.5e-9 + 1e-15
+    # A refusal while it runs changes nothing: no new plan, the stream is this plan.
+    plans = len(listener.plans)
+    assert not set_duration(0.2).successful
+    assert wait_until(lambda: any(
+        (m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec - stamp_ns) * 1e-9 > 1.2
+        for _, m in proc.velocities[count:]), timeout=10.0)
+    assert len(listener.plans) == plans
+    moving = 0
+    for _, sample in proc.velocities[count:]:
+        t = (sample.header.stamp.sec * 10 ** 9 + sample.header.stamp.nanosec - stamp_ns) * 1e-9
+        if 0.0 <= t < rebuilt.duration:
+            moving += 1
+            velocity = [sample.twist.linear.x, sample.twist.linear.y]
+            assert velocity == pytest.approx(rebuilt.velocity(t).tolist(), rel=1e-12,
+                                             abs=1e-15)
+    assert moving >= 90

@@ -1,0 +1,208 @@
+"""max_velocity, max_acceleration and duration 0 through the node's ROS interface."""
+
+import re
+import time
+
+from conftest import wait_until
+from minjerk_ros import messages, motion
+from minjerk_ros.client import MinJerkClient, MinJerkError
+from minjerk_ros.trajectory import plan
+import numpy as np
+import pytest
+from scipy.optimize import minimize_scalar
+from test_plan_topic import PlanListener
+
+pytestmark = pytest.mark.timeout(120)
+
+LIMITS = {'max_velocity': 1.0, 'max_acceleration': 6.0}
+CHAPTER = ([0.0, 0.0], [0.0, 0.3], [[0.1, 0.2]])
+
+
+def _independent_peak(trajectory, order):
+    """Peak of |d^order x/dt^order| by a dense scan refined by a bounded optimiser."""
+    def norm(t):
+        return float(np.linalg.norm(trajectory.derivative(t, order)))
+    times = np.linspace(0.0, trajectory.duration, 20001)
+    values = np.linalg.norm(trajectory.derivative(times, order), axis=1)
+    k = int(np.argmax(values))
+    low, high = times[max(k - 1, 0)], times[min(k + 1, len(times) - 1)]
+    best = minimize_scalar(lambda t: -norm(t), bounds=(low, high), method='bounded',
+                           options={'xatol': 1e-13})
+    return max(values[k], -best.fun)
+
+
+def _number(pattern, text):
+    match = re.search(pattern, text)
+    assert match, (pattern, text)
+    return float(match.group(1))
+
+
+def _shortest_from_rest(start, goal, via, max_velocity, max_acceleration):
+    # From rest the peaks scale as 1/T and 1/T^2 (independent of the node's search).
+    unit = plan(start, goal, 1.0, via)
+    needed = []
+    if max_velocity:
+        needed.append(_independent_peak(unit, 1) / max_velocity)
+    if max_acceleration:
+        needed.append(np.sqrt(_independent_peak(unit, 2) / max_acceleration))
+    return max(needed)
+
+
+def _stream_matches(h, movement, count):
+    for msg in h.messages_after(count):
+        stamp = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+        t = (stamp - movement.start_ns) * 1e-9
+        if 0.0 <= t < movement.trajectory.duration:
+            velocity = np.array([msg.twist.linear.x, msg.twist.linear.y])
+            np.testing.assert_array_equal(velocity, movement.trajectory.velocity(t))
+
+
+def test_parameter_refusal_names_limit_peak_and_shortest_duration(harness):
+    h = harness(stamped=True, **LIMITS)
+    count = len(h.velocities)
+    assert h.trigger('start').success
+    running = h.node.running_motion
+    pending = h.node.pending_trajectory
+    (result,) = h.set_params(duration=0.3)
+    assert not result.successful
+    reason = result.reason
+    assert 'max_velocity=1.0 m/s' in reason and 'max_acceleration=6.0 m/s^2' in reason, reason
+    # While a movement runs, the next one starts at its goal: a round trip here.
+    start, goal, via = [0.0, 0.3], [0.0, 0.3], [[0.1, 0.2]]
+    fast = plan(start, goal, 0.3, via)
+    peak = _number(r'peak speed ([0-9.e+-]+) m/s', reason)
+    assert peak == pytest.approx(_independent_peak(fast, 1), rel=1e-9)
+    acceleration = _number(r'peak acceleration ([0-9.e+-]+) m/s\^2', reason)
+    assert acceleration == pytest.approx(_independent_peak(fast, 2), rel=1e-9)
+    shortest = _number(r'the shortest duration within the limits is ([0-9.e+-]+) s', reason)
+    assert shortest == pytest.approx(_shortest_from_rest(start, goal, via, **LIMITS), rel=1e-8)
+    # Refused: nothing changed, the running movement is the same object, stream exact.
+    assert h.node.get_parameter('duration').value == 1.0
+    assert h.node.pending_trajectory is pending
+    assert h.node.running_motion is running
+    # The duration the reason names is accepted, and is the limit within round-off.
+    (accepted,) = h.set_params(duration=shortest)
+    assert accepted.successful, accepted.reason
+    chosen = h.node.pending_trajectory
+    assert chosen.duration == shortest
+    assert _independent_peak(chosen, 2) <= 6.0 < _independent_peak(chosen, 2) * (1 + 1e-8)
+    assert h.node.running_motion is running
+    assert wait_until(lambda: h.node.running_motion is None, timeout=5.0)
+    _stream_matches(h, running, count)
+
+
+def test_duration_zero_is_the_shortest_within_the_limits(harness):
+    h = harness(**LIMITS)
+    listener = PlanListener(h.client)
+    assert h.set_params_atomically(goal=[0.3, 0.0], via_points=[0.2, 0.2],
+                                   duration=0.0).successful
+    pending = h.node.pending_trajectory
+    expected = _shortest_from_rest([0.0, 0.0], [0.3, 0.0], [[0.2, 0.2]], **LIMITS)
+    assert pending.duration == pytest.approx(expected, rel=1e-8)
+    assert pending.duration >= expected * (1 - 1e-12)  # rounded up to the ns, not down
+    assert pending.peak_acceleration() <= 6.0 and pending.peak_speed() <= 1.0
+    # The preview and ~/plan say which duration was chosen.
+    assert wait_until(lambda: listener.previews and messages.stamp_nanoseconds(
+        listener.previews[-1].points[-1].time_from_start) == round(pending.duration * 1e9))
+    response = h.trigger('start')
+    assert response.success
+    assert f'duration={pending.duration!r} s' in response.message
+    assert 'duration 0: the shortest within max_velocity=1.0 m/s and ' \
+        'max_acceleration=6.0 m/s^2' in response.message, response.message
+    running = h.node.running_motion
+    msg = listener.plan_stamped(running.start_ns)
+    rebuilt = messages.trajectory_from_message(msg, dim=2)
+    assert rebuilt.duration == pending.duration
+    # Only max_velocity: the speed limit decides (straight 0.3 m: T = 1.875 * 0.3 / v).
+    assert wait_until(lambda: h.node.running_motion is None, timeout=5.0)
+    assert h.set_params_atomically(goal=[0.0, 0.0], via_points=[], max_acceleration=0.0,
+                                   max_velocity=0.5).successful
+    assert h.node.pending_trajectory.duration == pytest.approx(1.875 * 0.3 / 0.5, rel=1e-9)
+
+
+def test_duration_zero_without_a_limit_is_refused(harness):
+    h = harness()
+    (result,) = h.set_params(duration=0.0)
+    assert not result.successful
+    assert 'duration=0.0 s' in result.reason and 'no limit' in result.reason
+    (result,) = h.set_params(duration=0.005)
+    assert not result.successful and 'from 0.01' in result.reason
+    # Removing the last limit while duration is 0 is refused too.
+    assert h.set_params_atomically(max_velocity=1.0, duration=0.0).successful
+    (result,) = h.set_params(max_velocity=0.0)
+    assert not result.successful and 'no limit' in result.reason
+
+
+def test_start_while_moving_beyond_the_limits_is_refused(harness):
+    h = harness(stamped=True, **LIMITS)
+    count = len(h.velocities)
+    assert h.trigger('start').success
+    running = h.node.running_motion
+    time.sleep(0.45)
+    # From rest at the running goal this is fine (0.3 m back in 0.6 s); from the
+    # moving reference, reversing at full speed in 0.6 s is not.
+    assert h.set_params_atomically(goal=[0.0, 0.0], via_points=[], duration=0.6).successful
+    response = h.trigger('start')
+    assert not response.success
+    assert response.message.startswith('not started: ') and 'exceeds max_' in response.message
+    assert 'the shortest duration within the limits is' in response.message
+    assert h.node.running_motion is running
+    assert wait_until(lambda: h.node.running_motion is None, timeout=5.0)
+    _stream_matches(h, running, count)
+
+
+def test_bounded_stop_is_the_shortest_within_the_limits(harness):
+    h = harness(stop_duration=2.0, **LIMITS)
+    listener = PlanListener(h.client)
+    assert h.trigger('start').success
+    moving = h.node.running_motion
+    time.sleep(0.4)
+    response = h.trigger('stop')
+    assert response.success
+    assert 'the shortest stop within max_velocity=1.0 m/s and max_acceleration=6.0 m/s^2' \
+        in response.message, response.message
+    stop = h.node.running_motion
+    msg = listener.plan_stamped(stop.start_ns)
+    stopped = messages.trajectory_from_message(msg, dim=2)
+    t = (stop.start_ns - moving.start_ns) * 1e-9
+    p, v, a = moving.trajectory.state(t)
+    duration = stopped.duration
+    assert duration < 2.0  # not stop_duration: the limits decide
+    np.testing.assert_allclose(stopped.goal, motion.stop_goal(p, v, a, duration), atol=1e-15)
+    assert f'at rest at {stopped.goal.tolist()!r} m' in response.message
+    # Within the limits, and the shortest: 1 % shorter exceeds one.
+    assert _independent_peak(stopped, 1) <= 1.0 and _independent_peak(stopped, 2) <= 6.0
+
+    def exceeds(duration):
+        shorter = plan(p, motion.stop_goal(p, v, a, duration), duration,
+                       start_velocity=v, start_acceleration=a)
+        return _independent_peak(shorter, 1) > 1.0 or _independent_peak(shorter, 2) > 6.0
+
+    assert exceeds(duration * 0.99)
+
+
+def test_stop_that_cannot_respect_the_limits_says_why(harness):
+    h = harness(**LIMITS)
+    assert h.trigger('start').success
+    time.sleep(0.3)
+    # A limit below what the reference does now (the next movement is a zero-length one,
+    # within any limit, so the parameters are accepted).
+    assert h.set_params_atomically(via_points=[], max_acceleration=0.5).successful
+    response = h.trigger('stop')
+    assert response.success
+    assert 'cannot keep within the limits' in response.message, response.message
+    assert 'already exceeds max_acceleration=0.5 m/s^2' in response.message
+    assert wait_until(lambda: h.node.running_motion is None, timeout=15.0)
+
+
+def test_client_duration_zero_and_refusal(harness):
+    h = harness(**LIMITS)
+    client = MinJerkClient(h.client, 'minjerk')
+    with pytest.raises(MinJerkError, match=r'max_velocity=1\.0 m/s.*shortest duration'):
+        client.move([0.0, 0.3], [[0.1, 0.2]], 0.3)
+    assert h.node.running_motion is None
+    result = client.move([0.0, 0.3], [[0.1, 0.2]], 0.0)
+    assert result.duration == pytest.approx(_shortest_from_rest(*CHAPTER, **LIMITS), rel=1e-8)
+    assert result.trajectory.peak_acceleration() <= 6.0
+    assert 'duration 0: the shortest' in result.message
+    assert result.start_time.nanoseconds == h.node.running_motion.start_ns
