@@ -7,9 +7,11 @@ operator and the damping adaptation live there, without ROS). The robot
 node clock. The operator intends the minimum-jerk movement given by this
 node's own ``goal``, ``via_points`` and ``duration`` from ``initial_position``
 (``trajectory.plan``, the same parameters as the minjerk node's), and starts
-it at the first ``reference_velocity`` message that moves: the reference is
+it with the first ``reference_velocity`` message that moves: the reference is
 the controller's model of the person's intention, and its start is the cue
-both react to. The operator never reads the reference; the node uses it only
+both react to. A ``TwistStamped`` starts the intention at its stamp (when
+within the last second of simulation time, so transport delays do not shift
+the trial), a ``Twist`` on arrival. The operator never reads the reference; the node uses it only
 for the velocity error ``e = v_ref - v`` that drives the optional damping
 adaptation. One movement per run: later starts of the reference only feed
 the error.
@@ -196,6 +198,7 @@ class AdmittanceSim(Node):
         self.reference = np.zeros(self.dim)
         self.reference_count = 0
         self.started_at = None
+        self.started_step = None
         self._origin_ns = None
         qos = QoSProfile(depth=100)
         self.velocity_pub = self.create_publisher(TwistStamped, 'actual_velocity', qos)
@@ -241,15 +244,25 @@ class AdmittanceSim(Node):
             msg_type, 'reference_velocity', self._on_reference, QoSProfile(depth=100))
 
     def _on_reference(self, msg):
-        linear = msg.twist.linear if isinstance(msg, TwistStamped) else msg.linear
+        stamped = isinstance(msg, TwistStamped)
+        linear = msg.twist.linear if stamped else msg.linear
         self.reference = np.array([linear.x, linear.y, linear.z])[:self.dim]
         self.reference_count += 1
         if self.started_at is None and np.any(np.abs(self.reference) > MOVING):
-            self.robot.start_intention()
-            self.started_at = self.robot.time
+            start, source = self.robot.time, 'on arrival'
+            if stamped and self._origin_ns is not None:
+                # The sample's own time: the start does not depend on how late the
+                # message arrived (a plausible stamp: within the last second).
+                stamp = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                         - self._origin_ns) * 1e-9
+                if self.robot.time - 1.0 <= stamp <= self.robot.time + 0.1:
+                    start, source = stamp, 'at its stamp'
+            self.robot.start_intention(start)
+            self.started_at = start
+            self.started_step = self.robot.steps
             self.get_logger().info(
-                f'reference started moving: the operator starts the intended movement at '
-                f'simulation time {self.started_at:.3f} s')
+                f'reference started moving: the operator starts the intended movement '
+                f'{source}, simulation time {start:.3f} s')
 
     def _tick(self):
         now = self.get_clock().now().nanoseconds

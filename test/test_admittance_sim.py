@@ -47,11 +47,12 @@ class SimRig:
         self.executor.add_node(self.client)
         self.thread = spin_thread(self.executor)
 
-    def publish_reference(self, velocity):
+    def publish_reference(self, velocity, stamp_ns=0):
         twist = Twist()
         twist.linear.x, twist.linear.y, twist.linear.z = (float(v) for v in velocity)
         if self.stamped:
             msg = TwistStamped()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10 ** 9)
             msg.twist = twist
             self.reference_pub.publish(msg)
         else:
@@ -101,20 +102,29 @@ def test_stream_follows_the_model_and_starts_with_the_reference(rig, stamped):
     assert all(abs(m.pose.position.x) < 5e-3 and abs(m.pose.position.y) < 5e-3
                for m in r.received['pose'][:20])
     deadline = time.monotonic() + 20.0
+    # A stamp 3 ms after the simulation's 10th step (stamped), else the arrival counts.
+    stamp_ns = sim._origin_ns + 10 * sim.period_ns + 3_000_000
+    sent = []
     while sim.started_at is None and time.monotonic() < deadline:
-        r.publish_reference([0.01, 0.0, 0.0])
+        sent.append(sim.robot.time)
+        r.publish_reference([0.01, 0.0, 0.0], stamp_ns)
         time.sleep(0.01)
     assert sim.started_at is not None, 'the sim never saw the reference move'
-    start_step = int(round(sim.started_at * 200.0))
+    if stamped:
+        assert sim.started_at == pytest.approx(10 / 200.0 + 0.003, abs=1e-9)
+    else:
+        assert sent[0] <= sim.started_at <= sim.robot.time
+        assert sim.started_at * 200.0 == pytest.approx(round(sim.started_at * 200.0))
     assert wait_until(lambda: sim.robot.time > sim.started_at + 1.5, timeout=30.0)
     r.thread.stop()
-    # Offline: the same model, the intention started at the same step.
+    # Offline: the same model, the intention started at the same time from the
+    # same step on (the step at which the sim saw the reference move).
     values = {name: sim.get_parameter(name).value for name in PARAMETERS}
     offline, _ = build_robot(values)
     by_step = {}
     for k in range(sim.robot.steps):
-        if k == start_step:
-            offline.start_intention()
+        if k == sim.started_step:
+            offline.start_intention(sim.started_at)
         offline.step()
         by_step[offline.steps] = (offline.velocity.copy(), offline.position.copy(),
                                   offline.force.copy())
