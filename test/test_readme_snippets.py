@@ -91,3 +91,105 @@ def test_python_api_runs_as_shown(installed, tmp_path):
     result = subprocess.run([sys.executable, 'api.py'], env=bare, cwd=tmp_path,
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 1 and "No module named 'minjerk_ros'" in result.stderr
+
+
+def _ros2cli_value(text):
+    """ros2param.api.get_parameter_value: the ParameterValue `ros2 param set` sends for text."""
+    from rcl_interfaces.msg import ParameterType as T, ParameterValue
+    import yaml
+    value = ParameterValue(type=T.PARAMETER_STRING, string_value=text)
+    try:
+        loaded = yaml.safe_load(text)
+    except yaml.parser.ParserError:
+        return value
+    kinds = [(bool, T.PARAMETER_BOOL, 'bool_value'), (int, T.PARAMETER_INTEGER, 'integer_value'),
+             (float, T.PARAMETER_DOUBLE, 'double_value')]
+    for kind, type_, field in kinds:
+        if isinstance(loaded, kind):
+            return ParameterValue(type=type_, **{field: loaded})
+    if isinstance(loaded, list):
+        arrays = [(bool, T.PARAMETER_BOOL_ARRAY, 'bool_array_value'),
+                  (int, T.PARAMETER_INTEGER_ARRAY, 'integer_array_value'),
+                  (float, T.PARAMETER_DOUBLE_ARRAY, 'double_array_value'),
+                  (str, T.PARAMETER_STRING_ARRAY, 'string_array_value')]
+        for kind, type_, field in arrays:
+            if all(isinstance(v, kind) for v in loaded):
+                return ParameterValue(type=type_, **{field: loaded})
+    return value
+
+
+def _bash_blocks(heading):
+    text = README.read_text()
+    start = text.index(f'\n{heading}\n')
+    end = text.index('\n## ', start + 1)
+    return re.findall(r'^```bash\n(.*?)^```$', text[start:end], re.S | re.M)
+
+
+def test_the_command_line_sequence_works_when_pasted_in_order(node_process):
+    import shlex
+    import time
+    from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterValue
+    from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+    from std_srvs.srv import Trigger
+    from conftest import call_future
+    run, echo, sequence, atomic = _bash_blocks('## From the command line (ROS 2 Jazzy)')
+    assert 'config/minjerk.yaml' in run  # what node_process starts (the installed copy)
+    assert echo.split()[:4] == ['ros2', 'topic', 'echo', '/reference_velocity']
+    proc = node_process()  # terminal 1; its subscription is terminal 2, started before
+    client = proc.client
+    set_client = client.create_client(SetParameters, '/minjerk/set_parameters')
+    trigger = {name: client.create_client(Trigger, f'/minjerk/{name}')
+               for name in ('start', 'stop')}
+    for service in (set_client, *trigger.values()):
+        assert service.wait_for_service(timeout_sec=10.0)
+    answers = []
+    for line in sequence.strip().splitlines():  # terminal 3
+        words = shlex.split(line)
+        if words[:3] == ['ros2', 'param', 'set']:
+            node, name, text = words[3:]
+            assert node == '/minjerk'
+            request = SetParameters.Request(
+                parameters=[ParameterMsg(name=name, value=_ros2cli_value(text))])
+            (result,) = call_future(set_client.call_async(request), 10.0).results
+            assert result.successful, (line, result.reason)
+        elif words[:3] == ['ros2', 'service', 'call']:
+            service, kind = words[3:]
+            assert kind == 'std_srvs/srv/Trigger'
+            answers.append((time.monotonic(), len(proc.velocities), call_future(
+                trigger[service.rsplit('/', 1)[1]].call_async(Trigger.Request()), 10.0)))
+        elif words[0] == 'sleep':
+            time.sleep(float(words[1]))
+        else:
+            pytest.fail(f'unexpected README command {line!r}')
+    (_, started_at, start), (_, stopped_at, stop) = answers
+    assert start.success and start.message.startswith('started to [0.3, 0.0] m')
+    assert 'duration=5' in start.message
+    assert stop.success and stop.message.startswith('stopping in'), stop.message
+    # Terminal 2 saw the movement: moving samples between start and stop (2 s at 100 Hz).
+    moving = [msg for _, msg in proc.velocities[started_at:stopped_at]
+              if msg.linear.x != 0.0 or msg.linear.y != 0.0]
+    assert len(moving) >= 150, len(moving)
+
+    # The prose: "[0.3, 0]" arrives as a string and is refused with the fix; "[]" works.
+    request = SetParameters.Request(parameters=[
+        ParameterMsg(name='goal', value=_ros2cli_value('[0.3, 0]')),
+        ParameterMsg(name='via_points', value=_ros2cli_value('[]'))])
+    goal, via = call_future(set_client.call_async(request), 10.0).results
+    assert not goal.successful and 'e.g. [0.3, 0.0]' in goal.reason, goal.reason
+    assert via.successful, via.reason
+
+    # The atomic call to a 3-D goal, once the stop has come to rest.
+    words = shlex.split(atomic.replace('\\\n', ' '))
+    assert words[:5] == ['ros2', 'service', 'call', '/minjerk/set_parameters_atomically',
+                         'rcl_interfaces/srv/SetParametersAtomically']
+    import yaml
+    parameters = [ParameterMsg(name=item['name'], value=ParameterValue(**item['value']))
+                  for item in yaml.safe_load(words[5])['parameters']]
+    atomic_client = client.create_client(SetParametersAtomically,
+                                         '/minjerk/set_parameters_atomically')
+    assert atomic_client.wait_for_service(timeout_sec=10.0)
+    assert wait_until(lambda: proc.velocities and proc.velocities[-1][1].linear.x == 0.0 and
+                      proc.velocities[-1][1].linear.y == 0.0, timeout=10.0)
+    result = call_future(atomic_client.call_async(
+        SetParametersAtomically.Request(parameters=parameters)), 10.0).result
+    assert result.successful, result.reason
