@@ -4,16 +4,20 @@ The planned movement: an immutable piecewise quintic, evaluated at any time.
 No ROS imports. ``trajectory.plan`` builds it; this module evaluates it and
 finds its exact peaks.
 
-Everything evaluation needs is computed once, when the trajectory is built:
-for each derivative order k (0 to 5) a table of the coefficients of
-``u**m`` in each segment's local time ``u = t - t_seg`` (seconds), already
-multiplied by the falling factorials and divided by the powers of the
-segment length, plus one extra "rest" segment after the end (the goal, all
-derivatives zero). A time is then evaluated by one Horner recurrence in
-``u``: in Python floats for one time (``sample``, ``state_at`` and the
-float case of every method), in numpy over the samples for arrays. Both
-paths perform the same floating-point operations in the same order, so a
-time gives bit-identical results either way.
+Everything evaluation needs is computed once, at the first evaluation (not
+in ``__init__``: searches that plan many candidate movements and only look
+at their peaks never pay for it): for each derivative order k (0 to 5) the
+coefficients of ``u**m`` in each segment's local time ``u = t - t_seg``
+(seconds), already multiplied by the falling factorials and divided by the
+powers of the segment length, plus one extra "rest" segment after the end
+(the goal, all derivatives zero). A time is then evaluated by one Horner
+recurrence in ``u``: in Python floats for one time (``sample``,
+``state_at`` and the float case of every method), in numpy over all times
+at once for arrays (each time's coefficients selected by a product with a
+one-hot matrix, or ``take`` for very large arrays). Both paths perform the
+same floating-point operations in the same order, so a time gives
+bit-identical results either way. Array results are ``(n, dim)`` views of
+a ``(dim, n)`` buffer (Fortran order); the values are what they always were.
 """
 
 from bisect import bisect_right
@@ -103,16 +107,17 @@ class Trajectory:
             if self._rows is None:
                 self._build_tables()
             local = self._local
-            columns = local.shape[2]
+            columns, dim = local.shape[2], local.shape[3]
             per_order = []
             for order in range(6):
-                # Row 0 the segment start, then row 1 + m * dim + axis.
-                table = np.empty((1 + (6 - order) * local.shape[3], columns))
-                table[0] = self._knots
-                table[1:] = np.swapaxes(local[order, :6 - order], 1, 2).reshape(-1, columns)
+                # Rows 0 to dim - 1: the segment start (once per axis); then
+                # row dim + m * dim + axis: the coefficient of u**m.
+                table = np.empty(((7 - order) * dim, columns))
+                table[:dim] = self._knots
+                table[dim:] = np.swapaxes(local[order, :6 - order], 1, 2).reshape(-1, columns)
                 per_order.append(_frozen(table))
-            combined = _frozen(np.concatenate([per_order[0], per_order[1][1:],
-                                               per_order[2][1:]]))
+            combined = _frozen(np.concatenate([per_order[0], per_order[1][dim:],
+                                               per_order[2][dim:]]))
             tables = self._tables = (tuple(per_order), combined)
         return tables
 
@@ -207,13 +212,11 @@ class Trajectory:
         """Return ``(position, velocity, acceleration)`` at time(s) ``t`` (arrays)."""
         if isinstance(t, (float, int)):
             return tuple(np.array(values) for values in self.state_at(t))
-        times = self._times(t)
-        gathered = self._gather(self._array_tables()[1], times)
-        dim = self._goal.shape[0]
-        local = times - gathered[0]
-        position = _horner(gathered[1:1 + 6 * dim], local, dim)
-        velocity = _horner(gathered[1 + 6 * dim:1 + 11 * dim], local, dim)
-        acceleration = _horner(gathered[1 + 11 * dim:], local, dim)
+        local, rows = self._gather(self._array_tables()[1], t)
+        dim = local.shape[0]
+        position = _horner(rows[:6 * dim], local)
+        velocity = _horner(rows[6 * dim:11 * dim], local)
+        acceleration = _horner(rows[11 * dim:], local)
         if np.ndim(t) == 0:
             return position[0], velocity[0], acceleration[0]
         return position, velocity, acceleration
@@ -229,12 +232,9 @@ class Trajectory:
         bit-identical to ``position(t)`` and ``velocity(t)``.
         """
         if not isinstance(t, (float, int)) and np.ndim(t) != 0:
-            times = self._times(t)
-            gathered = self._gather(self._array_tables()[1], times)
-            dim = self._goal.shape[0]
-            local = times - gathered[0]
-            return (_horner(gathered[1:1 + 6 * dim], local, dim),
-                    _horner(gathered[1 + 6 * dim:1 + 11 * dim], local, dim))
+            local, rows = self._gather(self._array_tables()[1], t)
+            dim = local.shape[0]
+            return _horner(rows[:6 * dim], local), _horner(rows[6 * dim:11 * dim], local)
         t = float(t)
         rows = self._rows or self._build_tables()
         if t >= self._end:
@@ -243,10 +243,10 @@ class Trajectory:
             t = 0.0
         segment = bisect_right(self._via_list, t)
         u = t - self._seg_starts[segment]
-        return (tuple(((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
-                      for c0, c1, c2, c3, c4, c5 in rows[0][segment]),
-                tuple((((c4 * u + c3) * u + c2) * u + c1) * u + c0
-                      for c0, c1, c2, c3, c4, _ in rows[1][segment]))
+        return (tuple([((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
+                       for c0, c1, c2, c3, c4, c5 in rows[0][segment]]),
+                tuple([(((c4 * u + c3) * u + c2) * u + c1) * u + c0
+                       for c0, c1, c2, c3, c4, _ in rows[1][segment]]))
 
     def state_at(self, t):
         """
@@ -264,12 +264,12 @@ class Trajectory:
             t = 0.0
         segment = bisect_right(self._via_list, t)
         u = t - self._seg_starts[segment]
-        return (tuple(((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
-                      for c0, c1, c2, c3, c4, c5 in rows[0][segment]),
-                tuple((((c4 * u + c3) * u + c2) * u + c1) * u + c0
-                      for c0, c1, c2, c3, c4, _ in rows[1][segment]),
-                tuple(((c3 * u + c2) * u + c1) * u + c0
-                      for c0, c1, c2, c3, _, _ in rows[2][segment]))
+        return (tuple([((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
+                       for c0, c1, c2, c3, c4, c5 in rows[0][segment]]),
+                tuple([(((c4 * u + c3) * u + c2) * u + c1) * u + c0
+                       for c0, c1, c2, c3, c4, _ in rows[1][segment]]),
+                tuple([((c3 * u + c2) * u + c1) * u + c0
+                       for c0, c1, c2, c3, _, _ in rows[2][segment]]))
 
     # --- exact peaks -----------------------------------------------------------
 
@@ -309,9 +309,7 @@ class Trajectory:
     def _evaluate(self, t, order):
         if isinstance(t, (float, int)):
             return np.array(self._scalar(float(t), order))
-        times = self._times(t)
-        gathered = self._gather(self._array_tables()[0][order], times)
-        result = _horner(gathered[1:], times - gathered[0], self._goal.shape[0])
+        result = _horner(*self._gather(self._array_tables()[0][order], t)[::-1])
         return result[0] if np.ndim(t) == 0 else result
 
     def _scalar(self, t, order):
@@ -323,11 +321,11 @@ class Trajectory:
         segment = bisect_right(self._via_list, t)
         u = t - self._seg_starts[segment]
         if order == 0:
-            return tuple(((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
-                         for c0, c1, c2, c3, c4, c5 in rows[0][segment])
+            return tuple([((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
+                          for c0, c1, c2, c3, c4, c5 in rows[0][segment]])
         if order == 1:
-            return tuple((((c4 * u + c3) * u + c2) * u + c1) * u + c0
-                         for c0, c1, c2, c3, c4, _ in rows[1][segment])
+            return tuple([(((c4 * u + c3) * u + c2) * u + c1) * u + c0
+                          for c0, c1, c2, c3, c4, _ in rows[1][segment]])
         values = []
         for axis in rows[order][segment]:
             value = axis[5 - order]
@@ -336,46 +334,59 @@ class Trajectory:
             values.append(value)
         return tuple(values)
 
-    def _times(self, t):
+    def _gather(self, table, t):
+        """
+        Return ``(local, rows)`` for the times ``t`` (an array-like).
+
+        ``rows`` holds ``table``'s column of each time's segment (times clamped
+        to [0, duration], a time at or after the end in the rest segment),
+        ``local`` (shape ``(dim, len(t))``) each time minus its segment's start.
+        """
         times = np.asarray(t, dtype=float)
         if times.ndim > 1:
             raise ValueError(f't must be a float or a 1-D array of times, got shape '
                              f'{np.shape(t)}')
         times = np.maximum(times.reshape(-1), 0.0)
-        return np.minimum(times, self._end, out=times)
-
-    def _gather(self, table, times):
-        """Return ``table``'s column of each time's segment, shape ``(rows, len(times))``."""
-        segments = table.shape[1]
-        if segments * times.shape[0] > _ONE_HOT_LIMIT:
-            return table.take(np.searchsorted(self._inner, times, side='right'), axis=1)
-        # One-hot selection as a matrix product (exact: one term is x * 1.0,
-        # the others x * 0.0, all finite). steps[j] = [times >= inner[j - 1]]
-        # with a leading 1 and a trailing 0; one-hot = steps[j] - steps[j + 1].
-        steps = np.empty((segments + 1, times.shape[0]))
-        steps[0] = 1.0
-        steps[-1] = 0.0
-        np.greater_equal(times, self._inner[:, None], out=steps[1:-1])
-        return table @ (steps[:-1] - steps[1:])
+        np.minimum(times, self._end, out=times)
+        segments, count = table.shape[1], times.shape[0]
+        if segments * count > _ONE_HOT_LIMIT:
+            gathered = table.take(np.searchsorted(self._inner, times, side='right'), axis=1)
+        else:
+            # One-hot selection as a matrix product (exact: one term is x * 1,
+            # the others x * 0, all finite). at_or_after[j] = times >= inner[j].
+            at_or_after = times >= self._inner[:, None]
+            one_hot = np.empty((segments, count), dtype=bool)
+            np.logical_not(at_or_after[0], out=one_hot[0])
+            if segments > 2:
+                np.greater(at_or_after[:-1], at_or_after[1:], out=one_hot[1:-1])
+            one_hot[-1] = at_or_after[-1]
+            gathered = table @ one_hot
+        dim = self._goal.shape[0]
+        local = gathered[:dim]
+        np.subtract(times, local, out=local)
+        return local, gathered[dim:]
 
     def __repr__(self):
         return (f'Trajectory(dim={self.dim}, duration={self.duration!r}, '
                 f'via_times={self.via_times.tolist()!r}, cost={self._cost!r})')
 
 
-def _horner(rows, local, dim):
-    """Evaluate rows ``m * dim + axis`` (coefficients of u**m) at ``local``; ``(n, dim)``."""
+def _horner(rows, local):
+    """
+    Evaluate rows ``m * dim + axis`` (coefficients of u**m) at ``local`` (dim, n).
+
+    Returns the ``(n, dim)`` transpose of the ``(dim, n)`` result (a view).
+    """
+    dim = local.shape[0]
     degree = rows.shape[0] // dim - 1
-    out = np.empty((local.shape[0], dim))
     if degree == 0:
-        out.T[...] = rows
-        return out
+        return rows.T.copy()
     result = rows[degree * dim:] * local
     for m in range(degree - 1, 0, -1):
         result += rows[m * dim:(m + 1) * dim]
         result *= local
-    np.add(result, rows[:dim], out=out.T)
-    return out
+    result += rows[:dim]
+    return result.T
 
 
 def _peak(coefficients, knots, order):
