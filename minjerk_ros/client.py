@@ -44,6 +44,10 @@ PLAN_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
 # by its header stamp, written exactly: 'plan stamp 1765749762.123456789 s'.
 _STAMP = re.compile(r'plan stamp (\d+)\.(\d{9}) s')
 _STEP = 0.02  # s, longest sleep between checks while waiting on another thread
+# s: a parameter request unanswered this long is sent again (setting the same
+# values twice is harmless). Right after discovery a DDS service can drop the
+# reply of a first request, sent before its response path to us is matched.
+RESEND = 2.0
 
 MoveResult = namedtuple('MoveResult', 'duration tau passage_times start_time trajectory '
                                       'message plan')
@@ -163,8 +167,8 @@ class MinJerkClient:
                     f'(leave via_times=None)')
             parameters.append(Parameter('via_times', Parameter.Type.DOUBLE_ARRAY,
                                         _floats('via_times', via_times)))
-        result = self._result(self._parameters.set_parameters_atomically(parameters),
-                              deadline, f'{self._name} set_parameters_atomically').result
+        result = self._resending(lambda: self._parameters.set_parameters_atomically(parameters),
+                                 deadline, f'{self._name} set_parameters_atomically').result
         if not result.successful:
             raise MinJerkError(f'refused: {result.reason}')
         response = self._result(self._start.call_async(Trigger.Request()), deadline,
@@ -281,6 +285,15 @@ class MinJerkClient:
             raise MinJerkError(f'{what} failed: {error}')
         return future.result()
 
+    def _resending(self, send, deadline, what):
+        """Return the result of an idempotent request, sent again every RESEND s."""
+        while True:
+            future = send()
+            resend = min(deadline, time.monotonic() + RESEND)
+            if self._wait(future.done, resend) or resend >= deadline:
+                return self._result(future, deadline, what)
+            future.cancel()
+
     def _wait_for_services(self, deadline):
         for client in (self._start, self._stop):
             if not client.wait_for_service(timeout_sec=max(0.0, deadline - time.monotonic())):
@@ -292,8 +305,8 @@ class MinJerkClient:
 
     def _node_has_via_times(self, deadline):
         if self._has_via_times is None:
-            values = self._result(self._parameters.get_parameters(['via_times']), deadline,
-                                  f'{self._name} get_parameters').values
+            values = self._resending(lambda: self._parameters.get_parameters(['via_times']),
+                                     deadline, f'{self._name} get_parameters').values
             self._has_via_times = bool(values) and \
                 values[0].type != ParameterType.PARAMETER_NOT_SET
         return self._has_via_times

@@ -2,10 +2,12 @@
 Demo: run the installed minjerk_node on the default config and drive it like a user.
 
 Starts ``minjerk_node`` (found through the ament index, as ``ros2 run`` would)
-with the package's params file, sets the default movement through the
-parameter service, calls ``~/start``, records the ``reference_velocity``
-stream and prints tau1, the passage times and a summary of what arrived,
-then stops the node with SIGINT. Exit status 0 when every check holds.
+with the package's params file and drives it with ``MinJerkClient``: one
+``move`` sets the default movement atomically, calls ``~/start`` and returns
+the plan the node published on ``~/plan`` (tau1 and the passage times come
+from there; the demo plans nothing itself). It records the
+``reference_velocity`` stream, prints a summary of what arrived against that
+plan, then stops the node with SIGINT. Exit status 0 when every check holds.
 
 Run ``python -m minjerk_ros.demo`` in an environment where the package is
 installed (``make demo`` does that).
@@ -30,7 +32,7 @@ CHAPTER_TAU1 = 0.553
 Sample = namedtuple('Sample', 'arrival vx vy vz')
 DemoResult = namedtuple(
     'DemoResult', 'trajectory start_message start_round_trip start_ns samples poses '
-    'exit_status node_log rate_hz')
+    'exit_status node_log rate_hz max_velocity max_acceleration')
 
 
 def _installed_paths():
@@ -65,15 +67,12 @@ def record_path(log_path):
 def run_demo(executable, params_file, log_path, timeout=20.0):
     """Run the node and the scripted client; return a DemoResult."""
     from geometry_msgs.msg import PoseStamped, Twist
-    from minjerk_ros.trajectory import plan
-    from nav_msgs.msg import Path as PathMsg
+    from minjerk_ros.client import MinJerkClient, MinJerkError
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter, parameter_value_to_python
+    from rclpy.parameter import parameter_value_to_python
     from rclpy.parameter_client import AsyncParameterClient
-    from rclpy.qos import DurabilityPolicy, QoSProfile
     from rclpy.signals import SignalHandlerOptions
-    from std_srvs.srv import Trigger
 
     log_path.parent.mkdir(parents=True, exist_ok=True)
     log = open(log_path, 'w')
@@ -82,16 +81,14 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
         stdout=log, stderr=subprocess.STDOUT)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('minjerk_demo_client')
-    samples, poses, paths = [], [], []
+    samples, poses = [], []
     recorder = None
     node.create_subscription(
         Twist, 'reference_velocity',
         lambda m: samples.append(Sample(time.monotonic(), m.linear.x, m.linear.y, m.linear.z)),
         1000)
     node.create_subscription(PoseStamped, 'reference_pose', poses.append, 1000)
-    node.create_subscription(PathMsg, 'minjerk/path', paths.append,
-                             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    start_client = node.create_client(Trigger, 'minjerk/start')
+    client = MinJerkClient(node, 'minjerk')
     parameters = AsyncParameterClient(node, 'minjerk')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
@@ -110,13 +107,16 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
         return future.result()
 
     try:
-        if not (start_client.wait_for_service(timeout_sec=timeout) and
-                parameters.wait_for_services(timeout_sec=timeout)):
+        if not parameters.wait_for_services(timeout_sec=timeout):
             raise RuntimeError(f'minjerk_node did not come up within {timeout} s '
                                f'(see {log_path})')
-        names = ['goal', 'via_points', 'duration', 'initial_position', 'rate_hz']
-        values = dict(zip(names, (parameter_value_to_python(v) for v in call(
-            parameters.get_parameters(names)).values)))
+        names = ['goal', 'via_points', 'duration', 'initial_position', 'rate_hz',
+                 'max_velocity', 'max_acceleration']
+        for _ in range(4):  # a first reply right after discovery can be lost: ask again
+            future = parameters.get_parameters(names)
+            if _wait(future.done, timeout / 4):
+                break
+        values = dict(zip(names, (parameter_value_to_python(v) for v in call(future).values)))
         goal, duration = list(values['goal']), float(values['duration'])
         dim = len(goal)
         flat = list(values['via_points'])
@@ -124,14 +124,8 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
         print(f'movement (from {params_file.name}): start {_fmt(values["initial_position"])} m'
               + ''.join(f' -> via {_fmt(p)} m' for p in via)
               + f' -> goal {_fmt(goal)} m in {duration:g} s, published at '
-              f'{values["rate_hz"]:g} Hz')
-        result = call(parameters.set_parameters_atomically([
-            Parameter('goal', Parameter.Type.DOUBLE_ARRAY, goal),
-            Parameter('via_points', Parameter.Type.DOUBLE_ARRAY, flat),
-            Parameter('duration', Parameter.Type.DOUBLE, duration)])).result
-        if not result.successful:
-            raise RuntimeError(f'the node refused the default movement: {result.reason}')
-        trajectory = plan(values['initial_position'], goal, duration, via)
+              f'{values["rate_hz"]:g} Hz; limits {values["max_velocity"]:g} m/s, '
+              f'{values["max_acceleration"]:g} m/s^2 (0 = none)')
         # minjerk_record logs the stream as a user would beside a controller (figures below).
         recorder = subprocess.Popen(
             [str(executable.with_name('minjerk_record')), '--duration', '120',
@@ -139,15 +133,19 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
         if not _wait(lambda: len(record_path(log_path).read_text().splitlines()) > 20
                      if record_path(log_path).exists() else False, timeout):
             raise RuntimeError(f'minjerk_record recorded nothing within {timeout} s')
-        paths_before, count_before = len(paths), len(samples)
+        count_before = len(samples)
         began = time.perf_counter()
-        response = call(start_client.call_async(Trigger.Request()))
+        try:
+            # The movement from the params file, set in one atomic request and started;
+            # the result is the plan the node published on ~/plan, rebuilt exactly.
+            moved = client.move(goal, via, duration, timeout=timeout)
+        except MinJerkError as error:
+            raise RuntimeError(f'the node refused the default movement: {error}') from None
         round_trip = time.perf_counter() - began
-        if not response.success:
-            raise RuntimeError(f'~/start failed: {response.message}')
-        _wait(lambda: len(paths) > paths_before, 2.0)
-        start_ns = _stamp_ns(paths[-1].header.stamp) if len(paths) > paths_before else None
-        time.sleep(duration + 0.5)
+        trajectory, start_ns = moved.trajectory, moved.start_time.nanoseconds
+        if not client.wait_until_done(trajectory.duration + timeout):
+            raise RuntimeError('the movement did not end on the node clock in time')
+        time.sleep(0.5)
         received = samples[count_before:]
         pose_list = list(poses)
     finally:
@@ -170,8 +168,9 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
         executor.shutdown(timeout_sec=2.0)
         node.destroy_node()
         rclpy.try_shutdown()
-    return DemoResult(trajectory, response.message, round_trip, start_ns, received,
-                      pose_list, exit_status, log_path, float(values['rate_hz']))
+    return DemoResult(trajectory, moved.message, round_trip, start_ns, received,
+                      pose_list, exit_status, log_path, float(values['rate_hz']),
+                      float(values['max_velocity']), float(values['max_acceleration']))
 
 
 def summarize(result):
@@ -179,12 +178,12 @@ def summarize(result):
     trajectory = result.trajectory
     rate_hz = result.rate_hz
     failed = []
-    print(f'~/start answered in {result.start_round_trip * 1e3:.1f} ms: '
-          f'"{result.start_message}"')
+    print(f'MinJerkClient.move (parameters, ~/start, ~/plan) took '
+          f'{result.start_round_trip * 1e3:.1f} ms; ~/start said "{result.start_message}"')
     times = trajectory.via_times
     if len(times):
         tau1 = times[0] / trajectory.duration
-        print(f'tau1 = {tau1:.4f} (chapter: {CHAPTER_TAU1}); passage time'
+        print(f'from ~/plan: tau1 = {tau1:.4f} (chapter: {CHAPTER_TAU1}); passage time'
               f'{"s" if len(times) > 1 else ""} '
               + ', '.join(f'{t:.4f} s' for t in times))
         if result.start_ns is not None:
@@ -206,13 +205,18 @@ def summarize(result):
           f'measured rate {rate:.1f} Hz (nominal {rate_hz:g} Hz)')
     if abs(rate - rate_hz) > 0.1 * rate_hz:
         failed.append('rate')
-    grid = np.linspace(0.0, trajectory.duration, 10001)
-    planned = np.linalg.norm(trajectory.velocity(grid), axis=1).max()
+    planned = trajectory.peak_speed()  # exact, of the plan rebuilt from ~/plan
     peak = speeds.max() if len(speeds) else 0.0
     print(f'peak speed {peak:.4f} m/s received, {planned:.4f} m/s planned '
-          f'({(peak - planned) / planned * 100.0:+.2f} %, sampled at {rate_hz:g} Hz)')
+          f'({(peak - planned) / planned * 100.0:+.2f} %, sampled at {rate_hz:g} Hz); '
+          f'peak acceleration {trajectory.peak_acceleration():.4f} m/s^2 planned')
     if abs(peak - planned) > 0.02 * planned:
         failed.append('peak speed')
+    for name, value, limit in (('max_velocity', planned, result.max_velocity),
+                               ('max_acceleration', trajectory.peak_acceleration(),
+                                result.max_acceleration)):
+        if limit and value > limit:
+            failed.append(name)
     final = samples[-1] if samples else None
     at_rest = final is not None and final.vx == final.vy == final.vz == 0.0
     last = result.poses[-1].pose.position if result.poses else None
