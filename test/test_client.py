@@ -185,3 +185,23 @@ def test_single_threaded_executor_owner_can_use_the_client_between_spins(harness
     finally:
         executor.shutdown(timeout_sec=1.0)
         idle.destroy_node()
+
+
+def test_readme_client_snippet_runs_as_shown(node_process, installed, tmp_path):
+    import subprocess
+    import sys
+    from test_readme_snippets import snippet
+
+    node_process()  # the installed node with config/minjerk.yaml (limits 1 m/s, 6 m/s^2)
+    (tmp_path / 'program.py').write_text(snippet('### With MinJerkClient'))
+    result = subprocess.run([sys.executable, 'program.py'], env=installed.env, cwd=tmp_path,
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith('tau1=0.5245, passage at 0.5245 s, starts at '), lines
+    expected = plan([0.0, 0.0], [0.3, 0.0], 1.0, [[0.2, 0.2]]).velocity(0.25)
+    printed = np.array(lines[1].strip('[]').split(), dtype=float)
+    np.testing.assert_allclose(printed, expected, rtol=1e-6)
+    assert lines[2] == 'back in 0.5625 s', lines  # straight 0.3 m at 1 m/s: 1.875 * 0.3
+    assert lines[3].startswith('refused: ') and 'exceeds max_velocity=1.0 m/s' in lines[3]
+    assert 'Traceback' not in result.stderr
