@@ -22,7 +22,8 @@ publishes ``actual_velocity`` (``geometry_msgs/msg/TwistStamped``),
 ``actual_pose`` (``PoseStamped``), ``applied_force`` (``WrenchStamped``, the
 operator's force over the last step) and ``damping``
 (``std_msgs/msg/Float64MultiArray``, N s/m per axis), once per step, stamped
-with the simulation time of the state.
+with the simulation time of the state (every step, also when a late timer
+makes several steps due at once).
 """
 
 import signal
@@ -262,7 +263,8 @@ class AdmittanceSim(Node):
             self.started_step = self.robot.steps
             self.get_logger().info(
                 f'reference started moving: the operator starts the intended movement '
-                f'{source}, simulation time {start:.3f} s')
+                f'{source}, simulation time {start!r} s, from step {self.started_step} '
+                f'(step 0 at clock time {self._origin_ns} ns)')
 
     def _tick(self):
         now = self.get_clock().now().nanoseconds
@@ -278,9 +280,9 @@ class AdmittanceSim(Node):
                 'falls behind the clock)')
             self._origin_ns += (due - limit) * self.period_ns
             due = limit
+        # Every step is published, also when a late timer makes several due at once.
         for _ in range(max(0, int(due))):
             self.robot.step(self.reference)
-        if due > 0:
             self._publish()
 
     def _publish(self):

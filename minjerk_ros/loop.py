@@ -87,8 +87,10 @@ class Processes:
 
     def start(self, name, command):
         log = open(self.log_dir / f'{name}.log', 'w')
+        # A process that does not end on SIGINT gets SIGABRT: its Python stacks go to the log.
+        env = dict(os.environ, PYTHONFAULTHANDLER='1')
         proc = subprocess.Popen([str(c) for c in command], stdout=log,
-                                stderr=subprocess.STDOUT)
+                                stderr=subprocess.STDOUT, env=env)
         self.started.append((name, proc, log))
         return proc
 
@@ -108,9 +110,14 @@ class Processes:
             try:
                 statuses[name] = proc.wait(timeout=timeout)
             except subprocess.TimeoutExpired:
-                proc.kill()
-                statuses[name] = f'killed after {timeout:g} s'
-                proc.wait()
+                proc.send_signal(signal.SIGABRT)
+                try:
+                    proc.wait(timeout=2.0)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+                statuses[name] = f'aborted after {timeout:g} s (see {name}.log)'
+
             log.close()
         self.started = []
         return statuses
