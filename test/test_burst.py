@@ -98,8 +98,11 @@ def _atomic_ok(response):
 
 
 def test_burst_of_calls_while_publishing_at_500_hz(node_process):
+    # Limits off (the config sets them): every movement request here must be accepted,
+    # including 0.5 s round trips; limits are tested in test_limits_node.py.
     proc = node_process('-p', 'stamped:=true', '-p', f'rate_hz:={RATE}',
-                        '-p', 'stop_duration:=0.1')
+                        '-p', 'stop_duration:=0.1', '-p', 'max_velocity:=0.0',
+                        '-p', 'max_acceleration:=0.0')
     stop = proc.client.create_client(Trigger, 'minjerk/stop')
     assert stop.wait_for_service(timeout_sec=20.0)
     first = len(proc.velocities)
