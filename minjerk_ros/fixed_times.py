@@ -224,9 +224,23 @@ JERK_GRAM = np.array([[36.0, 72.0, 120.0], [72.0, 192.0, 360.0], [120.0, 360.0, 
 #   a_R - a_L - j_L h                   = (2 s_L + s_R) h^2 / 6
 #   v_R - v_L - a_L h - j_L h^2 / 2     = (3 s_L + s_R) h^3 / 24
 #   v_L + a_L h / 2 + j_L h^2 / 6 + (4 s_L + s_R) h^3 / 120 = (p_R - p_L) / h
+# As tables for the dense solve: [power of h, row, column of (v, a, j, s)]
+# for the left knot (_LEFT) and the right knot (_RIGHT).
+_LEFT = np.zeros((4, 4, 4))
+_RIGHT = np.zeros((4, 4, 4))
+for _row, _col, _power, _value in [
+        (0, 2, 0, -1.0), (0, 3, 1, -0.5),
+        (1, 1, 0, -1.0), (1, 2, 1, -1.0), (1, 3, 2, -1.0 / 3.0),
+        (2, 0, 0, -1.0), (2, 1, 1, -1.0), (2, 2, 2, -0.5), (2, 3, 3, -0.125),
+        (3, 0, 0, 1.0), (3, 1, 1, 0.5), (3, 2, 2, 1.0 / 6.0), (3, 3, 3, 1.0 / 30.0)]:
+    _LEFT[_power, _row, _col] = _value
+for _row, _col, _power, _value in [
+        (0, 2, 0, 1.0), (0, 3, 1, -0.5), (1, 1, 0, 1.0), (1, 3, 2, -1.0 / 6.0),
+        (2, 0, 0, 1.0), (2, 3, 3, -1.0 / 24.0), (3, 3, 3, 1.0 / 120.0)]:
+    _RIGHT[_power, _row, _col] = _value
 
 
-def knot_derivatives(steps, deltas, v0, a0):
+def knot_derivatives(steps, deltas, v0, a0, dense=False):
     """
     Solve velocity, acceleration, jerk and snap at every knot.
 
@@ -239,10 +253,62 @@ def knot_derivatives(steps, deltas, v0, a0):
     The data enter only as ``deltas / steps``: pass differences computed
     from the original positions and times (exact for close points), not
     differences of already rounded offsets, since a short segment's
-    derivatives are that sensitive to its end points.
+    derivatives are that sensitive to its end points. ``dense`` allows the
+    dense solve for small systems (see DENSE_VIA_LIMIT).
     """
     slopes = deltas[None] / steps[:, :, None]
+    if dense and steps.shape[1] - 1 <= DENSE_VIA_LIMIT:
+        return _dense(steps, slopes, v0, a0)
     return _staircase(steps, slopes, v0, a0)
+
+
+# Up to this many via points the passage-time search may solve the whole
+# system at once (LAPACK, partial pivoting): cheaper for its small batches,
+# though a little less accurate than _staircase in extreme cases (relative
+# errors up to ~1e-12 instead of ~1e-14), which the search does not resolve.
+DENSE_VIA_LIMIT = 12
+
+
+def _dense(steps, slopes, v0, a0):
+    """All segment relations as one (4n + 4)-square system per row of ``steps``."""
+    batch, segments = steps.shape
+    dim = slopes.shape[-1]
+    size = 4 * segments
+    flat, segment, power, value = _dense_pattern(segments)
+    matrix = np.zeros((batch, size * size))
+    matrix[:, flat] = (steps[:, segment] ** power) * value
+    rhs = np.zeros((batch, segments, 4, dim))
+    rhs[:, :, 3] = slopes
+    first = steps[:, 0, None]
+    rhs[:, 0, 1] += a0
+    rhs[:, 0, 2] += v0 + first * a0
+    rhs[:, 0, 3] -= v0 + 0.5 * first * a0
+    unknowns = np.linalg.solve(matrix.reshape(batch, size, size), rhs.reshape(batch, size, dim))
+    states = np.empty((batch, segments + 1, 4, dim))
+    states[:, 0, 0], states[:, 0, 1] = v0, a0
+    flat_states = states.reshape(batch, -1, dim)
+    flat_states[:, 2:-4] = unknowns[:, :-2]
+    flat_states[:, -2:] = unknowns[:, -2:]
+    states[:, -1, :2] = 0.0
+    return states
+
+
+@lru_cache(maxsize=32)
+def _dense_pattern(segments):
+    """Nonzeros of the dense system: flat index, segment, power of h, coefficient."""
+    size = 4 * segments
+    entries = []
+    for table, offset in ((_LEFT, 0), (_RIGHT, 4)):
+        for p, r, c in zip(*np.nonzero(table)):
+            for k in range(segments):
+                column = 4 * k + offset + c - 2   # knot 0's v, a are known
+                if column < 0 or size - 2 <= column < size:
+                    continue  # known: the start's v, a; the goal's v = a = 0
+                if column >= size:
+                    column -= 2
+                entries.append(((4 * k + r) * size + column, k, p, table[p, r, c]))
+    flat, segment, power, value = (np.array(x) for x in zip(*entries))
+    return flat, segment, power.astype(float), value
 
 
 def _staircase(steps, slopes, v0, a0):

@@ -3,38 +3,383 @@ Free passage times: the least-cost times for the via points.
 
 The stationarity condition is the chapter's Hamiltonian condition
 ``pi_i . x'(t_i) = 0`` (eq. 5.13). For one via point it is a polynomial in
-tau_1 (``tau1``), whose admissible roots are all compared by cost; for
-several via points a grid over the passage times is refined by Newton's
-method from several basins. Normalised time and lengths throughout.
+tau_1 (``tau1``), whose admissible roots are all compared by cost. For
+several via points the cost is minimised over the segment lengths in
+logarithmic coordinates, where a gap of 1e-6 is as reachable as one of 0.3
+and the stiff valleys of crowded via points are as round as the others:
+candidates (a grid over the simplex, also weighted by the chord lengths, for
+up to three via points; evenly spaced and chord-length timings for more)
+are refined by Newton's method on the analytic gradient, and the least-cost
+result must satisfy the Hamiltonian condition to HAMILTONIAN_TOLERANCE.
+Normalised time and lengths throughout (docs/math.md).
 """
 
 from functools import lru_cache
 from itertools import combinations
 
 from minjerk_ros.errors import PlanningError
-from minjerk_ros.fixed_times import cost_gradient, knot_states
+from minjerk_ros.fixed_times import costs_from_derivatives, gradient_from_derivatives, \
+    knot_derivatives
 from minjerk_ros.tau1 import tau1_polynomial, tau1_roots
 import numpy as np
 
-# Grid resolution of the passage-time search, per number of via points: the
-# grid points are the interior points of a uniform grid on (0, 1). (One via
-# point uses the tau_1 polynomial; its grid is only a fallback should the
-# root finder ever come back empty.)
-_GRID_DIVISIONS = {1: 48, 2: 24, 3: 12}
-_RANDOM_CANDIDATES = 1500
-_BASINS = 4
-_NEWTON_ITERATIONS = 40
+# The shortest gap the search considers (the solver's limit, MIN_SEGMENT in
+# trajectory.py; repeated here to keep the import order one-way).
+MIN_GAP = 1e-6
+# Certificate of a stationary point: for every via point i,
+# |dJ/dtau_i| * min(gap before, gap after) <= HAMILTONIAN_TOLERANCE * J,
+# i.e. moving the passage time by a fraction of its smaller neighbouring gap
+# changes the cost by at most that fraction times this tolerance.
+HAMILTONIAN_TOLERANCE = 1e-8
+# The most via points plan() accepts with free passage times, and the
+# search's work budget (Newton iterations; each is one batched evaluation).
+MAX_VIA_POINTS = 200
+NEWTON_ITERATIONS = 60
+
+# Grid resolution per number of via points (interior points of a uniform
+# grid on the simplex of gaps), and the chord-length weights' exponents.
+_GRID_DIVISIONS = {2: 12, 3: 8}
+_CHORD_POWERS = (0.0, 1.0 / 3.0, 0.5, 1.0)
+_BASINS = {2: 3, 3: 3}
+_RESEEDED = 4
+_MANY_BASINS = 4
+_PROBE = 1e-5      # finite-difference step of the Hessian, in log-gap units
+_MAX_STEP = 2.0    # Newton steps change no gap by more than a factor e^2
 
 
-def evaluate_times(taus, points, v0, a0):
-    """Costs and d cost / d tau for a batch of passage-time vectors."""
-    batch = taus.shape[0]
-    steps = _gaps(taus)
-    velocity, acceleration, cost = knot_states(steps, points, v0, a0)
-    return cost, cost_gradient(steps, points, velocity, acceleration).reshape(batch, -1)
+def evaluate(steps, deltas, v0, a0):
+    """Costs ``(batch,)`` and d cost / d tau ``(batch, n)`` for rows of segment lengths."""
+    states = knot_derivatives(steps, deltas, v0, a0, dense=True)
+    return costs_from_derivatives(steps, states), gradient_from_derivatives(steps, states)
 
 
-def _gaps(taus):
+def stationarity(steps, cost, gradient):
+    """Return max_i |dJ/dtau_i| * min(neighbouring gaps) / J for each row."""
+    shorter = np.minimum(steps[:, :-1], steps[:, 1:])
+    return (np.abs(gradient) * shorter).max(axis=1) / cost
+
+
+def optimal_passage_times(points, deltas, v0, a0):
+    """Return the least-cost passage times (normalised, increasing) for ``points``."""
+    n = len(points) - 2
+    if n == 1:
+        taus = _one_via(points, deltas, v0, a0)
+    else:
+        taus = _search(points, deltas, v0, a0)
+    gaps = np.diff(np.concatenate([[0.0], taus, [1.0]]))
+    if gaps.min() < MIN_GAP * (1.0 - 1e-9):
+        shortest = int(np.argmin(gaps))
+        raise PlanningError(
+            f'the least-cost passage times leave segment {shortest} only '
+            f'{float(gaps[shortest]):.3g} of the duration, shorter than {MIN_GAP} of the '
+            f'duration, the shortest segment plan() represents accurately: a via point '
+            f'lies too close to its neighbour for this movement (move it apart, or give '
+            f'via_times)')
+    return taus
+
+
+def _one_via(points, deltas, v0, a0):
+    roots = tau1_roots(tau1_polynomial(points[0], points[2], points[1], v0, a0))
+    if roots.size == 1:
+        return roots
+    if not roots.size:  # not seen; the polynomial changes sign on (0, 1)
+        raise PlanningError('no admissible passage time found for the via point')
+    inside = np.clip(roots, MIN_GAP, 1.0 - MIN_GAP)
+    steps = np.stack([inside, 1.0 - inside], axis=1)
+    cost, _ = evaluate(steps, deltas, v0, a0)
+    return roots[[np.argmin(cost)]]
+
+
+def _search(points, deltas, v0, a0):
+    n = len(points) - 2
+    candidates = _candidates(deltas, v0)
+    states = knot_derivatives(candidates, deltas, v0, a0, dense=True)
+    cost = costs_from_derivatives(candidates, states)
+    cost = np.where(np.isfinite(cost), cost, np.inf)
+    # Crowded via points have narrow valleys that no grid resolves: a via
+    # point delta from its neighbour is passed about delta / speed later.
+    # Re-time the best candidates' short segments by the speed their own
+    # solution has there, and add those.
+    seeds = _distinct_best(candidates, cost, _RESEEDED)
+    speed = np.linalg.norm(states[:, :, 0], axis=-1)[
+        [int(np.flatnonzero(np.all(candidates == seed, axis=1))[0]) for seed in seeds]]
+    reseeded = _retimed(seeds, deltas, speed)
+    more, _ = evaluate(reseeded, deltas, v0, a0)
+    candidates = np.concatenate([candidates, reseeded])
+    cost = np.concatenate([cost, np.where(np.isfinite(more), more, np.inf)])
+    starts = _distinct_best(candidates, cost, _BASINS.get(n, _MANY_BASINS))
+    if not len(starts):
+        raise PlanningError('no finite-cost passage times exist for this movement '
+                            '(the request is beyond floating-point range)')
+    if n <= _FULL_HESSIAN:
+        gaps, cost, gradient, certified = _newton(np.log(starts), deltas, v0, a0)
+    else:
+        gaps, cost, gradient, certified = _newton_banded(starts, deltas, v0, a0)
+    best = int(np.argmin(cost))
+    gaps, cost, gradient = gaps[best], cost[best], gradient[best]
+    residual = stationarity(gaps[None], np.array([cost]), gradient[None])[0]
+    if not certified[best] and gaps.min() > 1.5 * MIN_GAP:
+        raise PlanningError(
+            f'the passage-time search did not reach a stationary point within its budget '
+            f'({NEWTON_ITERATIONS} Newton iterations; Hamiltonian residual {residual:.2g} > '
+            f'{HAMILTONIAN_TOLERANCE}); give via_times')
+    return np.cumsum(gaps)[:-1]
+
+
+def _candidates(deltas, v0):
+    """Rows of segment lengths (each summing to 1) to start the search from."""
+    n = len(deltas) - 1
+    chords = np.linalg.norm(deltas, axis=1)
+    weights = np.stack([chords ** p for p in _CHORD_POWERS])
+    # A moving start: the first via point where the start velocity carries
+    # the movement (if it points that way).
+    ahead = deltas[0] @ v0
+    if ahead > 0.0:
+        ballistic = chords.copy()
+        ballistic[0] = chords[0] ** 2 / ahead
+        ballistic[1:] *= (1.0 - min(ballistic[0], 0.5)) / ballistic[1:].sum()
+        weights = np.vstack([weights, ballistic])
+    weights /= weights.sum(axis=1, keepdims=True)
+    divisions = _GRID_DIVISIONS.get(n)
+    if divisions is None:
+        # Many via points: evenly spaced and chord-length timings (and
+        # those in between).
+        rows = weights
+    else:
+        grid = _simplex_grid(n, divisions)
+        rows = (grid[None, :, :] * weights[:, None, :]).reshape(-1, n + 1)
+        rows = np.vstack([weights, rows])
+    return _normalised(rows)
+
+
+def _normalised(rows):
+    rows = np.maximum(rows / rows.sum(axis=1, keepdims=True), 2.0 * MIN_GAP)
+    return rows / rows.sum(axis=1, keepdims=True)
+
+
+def _retimed(gaps, deltas, speed):
+    """
+    Shorten each gap to its chord over the speed at its ends, where that is shorter.
+
+    ``speed`` ``(rows, n + 2)`` at the knots of each row's own solution.
+    """
+    chords = np.linalg.norm(deltas, axis=1)
+    fastest = np.maximum(speed[:, :-1], speed[:, 1:])
+    with np.errstate(divide='ignore'):
+        travel = np.where(fastest > 0.0, chords / fastest, np.inf)
+    short = np.minimum(gaps, travel)
+    # Keep the total: the shortened gaps' time goes to the others in proportion.
+    spare = 1.0 - short.sum(axis=1, keepdims=True)
+    untouched = np.where(travel < gaps, 0.0, gaps)
+    total = untouched.sum(axis=1, keepdims=True)
+    short = short + np.where(total > 0.0, untouched / np.where(total > 0.0, total, 1.0), 0.0) \
+        * spare
+    return _normalised(short)
+
+
+@lru_cache(maxsize=8)
+def _simplex_grid(n, divisions):
+    """Gaps of the interior points of a uniform grid on the simplex, ``(count, n + 1)``."""
+    cuts = np.array(list(combinations(range(1, divisions), n)), dtype=float) / divisions
+    gaps = np.diff(np.concatenate([np.zeros((len(cuts), 1)), cuts,
+                                   np.ones((len(cuts), 1))], axis=1), axis=1)
+    gaps.flags.writeable = False
+    return gaps
+
+
+def _distinct_best(candidates, cost, count):
+    """Pick up to ``count`` low-cost candidates apart from each other in log-gap space."""
+    logs = np.log(candidates)
+    remaining = cost.copy()
+    chosen = []
+    while len(chosen) < count:
+        best = int(np.argmin(remaining))
+        if not np.isfinite(remaining[best]):
+            break
+        chosen.append(best)
+        near = np.abs(logs - logs[best]).max(axis=1) <= 0.5
+        remaining[near] = np.inf
+    return candidates[chosen]
+
+
+def _softmax(z):
+    w = np.exp(z - z.max(axis=-1, keepdims=True))
+    return w / w.sum(axis=-1, keepdims=True)
+
+
+def _log_gradient(gaps, gradient):
+    """Return d cost / d z_k for gaps = softmax(z), from d cost / d tau (all rows)."""
+    taus = np.cumsum(gaps, axis=1)[:, :-1]
+    after = np.cumsum(gradient[:, ::-1], axis=1)[:, ::-1]   # sum over i > k of g_i
+    after = np.concatenate([after, np.zeros((len(gaps), 1))], axis=1)
+    return gaps * (after - (gradient * taus).sum(axis=1, keepdims=True))
+
+
+def _newton(z, deltas, v0, a0):
+    """
+    Refine log-gap vectors ``z`` (rows, gaps = softmax(z)) to local minima of the cost.
+
+    Newton steps on the analytic gradient with a central-difference Hessian
+    (made positive definite), at most _MAX_STEP per coordinate, shortened
+    until the cost decreases (or, within the cost's round-off, the
+    Hamiltonian residual does); gaps stay at least MIN_GAP. The gauge (z up
+    to a constant) is fixed by keeping the first coordinate. Each iteration
+    is one batched evaluation: every active start's trial point with its
+    Hessian probes. A start is certified stationary when the Hamiltonian
+    residual is below HAMILTONIAN_TOLERANCE, or when the Newton step to the
+    stationary point changes no gap by more than a relative _STEP_TOLERANCE
+    (in the stiffest valleys the residual's round-off floor is above the
+    tolerance: there the point is as stationary as the gaps can be
+    represented). A start also stops when it has joined a cheaper start or
+    its cost can no longer decrease. Returns gaps, costs, d cost / d tau and
+    the certificate of every start.
+    """
+    count, width = z.shape
+    n = width - 1
+    probes = _probe_pattern(n)
+    gaps, cost, gradient, step = _probe(z, probes, deltas, v0, a0)
+    certified = np.zeros(count, dtype=bool)
+    factor = np.ones(count)
+    active = np.arange(count)
+    for _ in range(NEWTON_ITERATIONS):
+        residual = stationarity(gaps[active], cost[active], gradient[active])
+        done = (residual <= HAMILTONIAN_TOLERANCE) \
+            | (np.abs(step[active]).max(axis=1) <= _STEP_TOLERANCE)
+        certified[active[done]] = True
+        done |= _joined_cheaper(z, cost, active) | (factor[active] < 1e-6)
+        active = active[~done]
+        if not active.size:
+            break
+        trial = z[active] - factor[active, None] * step[active]
+        t_gaps, t_cost, t_gradient, t_step = _probe(trial, probes, deltas, v0, a0)
+        # Lower cost; or, within the cost's round-off, closer to stationary.
+        better = (t_gaps.min(axis=1) >= MIN_GAP) & (
+            (t_cost < cost[active]) | ((t_cost <= cost[active] * (1.0 + 1e-12)) & (
+                stationarity(t_gaps, t_cost, t_gradient) < residual[~done])))
+        moved = active[better]
+        z[moved], gaps[moved], cost[moved] = trial[better], t_gaps[better], t_cost[better]
+        gradient[moved], step[moved] = t_gradient[better], t_step[better]
+        factor[moved] = 1.0
+        factor[active[~better]] *= 0.25
+    certified |= stationarity(gaps, cost, gradient) <= HAMILTONIAN_TOLERANCE
+    return gaps, cost, gradient, certified
+
+
+@lru_cache(maxsize=16)
+def _probe_pattern(n):
+    """Offsets in z (first coordinate fixed): one central difference per coordinate."""
+    probes = _PROBE * np.concatenate([np.zeros((1, n)), np.eye(n), -np.eye(n)])
+    probes = np.concatenate([np.zeros((2 * n + 1, 1)), probes], axis=1)
+    probes.flags.writeable = False
+    return probes
+
+
+_FULL_HESSIAN = 12
+_BAND = 6
+_STEP_TOLERANCE = 1e-10
+
+
+def _probe(z, probes, deltas, v0, a0):
+    """Gaps, cost, d cost / d tau and the Newton step in z at each row of ``z``."""
+    rows, width = z.shape
+    n = width - 1
+    count = len(probes)
+    points = (z[:, None, :] + probes[None]).reshape(-1, width)
+    gaps = _softmax(points)
+    cost, gradient = evaluate(np.maximum(gaps, MIN_GAP), deltas, v0, a0)
+    log_gradient = _log_gradient(gaps, gradient).reshape(rows, count, width)[:, :, 1:]
+    hessian = (log_gradient[:, 1:n + 1] - log_gradient[:, n + 1:]) / (2.0 * _PROBE)
+    step = np.zeros((rows, width))
+    step[:, 1:] = _descent_step(0.5 * (hessian + np.swapaxes(hessian, 1, 2)),
+                                log_gradient[:, 0])
+    first = slice(None, None, count)
+    return gaps[first], cost[first], gradient.reshape(rows, count, n)[:, 0], step
+
+
+def _newton_banded(starts, deltas, v0, a0):
+    """
+    Newton's method in the passage times themselves, for many via points.
+
+    The Hessian in tau is taken as banded (a passage time interacts mostly
+    with its neighbours: the spline's influence decays geometrically along
+    the knots) and sampled by central differences of the exact gradient
+    with passage times 2 _BAND + 1 apart moved together (Curtis-Powell-
+    Reid), so an iteration costs 4 _BAND + 3 evaluations whatever n; each
+    probe moves a passage time by _PROBE of its shorter neighbouring gap.
+    Steps are made descent directions as in _newton, and shortened so that
+    no gap shrinks below a fifth of itself, then until the cost decreases.
+    Newton converges linearly with the banded Hessian; the certificate is
+    the same (the exact gradient's Hamiltonian residual, or a step below
+    _STEP_TOLERANCE of every gap). Returns gaps, costs, gradients and
+    certificates of the starts.
+    """
+    count, width = starts.shape
+    n = width - 1
+    colours = min(n, 2 * _BAND + 1)
+    pattern = np.zeros((colours, n))
+    pattern[np.arange(n) % colours, np.arange(n)] = 1.0
+    signs = np.concatenate([np.zeros((1, n)), pattern, -pattern])
+    index = np.arange(n)
+    near = np.abs(index[:, None] - index[None, :]) <= _BAND
+
+    def probe(gaps):
+        rows = len(gaps)
+        taus = np.cumsum(gaps, axis=1)[:, :-1]
+        size = _PROBE * np.minimum(gaps[:, :-1], gaps[:, 1:])
+        moved = taus[:, None, :] + signs[None] * size[:, None, :]
+        steps = _gaps_of(moved.reshape(-1, n))
+        cost, gradient = evaluate(steps, deltas, v0, a0)
+        gradient = gradient.reshape(rows, 2 * colours + 1, n)
+        differences = gradient[:, 1:colours + 1] - gradient[:, colours + 1:]
+        return cost[::2 * colours + 1], gradient[:, 0], differences
+
+    def hessian_of(gaps, differences):
+        size = _PROBE * np.minimum(gaps[:, :-1], gaps[:, 1:])
+        # differences[b, c, m] = sum over k of colour c of H[m, k] * 2 size[b, k]
+        raw = differences[:, index % colours, :] / (2.0 * size[:, :, None])   # [b, k, m]
+        hessian = np.where(near[None], raw, 0.0)
+        return 0.5 * (hessian + np.swapaxes(hessian, 1, 2)), size
+
+    gaps = starts.copy()
+    cost, gradient, differences = probe(gaps)
+    certified = np.zeros(count, dtype=bool)
+    factor = np.ones(count)
+    active = np.arange(count)
+    step = np.zeros((count, n))
+    for _ in range(NEWTON_ITERATIONS):
+        residual = stationarity(gaps[active], cost[active], gradient[active])
+        hessian, _ = hessian_of(gaps[active], differences[active])
+        step[active] = _descent_step(hessian, gradient[active], limit=False)
+        relative = np.abs(np.diff(np.concatenate([np.zeros((len(active), 1)), step[active],
+                                                  np.zeros((len(active), 1))], axis=1),
+                                  axis=1)) / gaps[active]
+        done = (residual <= HAMILTONIAN_TOLERANCE) | (relative.max(axis=1) <= _STEP_TOLERANCE)
+        certified[active[done]] = True
+        done |= factor[active] < 1e-6
+        active = active[~done]
+        if not active.size:
+            break
+        # At most 0.8 of any gap may go, then shorter until the cost falls.
+        shrink = -np.diff(np.concatenate([np.zeros((len(active), 1)), -step[active],
+                                          np.zeros((len(active), 1))], axis=1), axis=1)
+        room = np.where(shrink < 0.0, 0.8 * gaps[active] / np.maximum(-shrink, 1e-300), np.inf)
+        scale = np.minimum(1.0, room.min(axis=1)) * factor[active]
+        trial_taus = np.cumsum(gaps[active], axis=1)[:, :-1] - scale[:, None] * step[active]
+        trial = _gaps_of(trial_taus)
+        t_cost, t_gradient, t_differences = probe(trial)
+        t_residual = stationarity(trial, t_cost, t_gradient)
+        better = (trial.min(axis=1) >= MIN_GAP) & ((t_cost < cost[active]) | (
+            (t_cost <= cost[active] * (1.0 + 1e-12)) & (t_residual < residual[~done])))
+        moved = active[better]
+        gaps[moved], cost[moved] = trial[better], t_cost[better]
+        gradient[moved], differences[moved] = t_gradient[better], t_differences[better]
+        factor[moved] = 1.0
+        factor[active[~better]] *= 0.25
+    certified |= stationarity(gaps, cost, gradient) <= HAMILTONIAN_TOLERANCE
+    return gaps, cost, gradient, certified
+
+
+def _gaps_of(taus):
     """Segment lengths for rows of passage times in (0, 1)."""
     steps = np.empty((taus.shape[0], taus.shape[1] + 1))
     steps[:, 0] = taus[:, 0]
@@ -43,146 +388,22 @@ def _gaps(taus):
     return steps
 
 
-def optimal_passage_times(points, v0, a0):
-    """Return the least-cost passage times (normalised, increasing) for ``points``."""
-    n = len(points) - 2
-    if n == 1:
-        roots = tau1_roots(tau1_polynomial(points[0], points[2], points[1], v0, a0))
-        if roots.size == 1:
-            return roots
-        if roots.size:
-            cost, _ = evaluate_times(roots[:, None], points, v0, a0)
-            return roots[[np.argmin(cost)]]
-    candidates = _candidate_times(points)
-    cost, _ = evaluate_times(candidates, points, v0, a0)
-    starts = _distinct_best(candidates, cost)
-    if not len(starts):
-        raise PlanningError('no finite-cost passage times exist for this movement '
-                            '(the request is beyond floating-point range)')
-    refined, cost = _newton(starts, points, v0, a0)
-    return refined[np.argmin(cost)]
+def _joined_cheaper(z, cost, active):
+    """Tell for each active start whether a cheaper start is at the same point."""
+    logs = z - z[:, :1]
+    gaps = np.abs(logs[active, None, :] - logs[None, :, :]).max(axis=-1)
+    return ((gaps < 1e-4) & (cost[None, :] < cost[active, None])).any(axis=1)
 
 
-def _candidate_times(points):
-    n = len(points) - 2
-    divisions = _GRID_DIVISIONS.get(n)
-    if divisions is not None:
-        return _simplex_grid(n, divisions)
-    # Too many dimensions for a grid: a fixed pseudo-random sample of the
-    # simplex (so plans are deterministic), plus uniform and chord-length
-    # timings.
-    rng = np.random.default_rng(20261213)
-    gaps = rng.dirichlet(np.ones(n + 1), size=_RANDOM_CANDIDATES)
-    chords = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    seeds = [np.ones(n + 1), chords, np.sqrt(chords)]
-    gaps = np.vstack([gaps] + [s / s.sum() for s in seeds])
-    return np.cumsum(gaps, axis=1)[:, :-1]
-
-
-@lru_cache(maxsize=8)
-def _simplex_grid(n, divisions):
-    grid = np.array(list(combinations(range(1, divisions), n)), dtype=float) / divisions
-    grid.flags.writeable = False
-    return grid
-
-
-def _distinct_best(candidates, cost):
-    """Pick up to _BASINS low-cost candidates that lie apart from each other."""
-    spacing = 1.5 / _GRID_DIVISIONS.get(candidates.shape[1], 8)
-    remaining = cost.copy()
-    chosen = []
-    while len(chosen) < _BASINS:
-        best = int(np.argmin(remaining))
-        if not np.isfinite(remaining[best]):
-            break
-        chosen.append(best)
-        near = np.abs(candidates - candidates[best]).max(axis=1) <= spacing
-        remaining[near] = np.inf
-    return candidates[chosen]
-
-
-def _newton(starts, points, v0, a0):
-    """
-    Refine passage-time vectors to local minima of the cost.
-
-    Newton steps on the analytic gradient with a central-difference Hessian
-    (made positive definite), with backtracking that keeps the times inside
-    the open simplex and never accepts a cost increase. The starts run in
-    one batch, one batched evaluation per iteration; a start is dropped when
-    its step is negligible or it has joined another start's basin. Returns
-    the refined vectors and their costs.
-    """
-    count, n = starts.shape
-    eye = _PROBE * np.eye(n)
-    anchor = starts.copy()
-    anchor_cost = np.full(count, np.inf)
-    anchor_step = np.zeros((count, n))
-    factor = np.ones(count)
-    trial = starts.copy()
-    active = np.arange(count)
-    for _ in range(_NEWTON_ITERATIONS):
-        x = trial[active]
-        probes = np.concatenate([x[:, None], x[:, None] + eye, x[:, None] - eye], axis=1)
-        cost, grad = evaluate_times(probes.reshape(-1, n), points, v0, a0)
-        cost = cost.reshape(len(active), -1)[:, 0]
-        grad = grad.reshape(len(active), 2 * n + 1, n)
-        hessian = (grad[:, 1:n + 1] - grad[:, n + 1:]) / (2.0 * _PROBE)
-        step = _descent_step(0.5 * (hessian + np.swapaxes(hessian, 1, 2)), grad[:, 0])
-        accepted = cost <= anchor_cost[active]
-        moved = active[accepted]
-        anchor[moved] = x[accepted]
-        anchor_cost[moved] = cost[accepted]
-        anchor_step[moved] = step[accepted]
-        factor[moved] = 1.0
-        factor[active[~accepted]] *= 0.25
-        # Quadratic convergence: once the next step is this small, taking it
-        # unchecked leaves the times accurate to round-off.
-        done = accepted & (np.abs(step).max(axis=1) < _STEP_TOLERANCE)
-        anchor[active[done]] -= step[done]
-        done |= factor[active] < 1e-6
-        done |= _joined_other_basin(anchor, anchor_cost, active)
-        active = active[~done]
-        if not active.size:
-            break
-        trial[active] = _feasible_trial(anchor[active], anchor_step[active], factor[active])
-    return anchor, anchor_cost
-
-
-def _joined_other_basin(anchor, cost, active):
-    """Tell for each active start whether another start nearby has a lower cost."""
-    gaps = np.abs(anchor[active, None, :] - anchor[None, :, :]).max(axis=-1)
-    lower = cost[None, :] < cost[active, None]
-    return ((gaps < 1e-3) & lower).any(axis=1)
-
-
-_STEP_TOLERANCE = 1e-8
-_PROBE = 1e-7
-
-
-def _feasible_trial(anchor, step, factor):
-    """Return anchor - factor * step, shortened until well inside the simplex."""
-    factor = factor.copy()
-    for _ in range(60):
-        trial = anchor - factor[:, None] * step
-        gaps = _gaps(trial)
-        inside = gaps.min(axis=1) > 4.0 * _PROBE
-        if inside.all():
-            break
-        factor[~inside] *= 0.5
-    return np.where(inside[:, None], trial, anchor)
-
-
-def _descent_step(hessian, grad):
-    """Newton step with the Hessian's eigenvalues made positive."""
+def _descent_step(hessian, grad, limit=True):
+    """Newton step with the Hessian's eigenvalues made positive (at most _MAX_STEP)."""
     eigenvalues, eigenvectors = np.linalg.eigh(hessian)
     magnitude = np.abs(eigenvalues)
-    floor = 1e-8 * magnitude.max(axis=1, keepdims=True) + 1e-300
+    floor = 1e-10 * magnitude.max(axis=1, keepdims=True) + 1e-300
     eigenvalues = np.maximum(magnitude, floor)
     projected = np.einsum('bji,bj->bi', eigenvectors, grad) / eigenvalues
     step = np.einsum('bij,bj->bi', eigenvectors, projected)
-    # At most 0.1 of the duration per step: a start mostly stays in its basin.
+    if not limit:
+        return step
     largest = np.abs(step).max(axis=1, keepdims=True)
     return step * np.minimum(1.0, _MAX_STEP / np.maximum(largest, 1e-300))
-
-
-_MAX_STEP = 0.1

@@ -22,11 +22,12 @@ from minjerk_ros.curve import Trajectory
 from minjerk_ros.errors import PlanningError
 from minjerk_ros.fixed_times import coefficients_from_derivatives, costs_from_derivatives, \
     exact_cost, knot_derivatives, one_via_states, segment_coefficients
-from minjerk_ros.passage_times import optimal_passage_times
+from minjerk_ros.passage_times import MAX_VIA_POINTS, optimal_passage_times
 from minjerk_ros.tau1 import tau1_polynomial
 import numpy as np
 
-__all__ = ['PlanningError', 'Trajectory', 'plan', 'tau1_polynomial']
+__all__ = ['MAX_VIA_POINTS', 'MIN_SEGMENT', 'PlanningError', 'Trajectory', 'plan',
+           'tau1_polynomial']
 
 MAX_DIM = 3
 # Two points closer than this (metres) are taken to coincide.
@@ -114,7 +115,7 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
         elif n == 0:
             knots = np.array([0.0, duration])
         else:
-            taus = optimal_passage_times(offsets, v0, a0)
+            taus = optimal_passage_times(offsets, deltas, v0, a0)
             knots = np.concatenate([[0.0], taus * duration, [duration]])
         steps = (knots[1:] - knots[:-1]) / duration
         if n and via_times is not None and steps.min() < _MIN_STEP:
@@ -206,6 +207,9 @@ def _via_points(value, dim):
     if array.ndim != 2 or array.shape[1] != dim:
         raise PlanningError(f'via_points must be a sequence of points with {dim} '
                             f'coordinates each (shape (n, {dim})), got shape {array.shape}')
+    if array.shape[0] > MAX_VIA_POINTS:
+        raise PlanningError(f'via_points has {array.shape[0]} points, more than the '
+                            f'{MAX_VIA_POINTS} plan() accepts')
     _check_finite('via_points', array)
     return array
 

@@ -175,3 +175,113 @@ def evaluate_mp(knots, coefficients, k, s, order):
                 total += factor * c[j] * t ** (j - order)
             values.append(float(total))
         return np.array(values)
+
+
+def fixed_cost(points, gaps, v0=None, a0=None):
+    """
+    Cost of the fixed-time optimum: ``solve_fixed``'s linear system, assembled faster.
+
+    ``points`` ``(m + 1, dim)`` (start, via points, goal), ``gaps`` the m
+    segment durations in seconds. The cost of each segment is the exact
+    quadratic form of its jerk coefficients (Gram matrix of 6, 24 t, 60 t^2).
+    """
+    m = len(gaps)
+    dim = points.shape[1]
+    v0 = np.zeros(dim) if v0 is None else np.asarray(v0, float)
+    a0 = np.zeros(dim) if a0 is None else np.asarray(a0, float)
+    size = 6 * m
+    matrix = np.zeros((size, size))
+    rhs = np.zeros((size, dim))
+    falling = np.array([[np.prod(np.arange(j - order + 1, j + 1)) if j >= order else 0.0
+                         for j in range(6)] for order in range(6)])
+
+    def at(h, order):
+        powers = np.array([h ** (j - order) if j >= order else 0.0 for j in range(6)])
+        return falling[order] * powers
+
+    row = 0
+    for order, value in enumerate([points[0], v0, a0]):
+        matrix[row, :6] = at(0.0, order)
+        rhs[row] = value
+        row += 1
+    for order, value in enumerate([points[-1], np.zeros(dim), np.zeros(dim)]):
+        matrix[row, -6:] = at(gaps[-1], order)
+        rhs[row] = value
+        row += 1
+    for i in range(1, m):
+        h = gaps[i - 1]
+        left, right = slice(6 * (i - 1), 6 * i), slice(6 * i, 6 * i + 6)
+        matrix[row, left] = at(h, 0)
+        rhs[row] = points[i]
+        matrix[row + 1, right] = at(0.0, 0)
+        rhs[row + 1] = points[i]
+        row += 2
+        for order in range(1, 5):
+            matrix[row, left] = at(h, order)
+            matrix[row, right] = -at(0.0, order)
+            row += 1
+    coefficients = np.linalg.solve(matrix, rhs).reshape(m, 6, dim)
+    cost = 0.0
+    for k, h in enumerate(gaps):
+        gram = np.array([[36 * h, 72 * h ** 2, 120 * h ** 3],
+                         [72 * h ** 2, 192 * h ** 3, 360 * h ** 4],
+                         [120 * h ** 3, 360 * h ** 4, 720 * h ** 5]])
+        c = coefficients[k, 3:]
+        cost += float(np.sum(c * (gram @ c)))
+    return cost
+
+
+def search_passage_times(start, goal, vias, duration, v0=None, a0=None, seed=0, starts=16,
+                         polish=3):
+    """
+    Least cost over the passage times by multi-start Nelder-Mead; (cost, times in s).
+
+    Independent of the package's search: the cost is ``solve_fixed``'s, the
+    coordinates are log segment lengths (softmax, so that gaps down to 1e-7
+    of the duration are reachable), the starts are evenly spaced and
+    chord-length timings and ``starts`` log-uniformly random ones (fixed
+    seed), of which the ``polish`` cheapest are refined.
+    """
+    dim = np.size(start)
+    vias = np.reshape(vias, (-1, dim))
+    points = np.vstack([np.reshape(start, (1, dim)), vias, np.reshape(goal, (1, dim))])
+    chords = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    m = len(chords)
+    rng = np.random.default_rng(seed)
+    candidates = [np.ones(m), chords, np.sqrt(chords), np.cbrt(chords)]
+    candidates += list(10.0 ** rng.uniform(-6.0, 0.0, (starts, m)))
+
+    def cost_of_logs(z):
+        w = np.exp(z - z.max())
+        gaps = w / w.sum()
+        if gaps.min() < 1e-8:
+            return np.inf
+        return fixed_cost(points, gaps * duration, v0, a0)
+
+    scored = sorted(((cost_of_logs(np.log(c)), np.log(c)) for c in candidates),
+                    key=lambda item: item[0])
+    best_cost, best_z = scored[0]
+    for _, z0 in scored[:polish]:
+        result = minimize(cost_of_logs, z0, method='Nelder-Mead',
+                          options={'xatol': 1e-10, 'fatol': 1e-14 * scored[0][0],
+                                   'maxfev': 3000})
+        if result.fun < best_cost:
+            best_cost, best_z = result.fun, result.x
+    w = np.exp(best_z - best_z.max())
+    return best_cost, np.cumsum(w / w.sum())[:-1] * duration
+
+
+def hamiltonian_residual_mp(start, goal, vias, times, duration, v0=None, a0=None):
+    """
+    Return max_i |dJ/dt_i| min(neighbouring gaps) / J at the given times, in 50 digits.
+
+    dJ/dt_i = 2 pi_i . x'(t_i), pi_i the jump of the fifth derivative.
+    """
+    knots, coefficients, cost = solve_fixed_mp(start, goal, vias, times, duration, v0, a0)
+    worst = 0.0
+    for i in range(1, len(knots) - 1):
+        gradient = 2 * sum(120 * (coefficients[i][d][5] - coefficients[i - 1][d][5])
+                           * coefficients[i][d][1] for d in range(len(coefficients[i])))
+        shorter = min(knots[i] - knots[i - 1], knots[i + 1] - knots[i])
+        worst = max(worst, float(abs(gradient) * shorter / cost))
+    return worst, float(cost)

@@ -8,10 +8,12 @@ scipy over the passage times; the refusals below the representable limit are
 checked for their reason.
 """
 
+from hypothesis import assume, given, HealthCheck, settings, strategies as st
 from minjerk_ros.trajectory import MIN_SEGMENT, plan, PlanningError
 import numpy as np
 import pytest
-from reference_solver import evaluate_mp, solve_fixed_mp
+from reference_solver import evaluate_mp, hamiltonian_residual_mp, search_passage_times, \
+    solve_fixed_mp
 
 pytestmark = pytest.mark.filterwarnings('error')
 
@@ -107,3 +109,102 @@ def test_segments_at_the_limit_are_planned():
                 via_times=[0.4, 0.4 + 1.0001e-6])
     assert np.isfinite(traj.cost())
     np.testing.assert_allclose(traj.position(traj.via_times), traj.via_points, atol=1e-13)
+
+
+# --- free passage times ------------------------------------------------------------
+
+def test_a_pair_ten_micrometres_apart_reaches_the_optimum():
+    # Issue 10's first example: the grid search chose tau = 0.5036 at 4218.7.
+    traj = plan([-0.441042, 0.467337], [-0.395669, -0.305497], 0.794052,
+                [[-0.301283, 0.055875], [-0.301292, 0.055843]],
+                start_velocity=[0.004844, 0.085974], start_acceleration=[1.409054, 0.168268])
+    assert traj.via_times[0] / 0.794052 == pytest.approx(0.5567, abs=1e-4)
+    assert traj.cost() == pytest.approx(3523.4, abs=0.05)
+    residual, exact = hamiltonian_residual_mp(traj.start, traj.goal, traj.via_points,
+                                              traj.via_times, traj.duration,
+                                              traj.start_velocity, traj.start_acceleration)
+    assert traj.cost() == pytest.approx(exact, rel=COST_TOLERANCE)
+    assert residual <= 1e-6
+
+
+def test_a_via_point_beside_a_moving_start_reaches_the_optimum():
+    # Issue 10's second example: the grid search chose tau = [0.1400, 0.5023] at 0.19139.
+    traj = plan([0.016459], [-0.404801], 9.973413, [[0.016572], [0.476664]],
+                start_velocity=[0.034545], start_acceleration=[-0.011796])
+    np.testing.assert_allclose(traj.via_times / 9.973413, [0.000328, 0.42754], atol=1e-5)
+    assert traj.cost() == pytest.approx(0.077174, abs=5e-7)
+    residual, exact = hamiltonian_residual_mp(traj.start, traj.goal, traj.via_points,
+                                              traj.via_times, traj.duration,
+                                              traj.start_velocity, traj.start_acceleration)
+    assert traj.cost() == pytest.approx(exact, rel=COST_TOLERANCE)
+    assert residual <= 1e-6
+
+
+@st.composite
+def crowded_movements(draw):
+    """
+    Generate movements whose via points crowd.
+
+    A pair 1e-5..1e-2 m apart, a via point beside the start or the goal, or a
+    path back and forth between two nearby places; 2 or 3 via points, 1-3
+    axes, start at rest or moving.
+    """
+    dim = draw(st.integers(1, 3))
+    n = draw(st.integers(2, 3))
+    coordinate = st.floats(-0.5, 0.5, allow_nan=False)
+    points = np.array(draw(st.lists(st.lists(coordinate, min_size=dim, max_size=dim),
+                                    min_size=n + 2, max_size=n + 2)))
+    kind = draw(st.sampled_from(['pair', 'beside start', 'beside goal', 'back and forth']))
+    distance = 10.0 ** draw(st.floats(-5.0, -2.0))
+    direction = np.array(draw(st.lists(st.floats(-1.0, 1.0), min_size=dim, max_size=dim)))
+    assume(np.linalg.norm(direction) > 0.1)
+    offset = distance * direction / np.linalg.norm(direction)
+    if kind == 'pair':
+        i = draw(st.integers(1, n - 1))
+        points[i + 1] = points[i] + offset
+    elif kind == 'beside start':
+        points[1] = points[0] + offset
+    elif kind == 'beside goal':
+        points[n] = points[n + 1] + offset
+    else:  # there and back: via points alternate between two places
+        for i in range(2, n + 1):
+            points[i] = points[i - 2] + offset
+    gaps = np.linalg.norm(points[:, None] - points[None, :], axis=-1)
+    np.fill_diagonal(gaps, np.inf)
+    gaps[0, -1] = gaps[-1, 0] = np.inf
+    assume(gaps.min() >= 0.5 * distance)
+    # Everything that is not meant to crowd stays apart.
+    crowded = gaps < 2.5 * distance
+    assume((gaps[~crowded] >= 0.05).all())
+    duration = draw(st.floats(0.5, 3.0))
+    v0 = a0 = None
+    if draw(st.booleans()):
+        v0 = np.array(draw(st.lists(st.floats(-0.5, 0.5), min_size=dim, max_size=dim)))
+        a0 = np.array(draw(st.lists(st.floats(-2.0, 2.0), min_size=dim, max_size=dim)))
+    return points[0], points[-1], duration, points[1:-1], v0, a0
+
+
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+@given(crowded_movements())
+def test_crowded_geometry_reaches_the_least_cost_stationary_point(movement):
+    start, goal, duration, vias, v0, a0 = movement
+    oracle_cost, oracle_times = search_passage_times(start, goal, vias, duration, v0, a0)
+    try:
+        traj = plan(start, goal, duration, vias, start_velocity=v0, start_acceleration=a0)
+    except PlanningError as error:
+        # Refused only where the optimum needs a segment below the limit.
+        assert 'shorter than 1e-06 of the duration' in str(error)
+        gaps = np.diff(np.concatenate([[0.0], oracle_times, [duration]]))
+        assert gaps.min() < 3 * MIN_SEGMENT * duration
+        return
+    residual, exact = hamiltonian_residual_mp(start, goal, vias, traj.via_times, duration,
+                                              v0, a0)
+    assert traj.cost() == pytest.approx(exact, rel=COST_TOLERANCE)
+    assert residual <= 1e-6
+    if oracle_cost < exact * (1.0 - 1e-9):
+        # The independent search claims less: settle it in 50 digits (its
+        # double-precision cost is inexact for very short segments).
+        _, oracle_exact = hamiltonian_residual_mp(start, goal, vias, oracle_times, duration,
+                                                  v0, a0)
+        assert oracle_exact >= exact * (1.0 - 1e-9)
