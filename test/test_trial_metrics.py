@@ -134,3 +134,20 @@ def test_trial_metrics_needs_the_actual_stream(tmp_path):
     path.write_text(','.join(plotting.RECORD_COLUMNS) + '\n1.0,,0.1,0,0,,,,\n2.0,,0,0,0,,,,\n')
     with pytest.raises(ValueError, match='no actual velocity'):
         trial_metrics(plotting.load_recorded(path), plan([0.0], [0.3], 1.0))
+
+
+def test_readme_loop_table_is_what_the_committed_recordings_give():
+    from pathlib import Path
+    import re
+    repo = Path(__file__).resolve().parents[1]
+    text = (repo / 'README.md').read_text()
+    rows = re.findall(r'^\| (fixed|adaptive)[^|]* \| (\S+) \| (\S+) \| (\S+) \| (\S+) s \|$',
+                      text, flags=re.M)
+    assert [r[0] for r in rows] == ['fixed', 'adaptive']
+    traj = plan([0.0, 0.0], [0.0, 0.3], 1.0, [[0.1, 0.2]])
+    assert 'plan 290.5' in text and f'{traj.cost():.1f}' == '290.5'
+    for name, rms, peak, jerk, reached in rows:
+        m = trial_metrics(plotting.load_recorded(repo / 'docs' / 'figures' /
+                                                 f'loop_{name}.csv'), traj)
+        assert (f'{m.rms_error:.3f}', f'{m.peak_error:.3f}', f'{m.jerk_cost:.0f}',
+                f'{m.time_to_goal:.3f}') == (rms, peak, jerk, reached)
