@@ -206,3 +206,25 @@ def test_client_duration_zero_and_refusal(harness):
     assert result.trajectory.peak_acceleration() <= 6.0
     assert 'duration 0: the shortest' in result.message
     assert result.start_time.nanoseconds == h.node.running_motion.start_ns
+
+
+def test_duration_zero_while_moving_is_the_shortest_from_the_moving_state(harness):
+    h = harness(**LIMITS)
+    listener = PlanListener(h.client)
+    assert h.trigger('start').success
+    first = h.node.running_motion
+    time.sleep(0.3)
+    assert h.set_params_atomically(goal=[0.3, 0.0], via_points=[], duration=0.0).successful
+    response = h.trigger('start')
+    assert response.success and 're-planned' in response.message, response.message
+    assert 'duration 0: the shortest within' in response.message
+    second = h.node.running_motion
+    rebuilt = messages.trajectory_from_message(listener.plan_stamped(second.start_ns), dim=2)
+    p, v, a = first.trajectory.state((second.start_ns - first.start_ns) * 1e-9)
+    duration = rebuilt.duration
+    assert f'duration={duration!r} s' in response.message
+    # Within the limits (independent peaks), and a plan 0.1 % shorter from the same
+    # moving state is not: nothing scales here, unlike a start at rest.
+    assert _independent_peak(rebuilt, 1) <= 1.0 and _independent_peak(rebuilt, 2) <= 6.0
+    shorter = plan(p, [0.3, 0.0], duration * 0.999, start_velocity=v, start_acceleration=a)
+    assert _independent_peak(shorter, 1) > 1.0 or _independent_peak(shorter, 2) > 6.0
