@@ -17,9 +17,11 @@ load change hits every column alike:
 - 1000 times in one array, position + velocity: PPoly, before, now
   (``position`` + ``velocity``), now ``sample`` (both from one gather).
 
-Each cell is the median over rounds of the mean time per call in a round
-(microseconds); the ratio columns divide by the plain Horner loop (one
-time) and by PPoly (1000 times).
+Each cell is the least over rounds of the mean time per call in a round
+(microseconds; the least is what a call costs when nothing else runs on
+the core, and is the steadiest figure on a shared machine); the ratio
+columns divide by the plain Horner loop (one time) and by PPoly (1000
+times).
 """
 
 import argparse
@@ -104,12 +106,12 @@ def cases():
 
 
 def measure(functions, rounds, number):
-    """Return the median over rounds of seconds per call, each function in turn per round."""
+    """Return the least over rounds of seconds per call, each function in turn per round."""
     times = {name: [] for name in functions}
     for _ in range(rounds):
         for name, function in functions.items():
             times[name].append(timeit.timeit(function, number=number) / number)
-    return {name: float(np.median(values)) for name, values in times.items()}
+    return {name: float(np.min(values)) for name, values in times.items()}
 
 
 def main():

@@ -7,11 +7,12 @@ finds its exact peaks.
 Everything evaluation needs is computed once, at the first evaluation (not
 in ``__init__``: searches that plan many candidate movements and only look
 at their peaks never pay for it): for each derivative order k (0 to 5) the
-coefficients of ``u**m`` in each segment's local time ``u = t - t_seg``
-(seconds), already multiplied by the falling factorials and divided by the
-powers of the segment length, plus one extra "rest" segment after the end
-(the goal, all derivatives zero). A time is then evaluated by one Horner
-recurrence in ``u``: in Python floats for one time (``sample``,
+coefficients of ``s**m`` in each segment's normalised time ``s = (t -
+t_seg) / h_seg``, already multiplied by the falling factorials and divided
+by ``h_seg**k`` (one division at a time, so nothing overflows that the
+value itself would not), plus one extra "rest" segment after the end (the
+goal, all derivatives zero). A time is then evaluated by one Horner
+recurrence in ``s``: in Python floats for one time (``sample``,
 ``state_at`` and the float case of every method), in numpy over all times
 at once for arrays (each time's coefficients selected by a product with a
 one-hot matrix, or ``take`` for very large arrays). Both paths perform the
@@ -59,7 +60,8 @@ class Trajectory:
 
     __slots__ = ('_knots', '_steps', '_coefficients', '_cost', '_goal',
                  '_start', '_via_points', '_start_velocity', '_start_acceleration',
-                 '_end', '_inner', '_via_list', '_seg_starts', '_local', '_rows', '_rest',
+                 '_end', '_inner', '_via_list', '_seg_starts', '_seg_steps', '_local', '_rows',
+                 '_rest',
                  '_tables', '_peaks')
 
     def __init__(self, knots, coefficients, cost, start, goal, via_points,
@@ -84,16 +86,21 @@ class Trajectory:
         segments = len(steps)
         self._inner = _frozen(knots[1:])               # via times and the end
         self._via_list = tuple(knots[1:-1].tolist())
-        self._seg_starts = tuple(knots.tolist())       # segment starts; the rest starts at end
-        # scaled[j, seg, axis] = coefficient of u**j of the position; the last
-        # segment is the rest after the end.
-        scaled = np.zeros((6, segments + 1, dim))
-        scaled[:, :-1] = (np.swapaxes(self._coefficients, 0, 1)
-                          / steps[None, :, None] ** _POWERS[:, None, None])
-        scaled[0, -1] = self._goal
-        # local[order, m, seg, axis] = coefficient of u**m of the order-th
-        # derivative (zero for m > 5 - order): one exact product (one term each).
-        local = (_SHIFT @ scaled.reshape(6, -1)).reshape(6, 6, segments + 1, dim)
+        # Segment starts and lengths; the rest segment starts at the end.
+        self._seg_starts = tuple(knots.tolist())
+        self._seg_steps = tuple(steps.tolist()) + (1.0,)
+        # position[j, seg, axis] = coefficient of s**j; the last segment is the rest.
+        position = np.zeros((6, segments + 1, dim))
+        position[:, :-1] = np.swapaxes(self._coefficients, 0, 1)
+        position[0, -1] = self._goal
+        # local[order, m, seg, axis] = coefficient of s**m of the order-th time
+        # derivative (zero for m > 5 - order): the falling factorials by one
+        # exact product (a single term each), then divided by h order times
+        # (one division at a time: no h**order to overflow).
+        local = (_SHIFT @ position.reshape(6, -1)).reshape(6, 6, segments + 1, dim)
+        with np.errstate(over='ignore'):
+            for order in range(1, 6):
+                local[order:, :, :-1] /= steps[None, None, :, None]
         self._local = local
         self._rest = tuple(tuple(values) for values in local[:, 0, -1].tolist())
         # rows[order][seg][axis] = the six coefficients as Python floats.
@@ -110,14 +117,17 @@ class Trajectory:
             columns, dim = local.shape[2], local.shape[3]
             per_order = []
             for order in range(6):
-                # Rows 0 to dim - 1: the segment start (once per axis); then
-                # row dim + m * dim + axis: the coefficient of u**m.
-                table = np.empty(((7 - order) * dim, columns))
-                table[:dim] = self._knots
-                table[dim:] = np.swapaxes(local[order, :6 - order], 1, 2).reshape(-1, columns)
+                # Rows 0 to dim - 1: the segment start (once per axis), rows
+                # dim to 2 dim - 1 its length; then row 2 dim + m * dim + axis:
+                # the coefficient of s**m.
+                table = np.empty(((8 - order) * dim, columns))
+                table[:dim] = self._seg_starts
+                table[dim:2 * dim] = self._seg_steps
+                table[2 * dim:] = np.swapaxes(local[order, :6 - order], 1, 2).reshape(
+                    -1, columns)
                 per_order.append(_frozen(table))
-            combined = _frozen(np.concatenate([per_order[0], per_order[1][dim:],
-                                               per_order[2][dim:]]))
+            combined = _frozen(np.concatenate([per_order[0], per_order[1][2 * dim:],
+                                               per_order[2][2 * dim:]]))
             tables = self._tables = (tuple(per_order), combined)
         return tables
 
@@ -210,16 +220,12 @@ class Trajectory:
 
     def state(self, t):
         """Return ``(position, velocity, acceleration)`` at time(s) ``t`` (arrays)."""
-        if isinstance(t, (float, int)):
+        if _is_one_time(t):
             return tuple(np.array(values) for values in self.state_at(t))
         local, rows = self._gather(self._array_tables()[1], t)
         dim = local.shape[0]
-        position = _horner(rows[:6 * dim], local)
-        velocity = _horner(rows[6 * dim:11 * dim], local)
-        acceleration = _horner(rows[11 * dim:], local)
-        if np.ndim(t) == 0:
-            return position[0], velocity[0], acceleration[0]
-        return position, velocity, acceleration
+        return (_horner(rows[:6 * dim], local), _horner(rows[6 * dim:11 * dim], local),
+                _horner(rows[11 * dim:], local))
 
     def sample(self, t):
         """
@@ -231,7 +237,7 @@ class Trajectory:
         both from one gather of the segments' coefficients. Values are
         bit-identical to ``position(t)`` and ``velocity(t)``.
         """
-        if not isinstance(t, (float, int)) and np.ndim(t) != 0:
+        if not _is_one_time(t):
             local, rows = self._gather(self._array_tables()[1], t)
             dim = local.shape[0]
             return _horner(rows[:6 * dim], local), _horner(rows[6 * dim:11 * dim], local)
@@ -242,7 +248,7 @@ class Trajectory:
         if t < 0.0:
             t = 0.0
         segment = bisect_right(self._via_list, t)
-        u = t - self._seg_starts[segment]
+        u = (t - self._seg_starts[segment]) / self._seg_steps[segment]
         return (tuple([((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
                        for c0, c1, c2, c3, c4, c5 in rows[0][segment]]),
                 tuple([(((c4 * u + c3) * u + c2) * u + c1) * u + c0
@@ -263,7 +269,7 @@ class Trajectory:
         if t < 0.0:
             t = 0.0
         segment = bisect_right(self._via_list, t)
-        u = t - self._seg_starts[segment]
+        u = (t - self._seg_starts[segment]) / self._seg_steps[segment]
         return (tuple([((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
                        for c0, c1, c2, c3, c4, c5 in rows[0][segment]]),
                 tuple([(((c4 * u + c3) * u + c2) * u + c1) * u + c0
@@ -307,10 +313,10 @@ class Trajectory:
     # --- arrays ----------------------------------------------------------------
 
     def _evaluate(self, t, order):
-        if isinstance(t, (float, int)):
+        if _is_one_time(t):
             return np.array(self._scalar(float(t), order))
-        result = _horner(*self._gather(self._array_tables()[0][order], t)[::-1])
-        return result[0] if np.ndim(t) == 0 else result
+        local, rows = self._gather(self._array_tables()[0][order], t)
+        return _horner(rows, local)
 
     def _scalar(self, t, order):
         rows = self._rows or self._build_tables()
@@ -319,7 +325,7 @@ class Trajectory:
         if t < 0.0:
             t = 0.0
         segment = bisect_right(self._via_list, t)
-        u = t - self._seg_starts[segment]
+        u = (t - self._seg_starts[segment]) / self._seg_steps[segment]
         if order == 0:
             return tuple([((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
                           for c0, c1, c2, c3, c4, c5 in rows[0][segment]])
@@ -360,20 +366,26 @@ class Trajectory:
             if segments > 2:
                 np.greater(at_or_after[:-1], at_or_after[1:], out=one_hot[1:-1])
             one_hot[-1] = at_or_after[-1]
-            gathered = table @ one_hot
+            gathered = table @ one_hot.astype(float)   # (a float product: BLAS)
         dim = self._goal.shape[0]
         local = gathered[:dim]
         np.subtract(times, local, out=local)
-        return local, gathered[dim:]
+        local /= gathered[dim:2 * dim]
+        return local, gathered[2 * dim:]
 
     def __repr__(self):
         return (f'Trajectory(dim={self.dim}, duration={self.duration!r}, '
                 f'via_times={self.via_times.tolist()!r}, cost={self._cost!r})')
 
 
+def _is_one_time(t):
+    """Return True for a Python or numpy real number or a 0-d array (one time)."""
+    return isinstance(t, (float, int, np.number)) or (isinstance(t, np.ndarray) and t.ndim == 0)
+
+
 def _horner(rows, local):
     """
-    Evaluate rows ``m * dim + axis`` (coefficients of u**m) at ``local`` (dim, n).
+    Evaluate rows ``m * dim + axis`` (coefficients of s**m) at ``local`` (dim, n).
 
     Returns the ``(n, dim)`` transpose of the ``(dim, n)`` result (a view).
     """
@@ -406,11 +418,14 @@ def _peak(coefficients, knots, order):
         roots = _real_parts_of_roots(slope)
         roots = _newton(slope, np.minimum(np.maximum(roots, 0.0), 1.0))
         candidates = np.concatenate([candidates, roots], axis=1)
-    # values[seg, candidate, axis] by Horner in s.
+    # values[seg, candidate, axis] by Horner in s, then divided by h**order.
     values = d[:, -1, None, :] * np.ones((1, candidates.shape[1], 1))
     for m in range(degree - 1, -1, -1):
         values = values * candidates[:, :, None] + d[:, m, None, :]
-    norms = np.sqrt((values * values).sum(axis=2)) / steps[:, None] ** order
+    norms = np.sqrt((values * values).sum(axis=2))
+    with np.errstate(over='ignore'):
+        for _ in range(order):
+            norms /= steps[:, None]
     segment, index = np.unravel_index(int(np.argmax(norms)), norms.shape)
     return (float(norms[segment, index]),
             float(knots[segment] + candidates[segment, index] * steps[segment]))
