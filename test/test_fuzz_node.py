@@ -20,9 +20,11 @@ import time
 from conftest import call_future, wait_until
 from hypothesis import given, HealthCheck, settings, strategies as st
 from minjerk_ros import params
+from minjerk_ros.limits import Limits, violation
 from minjerk_ros.trajectory import plan, PlanningError
 import numpy as np
 import pytest
+from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.parameter import Parameter
 from reliability_support import linear
 
@@ -96,7 +98,9 @@ value = st.one_of(
     st.lists(st.integers(-2, 2), max_size=4), st.lists(st.booleans(), max_size=3),
     st.lists(st.text(max_size=2), max_size=3),
 )
-names = st.sampled_from(list(params.SPECS))
+# Our names, and two the node does not have (refused, named, nothing stored).
+UNKNOWN = ('durration', 'via_point')
+names = st.sampled_from(list(params.SPECS) + list(UNKNOWN))
 update = st.one_of(
     st.tuples(st.just('single'), st.lists(st.tuples(names, value), min_size=1, max_size=2)),
     st.tuples(st.just('atomic'), st.lists(st.tuples(names, value), min_size=1, max_size=3,
@@ -117,7 +121,12 @@ def _check_consistent(node):
     assert not params.check_snapshot(values)
     pending = node.pending_trajectory
     assert np.array_equal(pending.goal, values['goal'])
-    assert pending.duration == values['duration']
+    if values['duration'] == 0.0:  # the shortest duration within the limits (H5)
+        limits = Limits(values['max_velocity'], values['max_acceleration'])
+        assert limits.active and violation(pending, limits) == ''
+        assert pending.duration >= params.MIN_DURATION
+    else:  # (the node puts durations and passage times on whole nanoseconds)
+        assert abs(pending.duration - values['duration']) <= 0.5e-9
     assert np.array_equal(pending.via_points.ravel(), values['via_points'])
     if values['start']:
         assert np.array_equal(pending.start, values['start'])
@@ -152,16 +161,25 @@ def test_live_node_survives_random_parameter_updates(harness):
                 results = call_future(h.parameters.set_parameters(parameters)).results
         else:
             counts['in_process'] += 1
-            if kind == 'atomic':
-                results = [h.node.set_parameters_atomically(parameters)]
-            else:
-                results = h.node.set_parameters(parameters)
+            try:
+                if kind == 'atomic':
+                    results = [h.node.set_parameters_atomically(parameters)]
+                else:
+                    results = h.node.set_parameters(parameters)
+            except ParameterNotDeclaredException as error:  # rclpy's way, in process
+                assert any(p.name in UNKNOWN and repr(p.name) in str(error)
+                           for p in parameters), str(error)
+                counts['refused'] += 1
+                _check_consistent(h.node)
+                return
         for result in results:
             if result.successful:
                 counts['accepted'] += 1
             else:
                 counts['refused'] += 1
                 assert result.reason
+                # (never rclpy's 'Invalid access to undeclared parameter(s): []')
+                assert not result.reason.startswith('Invalid access'), result.reason
         _check_consistent(h.node)
 
     for over_dds, examples in ((False, FUZZ_IN_PROCESS), (True, FUZZ_OVER_DDS)):
@@ -180,12 +198,14 @@ def test_live_node_survives_random_parameter_updates(harness):
     before = len(h.velocities)
     assert wait_until(lambda: len(h.velocities) > before + 20 or
                       not h.node.get_parameter('publish_when_idle').value, timeout=5.0)
+    no_limits = {name: 0.0 for name in params.LIMITS}  # the fuzz may have left tight ones
     result = h.set_params_atomically(
-        goal=[0.2, 0.1], via_points=[], duration=0.5, start=[0.0, 0.0], publish_when_idle=True)
+        goal=[0.2, 0.1], via_points=[], duration=0.5, start=[0.0, 0.0], publish_when_idle=True,
+        **no_limits)
     if not result.successful:  # e.g. a 3-D reference left by the fuzz: give 3 values
         result = h.set_params_atomically(
             goal=[0.2, 0.1, 0.0], via_points=[], duration=0.5, start=[0.0, 0.0, 0.0],
-            publish_when_idle=True)
+            publish_when_idle=True, **no_limits)
     assert result.successful, result.reason
     h.trigger('stop')
     assert wait_until(lambda: h.node.running_motion is None, timeout=15.0)
