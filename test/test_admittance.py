@@ -138,7 +138,8 @@ def test_adaptation_stays_in_bounds_and_rate_limited(samples, gain, lo, width, r
     for error, velocity in samples:
         new = law.update(damping, error, velocity, dt)
         assert lo <= new[0] <= lo + width
-        assert abs(new[0] - damping[0]) <= rate * dt * (1 + 1e-12) + 1e-15
+        # Up to the rounding of D + change (D up to 100, so a few 1e-14).
+        assert abs(new[0] - damping[0]) <= rate * dt + 1e-13 * max(1.0, abs(damping[0]))
         unclipped = damping[0] - gain * error * velocity * dt
         expected = min(max(unclipped, damping[0] - rate * dt), damping[0] + rate * dt)
         assert new[0] == pytest.approx(min(max(expected, lo), lo + width), abs=1e-12)
