@@ -198,7 +198,7 @@ def test_live_node_survives_random_parameter_updates(harness):
     before = len(h.velocities)
     assert wait_until(lambda: len(h.velocities) > before + 20 or
                       not h.node.get_parameter('publish_when_idle').value, timeout=5.0)
-    no_limits = {name: 0.0 for name in params.LIMITS}  # the fuzz may have left tight ones
+    no_limits = dict.fromkeys(params.LIMITS, 0.0)  # the fuzz may have left tight ones
     result = h.set_params_atomically(
         goal=[0.2, 0.1], via_points=[], duration=0.5, start=[0.0, 0.0], publish_when_idle=True,
         **no_limits)
