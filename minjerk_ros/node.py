@@ -403,8 +403,14 @@ class MinJerkNode(Node):
         def stopper(p, v, a):
             return self._bounded_stop(p, v, a, limits, values['stop_duration'], reasons)
 
-        outcome = self._reference.stop(values['stop_duration'],
-                                       stopper if limits.active else None)
+        try:
+            outcome = self._reference.stop(values['stop_duration'],
+                                           stopper if limits.active else None)
+        except ValueError as error:  # PlanningOverrun: planning the stop kept overrunning
+            response.success = False
+            response.message = f'not stopped: {error}'
+            self.get_logger().error(response.message)
+            return response
         state = outcome.state
         if isinstance(state, Movement):
             self._publish_path(state.trajectory, state.start_ns)

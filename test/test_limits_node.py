@@ -182,17 +182,26 @@ def test_bounded_stop_is_the_shortest_within_the_limits(harness):
 
 
 def test_stop_that_cannot_respect_the_limits_says_why(harness):
-    h = harness(**LIMITS)
+    # A long movement: the least-excess stop takes a search (~0.4 s under load, maybe
+    # planned again from a later instant), and the movement must still run by then.
+    h = harness(duration=10.0, **LIMITS)
     assert h.trigger('start').success
-    time.sleep(0.3)
-    # A limit below what the reference does now (the next movement is a zero-length one,
-    # within any limit, so the parameters are accepted).
-    assert h.set_params_atomically(via_points=[], max_acceleration=0.5).successful
+    time.sleep(0.2)
+    # A limit below what the reference does now (its acceleration is above 0.005 m/s^2
+    # from t = 0.14 s to 9.859 s; the next movement is a zero-length one, within any
+    # limit, so the parameters are accepted).
+    assert h.set_params_atomically(via_points=[], max_acceleration=0.005).successful
+    moving = h.node.running_motion
     response = h.trigger('stop')
     assert response.success
+    stop = h.node.running_motion
+    assert stop is not moving and stop.kind == 'stopping', response.message
+    t = (stop.start_ns - moving.start_ns) * 1e-9
+    magnitude = float(np.linalg.norm(moving.trajectory.acceleration(t)))
+    assert magnitude > 0.005
     assert 'cannot keep within the limits' in response.message, response.message
-    assert 'already exceeds max_acceleration=0.5 m/s^2' in response.message
-    assert wait_until(lambda: h.node.running_motion is None, timeout=15.0)
+    assert f'the reference acceleration {magnitude!r} m/s^2 already exceeds ' \
+        'max_acceleration=0.005 m/s^2' in response.message, response.message
 
 
 def test_client_duration_zero_and_refusal(harness):
