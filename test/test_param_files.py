@@ -442,6 +442,9 @@ def test_path_is_republished_in_the_new_frame(harness):
     ('goal: [[0.0, 0.3]]', [], ('goal', 'nested list', 'goal: [0.0, 0.3]')),
     ('durration: 5.0', [], ("'durration'", "did you mean 'duration'")),
     ('duration: 1.0', ['-p', 'goal:=[0, 1.0]'], ('-p goal:=[0, 1.0]', '-p goal:=[0.0, 1.0]')),
+    # Malformed YAML and an unknown ROS argument.
+    ('goal: [0.0, 0.3', [], ('--params-file', 'malformed YAML', 'line 3')),
+    ('duration: 1.0', ['--bogus'], ("unknown ROS argument(s) ['--bogus']",)),
 ])
 def test_the_installed_node_exits_1_with_one_line(installed, tmp_path, text, extra, names):
     import subprocess
