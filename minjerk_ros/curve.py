@@ -307,7 +307,12 @@ class Trajectory:
             raise ValueError(f'order must be an integer from 0 to 5, got {order!r}')
         cached = self._peaks.get(order)
         if cached is None:
-            cached = self._peaks[order] = _peak(self._coefficients, self._knots, order)
+            # Speed and acceleration are found together (one eigenvalue batch):
+            # limits need both.
+            orders = (1, 2) if order in (1, 2) else (order,)
+            for k, found in zip(orders, _peaks(self._coefficients, self._knots, orders)):
+                self._peaks[k] = found
+            cached = self._peaks[order]
         return cached
 
     # --- arrays ----------------------------------------------------------------
@@ -401,34 +406,52 @@ def _horner(rows, local):
     return result.T
 
 
-def _peak(coefficients, knots, order):
-    """Return (max norm of the order-th derivative, a time it is reached) over all segments."""
+def _peaks(coefficients, knots, orders):
+    """Return [(max norm of the k-th derivative, a time it is reached)] for k in orders."""
     steps = knots[1:] - knots[:-1]
-    degree = 5 - order
-    # d[seg, m, axis]: the order-th derivative in normalised time s, times h**order.
-    d = coefficients[:, order:, :] * _FALLING[order, order:, None]
-    candidates = np.tile([0.0, 1.0], (len(steps), 1))
-    if degree > 0:
-        scale = np.abs(d).max(axis=(1, 2), keepdims=True)
-        unit = d / np.where(scale > 0.0, scale, 1.0)
-        # Squared norm: coefficient n of ||sum_m unit[m] s^m||^2 sums i + j = n.
-        outer = np.einsum('sid,sjd->sij', unit, unit).reshape(len(steps), -1)
-        squared = outer @ _ANTIDIAGONALS[degree]
-        slope = squared[:, 1:] * np.arange(1, 2 * degree + 1)
-        roots = _real_parts_of_roots(slope)
-        roots = _newton(slope, np.minimum(np.maximum(roots, 0.0), 1.0))
+    count = len(steps)
+    top = 5 - min(orders)            # the highest degree among the orders
+    blocks, slopes = [], []
+    for order in orders:
+        degree = 5 - order
+        # d[seg, m, axis]: the order-th derivative in normalised time s, times
+        # h**order; zero-padded above its degree (which changes nothing).
+        d = np.zeros((count, top + 1, coefficients.shape[2]))
+        d[:, :degree + 1] = coefficients[:, order:, :] * _FALLING[order, order:, None]
+        blocks.append(d)
+        slope = np.zeros((count, 2 * top))
+        if degree > 0:
+            scale = np.abs(d).max(axis=(1, 2), keepdims=True)
+            unit = d[:, :degree + 1] / np.where(scale > 0.0, scale, 1.0)
+            # Squared norm: coefficient n of ||sum_m unit[m] s^m||^2 sums i + j = n.
+            outer = np.einsum('sid,sjd->sij', unit, unit).reshape(count, -1)
+            squared = outer @ _ANTIDIAGONALS[degree]
+            # Its derivative, times s**(2 (top - degree)) so that all orders
+            # share one length (extra roots at 0, a candidate anyway).
+            slope[:, 2 * (top - degree):] = squared[:, 1:] * np.arange(1, 2 * degree + 1)
+        slopes.append(slope)
+    d = np.concatenate(blocks)
+    candidates = np.tile([0.0, 1.0], (d.shape[0], 1))
+    if top > 0:
+        slope = np.concatenate(slopes)
+        roots = _newton(slope, np.minimum(np.maximum(_real_parts_of_roots(slope), 0.0), 1.0))
         candidates = np.concatenate([candidates, roots], axis=1)
-    # values[seg, candidate, axis] by Horner in s, then divided by h**order.
+    # values[row, candidate, axis] by Horner in s, then divided by h**order.
     values = d[:, -1, None, :] * np.ones((1, candidates.shape[1], 1))
-    for m in range(degree - 1, -1, -1):
+    for m in range(top - 1, -1, -1):
         values = values * candidates[:, :, None] + d[:, m, None, :]
     norms = np.sqrt((values * values).sum(axis=2))
-    with np.errstate(over='ignore'):
-        for _ in range(order):
-            norms /= steps[:, None]
-    segment, index = np.unravel_index(int(np.argmax(norms)), norms.shape)
-    return (float(norms[segment, index]),
-            float(knots[segment] + candidates[segment, index] * steps[segment]))
+    result = []
+    for block, order in enumerate(orders):
+        rows = slice(block * count, (block + 1) * count)
+        norm = norms[rows]
+        with np.errstate(over='ignore'):
+            for _ in range(order):
+                norm /= steps[:, None]
+        segment, index = np.unravel_index(int(np.argmax(norm)), norm.shape)
+        result.append((float(norm[segment, index]),
+                       float(knots[segment] + candidates[rows][segment, index] * steps[segment])))
+    return result
 
 
 def _real_parts_of_roots(slope):
