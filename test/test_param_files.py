@@ -243,7 +243,9 @@ DUMPED_CASES = {
     '3-D with a start, namespaced': [
         'three.yaml', '/**:\n  ros__parameters:\n    goal: [0.1, 0.2, 0.3]\n'
         '    via_points: [0.05, 0.1, 0.05, 0.1, 0.15, 0.2]\n    start: [0.0, 0.0, 0.1]\n'
-        '    initial_position: [0.0, 0.0, 0.0]\n    duration: 1.5\n', '-r', '__ns:=/left'],
+        '    initial_position: [0.0, 0.0, 0.0]\n    duration: 1.5\n'
+        # A frame id YAML would read as a boolean unless quoted (yaml.dump quotes it).
+        '    frame_id: "on"\n', '-r', '__ns:=/left'],
 }
 
 
