@@ -54,15 +54,18 @@ class Trajectory:
     derivatives zero. At a via point the segment that starts there is used
     (only the fifth derivative differs from the left).
 
-    For the per-tick path ``sample(t)`` and ``state_at(t)`` return tuples of
-    Python floats for one time, without numpy arrays.
+    One time is a Python or numpy number or a 0-d array. For the per-tick
+    path ``sample(t)`` and ``state_at(t)`` return tuples of Python floats
+    for one time, without numpy arrays. ``peak(order)``,
+    ``peak_speed()`` and ``peak_acceleration()`` give exact maxima over the
+    movement. The object is safe to share between threads (its lazily
+    built tables and cached peaks are written once, whole).
     """
 
     __slots__ = ('_knots', '_steps', '_coefficients', '_cost', '_goal',
                  '_start', '_via_points', '_start_velocity', '_start_acceleration',
                  '_end', '_inner', '_via_list', '_seg_starts', '_seg_steps', '_local', '_rows',
-                 '_rest',
-                 '_tables', '_peaks')
+                 '_rest', '_tables', '_peaks')
 
     def __init__(self, knots, coefficients, cost, start, goal, via_points,
                  start_velocity, start_acceleration):
