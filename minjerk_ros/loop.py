@@ -101,12 +101,20 @@ class Processes:
                                    f'(see {self.log_dir / name}.log)')
 
     def stop(self, timeout=10.0):
-        """SIGINT every process (last started first); return {name: exit status}."""
-        for _, proc, _ in reversed(self.started):
+        """
+        SIGINT every process, one after the other; return {name: exit status}.
+
+        The recorders go first (their publishers still running), then the
+        others in reverse order of start, each waited for before the next.
+        """
+        def recorders_first(item):
+            return not item[0].startswith('minjerk_record')
+
+        order = sorted(self.started[::-1], key=recorders_first)
+        statuses = {}
+        for name, proc, log in order:
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
-        statuses = {}
-        for name, proc, log in reversed(self.started):
             try:
                 statuses[name] = proc.wait(timeout=timeout)
             except subprocess.TimeoutExpired:
@@ -117,7 +125,6 @@ class Processes:
                     proc.kill()
                     proc.wait()
                 statuses[name] = f'aborted after {timeout:g} s (see {name}.log)'
-
             log.close()
         self.started = []
         return statuses
