@@ -110,7 +110,8 @@ class Processes:
         def recorders_first(item):
             return not item[0].startswith('minjerk_record')
 
-        order = sorted(self.started[::-1], key=recorders_first)
+        newest_first = list(reversed(self.started))
+        order = sorted(newest_first, key=recorders_first)
         statuses = {}
         for name, proc, log in order:
             if proc.poll() is None:
