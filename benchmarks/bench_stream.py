@@ -1,27 +1,31 @@
 """
-Timing benchmark of the reference stream: the minjerk node against a naive publisher.
+Timing benchmark of the reference stream: the minjerk node beside a bare publisher, in one run.
 
-Run from the repository root (one command, a few minutes)::
+Run from the repository root (one command, about two minutes)::
 
     .venv/bin/python benchmarks/bench_stream.py
 
-For each rate (100, 500, 1000 Hz by default) it starts, one after the other
-and each as its own process, the naive baseline (benchmarks/baseline_publisher.py,
-a bare timer publishing a constant Twist) and the node
-(``python -m minjerk_ros.node``), and measures from a subscriber in this
-process:
+For each rate (100, 500, 1000 Hz by default) it starts, at the same time and
+each as its own process, the bare baseline (benchmarks/baseline_publisher.py,
+a timer publishing a constant Twist, remapped to ``baseline_velocity``) and
+the node (``python -m minjerk_ros.node``, its real ``main()``, running one
+long movement so that every sample is an evaluation of the plan). One
+subscriber in this process receives both streams at the same time and
+records arrival times, over two windows of ``--seconds`` (10) each:
 
-* over ``--seconds`` (20) after a warm-up: the achieved rate at the
-  subscriber and the inter-arrival jitter ``|dt - 1/rate|`` (p50, p99, max),
-  with the node running a movement the whole time, so every tick evaluates
-  the plan; the CPU time of the publishing process;
-* then ``--starts`` (200) cycles of ``~/start`` at rest, ``~/start`` while
-  moving (a re-plan from the moving state) and ``~/stop``: round-trip times
-  (p50, p99) and the time from sending ``~/start`` to the first moving sample.
+* idle: nothing else happens;
+* burst: another process (this script with ``--burst``) sends parameter
+  sets (single and atomic), ``get_parameters`` and ``~/start`` (re-plans
+  from the moving state) to the node, ``--in-flight`` (8) at a time, as
+  fast as they are answered.
 
-It prints a Markdown table (for BENCHMARKS.md). It is a measurement, not a
-test: nothing fails on a slow machine. DDS is isolated like the tests: a
-random ROS_DOMAIN_ID unless one is set, discovery limited to this machine.
+Per stream: achieved rate, inter-arrival jitter ``|dt - 1/rate|`` (p50,
+p99, max), the largest gap in periods; per rate and window, the node's
+figures against the baseline's (rate ratio, p99 jitter ratio, largest-gap
+ratio). It prints Markdown tables (for BENCHMARKS.md) with the machine and
+its load average. A measurement, not a test: nothing fails on a slow
+machine. DDS is isolated like the tests: a random ROS_DOMAIN_ID unless one is
+set, discovery limited to this machine.
 """
 
 import argparse
@@ -39,6 +43,7 @@ REPO = Path(__file__).resolve().parents[1]
 BASELINE = Path(__file__).resolve().with_name('baseline_publisher.py')
 DISCOVERY_TIMEOUT = 20.0
 WARMUP = 2.0
+GOALS = ([0.0, 0.3], [0.3, 0.0], [0.2, 0.25], [0.05, 0.3])
 
 
 def _isolate_dds():
@@ -56,6 +61,11 @@ def _cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def load_average():
+    """Return the 1, 5 and 15 minute load averages as text."""
+    return ', '.join(f'{v:.2f}' for v in os.getloadavg())
+
+
 def machine():
     """Return a one-line description of this machine."""
     model = platform.processor() or 'unknown CPU'
@@ -66,13 +76,20 @@ def machine():
                 break
     except OSError:
         pass
-    load = ', '.join(f'{v:.2f}' for v in os.getloadavg())
     return (f'{os.cpu_count()} CPUs (nproc), {model}, Python {platform.python_version()}, '
-            f'{platform.system()} {platform.release()}; load average before the run {load}')
+            f'{platform.system()} {platform.release()}')
+
+
+def _wait(future, timeout=10.0):
+    done = threading.Event()
+    future.add_done_callback(lambda _: done.set())
+    if not (future.done() or done.wait(timeout)):
+        raise RuntimeError('no response within timeout')
+    return future.result()
 
 
 class Subscriber:
-    """The measuring side: one node in this process, spun in a background thread."""
+    """The measuring side: one node in this process receiving both streams."""
 
     def __init__(self):
         from geometry_msgs.msg import Twist
@@ -83,10 +100,12 @@ class Subscriber:
 
         self._trigger = Trigger
         self.node = rclpy.create_node('bench_stream_subscriber')
-        self.arrivals = []  # (perf_counter_ns, moving)
-        self.node.create_subscription(Twist, 'reference_velocity', self._on_twist, 1000)
+        self.arrivals = {'minjerk': [], 'baseline': []}
+        for name, topic in (('minjerk', 'reference_velocity'), ('baseline', 'baseline_velocity')):
+            self.node.create_subscription(
+                Twist, topic, lambda msg, a=self.arrivals[name]: a.append(time.perf_counter_ns()),
+                1000)
         self.start_client = self.node.create_client(Trigger, 'minjerk/start')
-        self.stop_client = self.node.create_client(Trigger, 'minjerk/stop')
         self.parameters = AsyncParameterClient(self.node, 'minjerk')
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
@@ -94,43 +113,36 @@ class Subscriber:
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
-    def _on_twist(self, msg):
-        linear = msg.linear
-        self.arrivals.append(
-            (time.perf_counter_ns(), linear.x != 0.0 or linear.y != 0.0 or linear.z != 0.0))
-
     def _spin(self):
         while not self._stop.is_set():
             self.executor.spin_once(timeout_sec=0.05)
 
-    def wait(self, future, timeout=10.0):
-        done = threading.Event()
-        future.add_done_callback(lambda _: done.set())
-        if not (future.done() or done.wait(timeout)):
-            raise RuntimeError('no response within timeout')
-        return future.result()
-
-    def trigger(self, client):
-        began = time.perf_counter_ns()
-        response = self.wait(client.call_async(self._trigger.Request()))
+    def start(self):
+        response = _wait(self.start_client.call_async(self._trigger.Request()))
         if not response.success:
             raise RuntimeError(response.message)
-        return began, time.perf_counter_ns() - began
 
     def set_parameters(self, **values):
         from rclpy.parameter import Parameter
-        result = self.wait(self.parameters.set_parameters_atomically(
+        result = _wait(self.parameters.set_parameters_atomically(
             [Parameter(k, value=v) for k, v in values.items()])).result
         if not result.successful:
             raise RuntimeError(result.reason)
 
-    def wait_for_stream(self, count=20, timeout=DISCOVERY_TIMEOUT):
+    def wait_for_streams(self, count=20, timeout=DISCOVERY_TIMEOUT):
         deadline = time.monotonic() + timeout
-        before = len(self.arrivals)
-        while len(self.arrivals) < before + count:
+        before = {k: len(v) for k, v in self.arrivals.items()}
+        while any(len(self.arrivals[k]) < before[k] + count for k in before):
             if time.monotonic() > deadline:
-                raise RuntimeError('no reference_velocity stream')
+                raise RuntimeError(f'no stream: {before} -> '
+                                   f'{ {k: len(v) for k, v in self.arrivals.items()} }')
             time.sleep(0.01)
+
+    def window(self, seconds):
+        """Return the arrivals of both streams during the next ``seconds``."""
+        first = {k: len(v) for k, v in self.arrivals.items()}
+        time.sleep(seconds)
+        return {k: list(v[first[k]:]) for k, v in self.arrivals.items()}
 
     def close(self):
         self._stop.set()
@@ -158,19 +170,7 @@ def stream_stats(arrivals_ns, rate):
         'jitter_p99': _percentile(jitter, 99),
         'jitter_max': float(jitter.max()),
         'max_gap_periods': float(intervals.max() / period),
-        'gaps_over_3': int(np.sum(intervals >= 3 * period)),
     }
-
-
-def measure_window(sub, process, seconds):
-    """Collect ``seconds`` of arrivals after the warm-up; return stats inputs and CPU."""
-    time.sleep(WARMUP)
-    first = len(sub.arrivals)
-    cpu0, wall0 = _cpu_seconds(process.pid), time.monotonic()
-    time.sleep(seconds)
-    cpu1, wall1 = _cpu_seconds(process.pid), time.monotonic()
-    window = [t for t, _ in sub.arrivals[first:]]
-    return window, 100.0 * (cpu1 - cpu0) / (wall1 - wall0)
 
 
 def _spawn(command):
@@ -197,124 +197,173 @@ def _end(process):
     process.log.close()
 
 
-def run_baseline(sub, rate, seconds):
-    """Measure the naive publisher at ``rate``."""
-    process = _spawn([sys.executable, str(BASELINE), '--rate', repr(rate)])
-    try:
-        sub.wait_for_stream()
-        window, cpu = measure_window(sub, process, seconds)
-    finally:
-        _end(process)
-    stats = stream_stats(window, rate)
-    stats['cpu'] = cpu
-    return stats
-
-
-def _first_moving_after(sub, began_ns, timeout=5.0):
-    deadline = time.monotonic() + timeout
-    index = 0
-    while time.monotonic() < deadline:
-        arrivals = sub.arrivals
-        for index in range(max(index, len(arrivals) - 2000), len(arrivals)):
-            arrival, moving = arrivals[index]
-            if moving and arrival > began_ns:
-                return arrival - began_ns
-        time.sleep(0.0005)
-    raise RuntimeError('no moving sample after ~/start')
-
-
-def run_node(sub, rate, seconds, starts):
-    """Measure the minjerk node at ``rate``: the stream while moving, then ~/start."""
-    process = _spawn([sys.executable, '-m', 'minjerk_ros.node', '--ros-args',
-                      '-p', f'rate_hz:={rate!r}', '-p', 'stop_duration:=0.0'])
+def run_rate(sub, rate, seconds, in_flight):
+    """Measure node and baseline side by side at ``rate``, idle then under a burst."""
+    baseline = _spawn([sys.executable, str(BASELINE), '--rate', repr(rate), '--ros-args',
+                       '-r', 'reference_velocity:=baseline_velocity'])
+    node = _spawn([sys.executable, '-m', 'minjerk_ros.node', '--ros-args',
+                   '-p', f'rate_hz:={rate!r}', '-p', 'stop_duration:=0.0'])
+    results = {}
     try:
         if not sub.start_client.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT):
-            raise RuntimeError('minjerk/start not found: ' + _log(process))
+            raise RuntimeError('minjerk/start not found: ' + _log(node))
         if not sub.parameters.wait_for_services(timeout_sec=DISCOVERY_TIMEOUT):
             raise RuntimeError('minjerk parameter services not found')
-        sub.wait_for_stream()
-        # One long movement: every sample in the window is an evaluation of the plan.
-        sub.set_parameters(duration=seconds + WARMUP + 10.0)
-        sub.trigger(sub.start_client)
-        window, cpu = measure_window(sub, process, seconds)
-        sub.trigger(sub.stop_client)
-        stats = stream_stats(window, rate)
-        stats['cpu'] = cpu
-        sub.set_parameters(duration=1.0)
-        at_rest, replan, first_moving = [], [], []
-        for _ in range(starts):
-            began, trip = sub.trigger(sub.start_client)
-            at_rest.append(trip)
-            first_moving.append(_first_moving_after(sub, began))
-            time.sleep(0.02)
-            replan.append(sub.trigger(sub.start_client)[1])
-            sub.trigger(sub.stop_client)
-            time.sleep(0.01)
+        sub.wait_for_streams()
+        # One long movement: every sample is an evaluation of the plan.
+        sub.set_parameters(duration=2 * seconds + 3 * WARMUP + 20.0)
+        sub.start()
+        time.sleep(WARMUP)
+        cpu0, wall0 = _cpu_seconds(node.pid), time.monotonic()
+        results['idle'] = sub.window(seconds)
+        results['idle_cpu'] = 100.0 * (_cpu_seconds(node.pid) - cpu0) / (time.monotonic() - wall0)
+        burst = _spawn([sys.executable, str(Path(__file__).resolve()), '--burst',
+                        '--seconds', repr(seconds + 2 * WARMUP), '--in-flight', str(in_flight)])
+        try:
+            time.sleep(WARMUP)
+            cpu0, wall0 = _cpu_seconds(node.pid), time.monotonic()
+            results['burst'] = sub.window(seconds)
+            results['burst_cpu'] = \
+                100.0 * (_cpu_seconds(node.pid) - cpu0) / (time.monotonic() - wall0)
+            burst.wait(timeout=seconds + 60.0)
+            results['calls'] = _log(burst).strip().splitlines()[-1:]
+        finally:
+            _end(burst)
     finally:
-        _end(process)
-    for name, values in (('start', at_rest), ('replan', replan), ('first', first_moving)):
-        ms = [v * 1e-6 for v in values]
-        stats[name + '_p50'] = _percentile(ms, 50)
-        stats[name + '_p99'] = _percentile(ms, 99)
-    return stats
+        _end(node)
+        _end(baseline)
+    return results
+
+
+def burst_client(seconds, in_flight):
+    """Send requests to the node for ``seconds``, ``in_flight`` at a time; print a count."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from std_srvs.srv import Trigger
+
+    rclpy.init()
+    node = rclpy.create_node('bench_stream_burst')
+    start = node.create_client(Trigger, 'minjerk/start')
+    parameters = AsyncParameterClient(node, 'minjerk')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    stop = threading.Event()
+    spinner = threading.Thread(
+        target=lambda: [executor.spin_once(timeout_sec=0.05) for _ in iter(stop.is_set, True)],
+        daemon=True)
+    spinner.start()
+    counts = {}
+    try:
+        start.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT)
+        parameters.wait_for_services(timeout_sec=DISCOVERY_TIMEOUT)
+        deadline = time.monotonic() + seconds
+        pending = []
+        i = 0
+        while time.monotonic() < deadline:
+            while len(pending) >= in_flight:
+                _wait(pending.pop(0))
+            kind = i % 5
+            goal = GOALS[(i // 5) % len(GOALS)]
+            if kind == 0:
+                future = parameters.set_parameters(
+                    [Parameter('goal', Parameter.Type.DOUBLE_ARRAY, goal)])
+            elif kind == 1:
+                future = parameters.set_parameters(
+                    [Parameter('duration', Parameter.Type.DOUBLE, 30.0 + i % 7)])
+            elif kind == 2:
+                future = parameters.set_parameters_atomically([
+                    Parameter('goal', Parameter.Type.DOUBLE_ARRAY, goal),
+                    Parameter('via_points', Parameter.Type.DOUBLE_ARRAY, [0.12, 0.21])])
+            elif kind == 3:
+                future = parameters.get_parameters(['goal', 'via_points', 'duration'])
+            else:
+                future = start.call_async(Trigger.Request())
+            counts[kind] = counts.get(kind, 0) + 1
+            pending.append(future)
+            i += 1
+        for future in pending:
+            _wait(future)
+    finally:
+        stop.set()
+        spinner.join(timeout=5.0)
+        executor.shutdown(timeout_sec=2.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    names = ('goal', 'duration', 'atomic', 'get', 'start')
+    print(f'{sum(counts.values())} calls in {seconds:g} s: '
+          + ', '.join(f'{names[k]} {n}' for k, n in sorted(counts.items())),
+          file=sys.stderr, flush=True)
+    return 0
 
 
 HEADER = (
-    '| rate (Hz) | publisher | achieved (Hz) | err % | jitter p50 / p99 / max (ms) '
-    '| p99 ratio | max gap (periods) | CPU % | ~/start p50 / p99 (ms) '
-    '| re-plan start p50 / p99 (ms) | start to first moving sample p50 / p99 (ms) |\n'
-    '|---|---|---|---|---|---|---|---|---|---|---|')
+    '| rate (Hz) | window | publisher | achieved (Hz) | jitter p50 / p99 / max (ms) '
+    '| largest gap (periods) | rate vs baseline | p99 jitter ratio | largest gap ratio '
+    '| node CPU % |\n'
+    '|---|---|---|---|---|---|---|---|---|---|')
 
 
-def row(rate, name, stats, baseline):
-    """Format one table row; ``baseline`` is the baseline's stats at the same rate."""
-    err = 100.0 * (stats['rate'] - rate) / rate
-    ratio = stats['jitter_p99'] / baseline['jitter_p99'] if baseline else 1.0
-    cells = [f'{rate:g}', name, f'{stats["rate"]:.2f}', f'{err:+.2f}',
-             f'{stats["jitter_p50"]:.3f} / {stats["jitter_p99"]:.3f} / '
-             f'{stats["jitter_max"]:.2f}',
-             f'{ratio:.2f}', f'{stats["max_gap_periods"]:.1f}', f'{stats["cpu"]:.0f}']
-    if 'start_p50' in stats:
-        cells += [f'{stats[k + "_p50"]:.2f} / {stats[k + "_p99"]:.2f}'
-                  for k in ('start', 'replan', 'first')]
-    else:
-        cells += ['-', '-', '-']
-    return '| ' + ' | '.join(cells) + ' |'
+def rows(rate, window, node, baseline, cpu):
+    """Format the two rows of one rate and window."""
+    out = []
+    for name, stats in (('baseline', baseline), ('minjerk', node)):
+        cells = [f'{rate:g}', window, name, f'{stats["rate"]:.2f}',
+                 f'{stats["jitter_p50"]:.3f} / {stats["jitter_p99"]:.3f} / '
+                 f'{stats["jitter_max"]:.2f}', f'{stats["max_gap_periods"]:.2f}']
+        if name == 'baseline':
+            cells += ['-', '-', '-', '-']
+        else:
+            cells += [f'{100.0 * stats["rate"] / baseline["rate"]:.2f} %',
+                      f'{stats["jitter_p99"] / baseline["jitter_p99"]:.2f}',
+                      f'{stats["max_gap_periods"] / baseline["max_gap_periods"]:.2f}',
+                      f'{cpu:.0f}']
+        out.append('| ' + ' | '.join(cells) + ' |')
+    return out
 
 
 def main(argv=None):
-    """Run the benchmark and print the table; return the exit status."""
+    """Run the benchmark and print the tables; return the exit status."""
     parser = argparse.ArgumentParser(description='Timing benchmark of the reference stream.')
     parser.add_argument('--rates', type=float, nargs='+', default=[100.0, 500.0, 1000.0])
-    parser.add_argument('--seconds', type=float, default=20.0,
-                        help='measured stream window per rate and publisher (default 20)')
-    parser.add_argument('--starts', type=int, default=200,
-                        help='~/start cycles per rate (default 200)')
+    parser.add_argument('--seconds', type=float, default=10.0,
+                        help='each measured window (idle, burst) per rate (default 10)')
+    parser.add_argument('--in-flight', type=int, default=8,
+                        help='requests outstanding at once in the burst (default 8)')
+    parser.add_argument('--burst', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     _isolate_dds()
     sys.path.insert(0, str(REPO))
+    if args.burst:
+        return burst_client(args.seconds, args.in_flight)
     import rclpy
 
     print(f'machine: {machine()}', flush=True)
-    print(f'ROS_DOMAIN_ID={os.environ["ROS_DOMAIN_ID"]}, window {args.seconds:g} s per run, '
-          f'{args.starts} start cycles per rate', flush=True)
+    print(f'ROS_DOMAIN_ID={os.environ["ROS_DOMAIN_ID"]}, windows of {args.seconds:g} s, '
+          f'{args.in_flight} requests in flight in the burst', flush=True)
     rclpy.init()
     sub = Subscriber()
-    rows = []
+    table = []
+    loads = []
     try:
         for rate in args.rates:
-            print(f'... {rate:g} Hz: baseline', flush=True)
-            baseline = run_baseline(sub, rate, args.seconds)
-            print(f'... {rate:g} Hz: minjerk node', flush=True)
-            node = run_node(sub, rate, args.seconds, args.starts)
-            rows += [row(rate, 'baseline', baseline, None),
-                     row(rate, 'minjerk', node, baseline)]
+            loads.append(f'{rate:g} Hz: {load_average()}')
+            print(f'... {rate:g} Hz (load average {load_average()})', flush=True)
+            results = run_rate(sub, rate, args.seconds, args.in_flight)
+            for window in ('idle', 'burst'):
+                arrivals = results[window]
+                table += rows(rate, window, stream_stats(arrivals['minjerk'], rate),
+                              stream_stats(arrivals['baseline'], rate), results[window + '_cpu'])
+            print(f'    burst: {" ".join(results["calls"])}', flush=True)
     finally:
         sub.close()
         rclpy.try_shutdown()
     print()
+    print(f'load average (1, 5, 15 min) before each rate: {"; ".join(loads)}')
+    print()
     print(HEADER)
-    print('\n'.join(rows))
+    print('\n'.join(table))
     return 0
 
 

@@ -26,9 +26,12 @@ Threading model
   request: requests hand over immutable states, which ``Reference`` swaps in
   as one reference under a lock held for a few bytecodes; the stream reads
   ``self._values``, a dict replaced whole on every commit.
-* The GIL: ``main()`` sets ``sys.setswitchinterval(SWITCH_INTERVAL)``, so the
+* The GIL: the node lowers the process's ``sys.setswitchinterval`` to
+  ``SWITCH_INTERVAL`` (if it is longer), so the
   stream thread gets the interpreter within about that long after waking
-  while a request runs Python code (the default is 5 ms: 5 periods at 1 kHz).
+  while a request runs Python code (the default is 5 ms: 5 periods at 1 kHz),
+  and calls ``yield_to_stream()`` before each request callback, so a request
+  never starts just before a sample is due.
 """
 
 import gc
@@ -43,6 +46,7 @@ from minjerk_ros import motion, params
 from minjerk_ros.limits import bounded_stop, Limits, shortest_duration, violation
 from minjerk_ros.messages import hold_message, plan_message
 from minjerk_ros.reference import fmt as _fmt, Movement, NS, plan_summary, Reference, Rest
+from minjerk_ros.replies import ResendOnTimeout
 from minjerk_ros.timegrid import ceil_nanoseconds, on_nanosecond_grid, seconds, \
     shortest_on_grid
 from minjerk_ros.trajectory import plan
@@ -65,8 +69,13 @@ NODE_NAME = 'minjerk'
 PATH_SAMPLES_MAX = 101  # poses in ~/path, evenly spaced in time
 PATH_PERIOD = 0.05  # s, how soon ~/path follows an accepted plan, at the latest
 SWITCH_INTERVAL = 0.0002  # s, the GIL switch interval main() sets (BENCHMARKS.md)
+YIELD_WINDOW = 0.3  # periods: main() starts no request callback this close before a sample
 SIM_CLOCK_POLL = 0.1  # s, longest wait of the stream thread for a /clock jump
-ACK_TIMEOUT = 1.0  # s, longest wait at shutdown for subscribers to acknowledge the zero
+# s, longest wait at shutdown for subscribers to acknowledge the final zero. Fast DDS
+# readers acknowledge on the writer's next heartbeat (every 3 s by default), so a
+# longer wait only delays the exit: without one the zero still reached every
+# subscriber in the tests (it is written by publish()); this covers a retransmission.
+ACK_TIMEOUT = 0.1
 _ZERO3 = np.zeros(3)
 _ARRAY_TYPES = (
     Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY, Parameter.Type.INTEGER_ARRAY,
@@ -229,14 +238,22 @@ class MinJerkNode(Node):
         self._flush_path()
         self._preview_pub.publish(plan_message(self._pending, values['frame_id'], 0))
 
+        # Replies that time out in rmw (a client matched late) are sent again (replies.py).
+        self._replies = ResendOnTimeout(self)
+
         # The stream thread (see the module docstring).
         self._announced = self._reference.state
         self._stream_stop = threading.Event()
         self._wake = threading.Event()
+        self._taken = threading.Event()  # set by the stream thread at every sample
         self._jump_handle = self.get_clock().create_jump_callback(
             JumpThreshold(min_forward=Duration(nanoseconds=1),
                           min_backward=Duration(nanoseconds=-1), on_clock_change=True),
             post_callback=lambda jump: self._wake.set())
+        # The stream thread must get the interpreter soon after it wakes (module
+        # docstring): lower the process's GIL switch interval if it is longer.
+        if sys.getswitchinterval() > SWITCH_INTERVAL:
+            sys.setswitchinterval(SWITCH_INTERVAL)
         self._stream_thread = threading.Thread(
             target=self._stream_loop, name='minjerk_stream', daemon=True)
         self._stream_thread.start()
@@ -461,6 +478,7 @@ class MinJerkNode(Node):
 
     def _emit(self, sample, sim):
         """Publish one sample (stream thread)."""
+        self._taken.set()
         state = sample.state
         if isinstance(state, Rest) and sample.ended is None:
             first = state is not self._announced and state.after is not None
@@ -502,6 +520,23 @@ class MinJerkNode(Node):
         pose.header.frame_id = frame_id
         self._velocity_pub.publish(msg)
         self._pose_pub.publish(pose)
+
+    def yield_to_stream(self, window=YIELD_WINDOW):
+        """
+        Wait (without the GIL) for the next sample if it is due within ``window`` periods.
+
+        main() calls this before every request callback: a request thread that
+        holds the interpreter when the OS preempts it makes the stream wait for
+        it (BENCHMARKS.md); one that sleeps across the due instant cannot.
+        """
+        due = self._reference.next_due_ns()
+        if due is None or self.get_clock().ros_time_is_active:
+            return
+        ahead = due - self._now_ns()
+        if ahead < window * self._period_ns:
+            self._taken.clear()
+            if self._reference.next_due_ns() == due:
+                self._taken.wait(max(0, ahead + 2 * self._period_ns) / NS)
 
     def stop_stream(self, timeout=2.0):
         """End the stream thread (idempotent); True once it has ended."""
@@ -712,8 +747,6 @@ def main(args=None):
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         finally:
             rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.UNSET)
-        # The stream thread must get the interpreter soon after it wakes (module docstring).
-        sys.setswitchinterval(SWITCH_INTERVAL)
         node = MinJerkNode()
         # Everything allocated so far lives as long as the node: keep it out of
         # the garbage collector's full passes, so that a collection during the
@@ -722,6 +755,7 @@ def main(args=None):
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not requested and rclpy.ok():
+            node.yield_to_stream()
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -2,28 +2,29 @@
 A burst of 1000 service calls and parameter changes while the node publishes at 500 Hz.
 
 The node is the colcon-installed ``minjerk_node`` in its own process (its
-real ``main()`` and executor), with ``stamped: true`` so every sample
-carries the time it was taken. Gaps are measured on those header stamps:
-that is the publisher's stream, what a controller subscribed beside it
-gets. Arrival gaps at this process's subscriber are printed but not
-asserted: they add this process's own scheduling while it issues the burst
-(see BENCHMARKS.md).
+real ``main()``: requests on the main thread, the stream on its own thread),
+with ``stamped: true`` so every sample carries its grid instant. Beside it,
+started the same way, a bare publisher (benchmarks/baseline_publisher.py
+``--stamped``: an rclpy timer and nothing else) at the same rate. Gaps are
+measured on header stamps: the publishers' own timing, what a controller
+subscribed beside them gets; arrival gaps at this process (which also sends
+the burst) are printed, not asserted.
 
-The issue's bound, the largest gap below 3 periods, holds in most runs but
-not reliably on a 2-core machine: the node publishes a due sample at the
-end of every request, so the stream keeps ~500 Hz through the burst, but
-each request still holds the interpreter for 1-2 ms inside rclpy, and about
-a third of the runs see one gap of 3.1-4.7 periods (BENCHMARKS.md). The test
-therefore asserts what always holds - every call answered, the stream never
-stops (gap below GAP_TOLERANCE) and keeps at least half its rate, the node
-responsive afterwards - and then checks the 3-period bound, reporting an
-expected failure (xfail) with the measured figures when it is exceeded.
+The bound: no gap of 3 periods or more in the node's stream during the
+burst. When the machine itself stalls every process - the bare publisher,
+doing nothing but publish, then has a gap of 3 periods or more in the same
+window - the node's largest gap may not exceed 1.5 times the bare
+publisher's (the benchmark's target ratio, BENCHMARKS.md).
 """
 
 import signal
+import subprocess
+import sys
+import threading
 import time
 
-from conftest import call_future, wait_until
+from conftest import call_future, REPO, wait_until
+from geometry_msgs.msg import TwistStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -37,9 +38,8 @@ PERIOD = 1.0 / RATE
 CALLS = 1000
 IN_FLIGHT = 8  # requests outstanding at once
 GAP_PERIODS = 3.0  # the requirement
-# What must hold even on a loaded 2-core machine: the stream never stalls for
-# more than 50 ms (measured: up to ~25 ms), and keeps at least half its rate.
-GAP_TOLERANCE = 0.050
+STALL_RATIO = 1.5  # when the bare publisher stalls too: the node's gap at most this times its
+BARE = REPO / 'benchmarks' / 'baseline_publisher.py'
 
 GOALS = ([0.0, 0.3], [0.3, 0.0], [0.2, 0.25], [0.05, 0.3])
 
@@ -97,41 +97,70 @@ def _atomic_ok(response):
     return response.result.successful, response.result.reason
 
 
-def test_burst_of_calls_while_publishing_at_500_hz(node_process):
-    # Limits off (the config sets them): every movement request here must be accepted,
-    # including 0.5 s round trips; limits are tested in test_limits_node.py.
+def test_burst_of_calls_while_publishing_at_500_hz(node_process, installed):
+    # No speed limits: the burst's short durations are about timing, not refusals.
     proc = node_process('-p', 'stamped:=true', '-p', f'rate_hz:={RATE}',
                         '-p', 'stop_duration:=0.1', '-p', 'max_velocity:=0.0',
                         '-p', 'max_acceleration:=0.0')
+    bare = subprocess.Popen(
+        [sys.executable, str(BARE), '--rate', repr(RATE), '--stamped', '--ros-args',
+         '-r', 'reference_velocity:=bare_velocity'],
+        env=installed.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        _run_burst(proc, bare)
+    finally:
+        if bare.poll() is None:
+            bare.send_signal(signal.SIGINT)
+            try:
+                bare.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                bare.kill()
+                bare.wait(timeout=10.0)
+
+
+def _run_burst(proc, bare):
+    bare_stamps = []
+    proc.client.create_subscription(
+        TwistStamped, 'bare_velocity', lambda msg: bare_stamps.append(stamp_ns(msg)), 1000)
     stop = proc.client.create_client(Trigger, 'minjerk/stop')
     assert stop.wait_for_service(timeout_sec=20.0)
+    assert wait_until(lambda: len(bare_stamps) > 50, 20.0), 'no stream from the bare publisher'
     first = len(proc.velocities)
+    first_bare = len(bare_stamps)
     began = time.monotonic()
     pending = []
     answered = {}
     trips = []
 
     def finish():
-        kind, sent, future, check, done_at = pending.pop(0)
+        kind, sent, future, check, done = pending.pop(0)
         response = call_future(future, timeout=10.0)
-        trips.append(done_at[0] - sent)
+        # The round trip is taken in the future's own done callback, which may run
+        # after the one call_future waited for: wait for it too (bounded).
+        assert done[1].wait(5.0), 'done callback did not run'
+        trips.append(done[0] - sent)
         ok, detail = check(response)
         assert ok, (kind, detail)
         answered[kind] = answered.get(kind, 0) + 1
 
+    def on_done(done):
+        done[0] = time.perf_counter()
+        done[1].set()
+
     for kind, make, check in _requests(proc, stop):
         while len(pending) >= IN_FLIGHT:
             finish()
-        done_at = []
+        done = [None, threading.Event()]
         sent = time.perf_counter()
         future = make()
-        future.add_done_callback(lambda _, d=done_at: d.append(time.perf_counter()))
-        pending.append((kind, sent, future, check, done_at))
+        future.add_done_callback(lambda _, d=done: on_done(d))
+        pending.append((kind, sent, future, check, done))
     while pending:
         finish()
     burst_seconds = time.monotonic() - began
     assert sum(answered.values()) == CALLS, answered
     assert proc.process.poll() is None, proc.stderr()
+    assert bare.poll() is None
 
     # The stream during the burst, plus what was still in flight.
     time.sleep(0.2)
@@ -142,16 +171,26 @@ def test_burst_of_calls_while_publishing_at_500_hz(node_process):
     stamp_gaps = np.diff(stamps) / NS
     arrival_gaps = np.diff(arrivals)
     window = (stamps[-1] - stamps[0]) / NS
+    # The bare publisher's samples over the same stretch of time (same clock).
+    bare = np.array(bare_stamps[first_bare:], dtype=np.int64)
+    bare = bare[(bare >= stamps[0]) & (bare <= stamps[-1])]
+    assert len(bare) > 0.2 * RATE * window, 'the bare publisher stopped'
+    bare_gaps = np.diff(np.concatenate(([stamps[0]], bare, [stamps[-1]]))) / NS
+    largest, bare_largest = stamp_gaps.max() / PERIOD, bare_gaps.max() / PERIOD
     print(f'\n[minjerk] burst: {CALLS} calls ({answered}) in {burst_seconds:.2f} s, '
           f'round trip p50 {np.median(trips) * 1e3:.1f} ms, max {np.max(trips) * 1e3:.1f} ms; '
-          f'{len(stamps)} samples over {window:.2f} s ({(len(stamps) - 1) / window:.1f} Hz); '
-          f'largest gap: stamps {stamp_gaps.max() / PERIOD:.2f} periods, arrivals '
-          f'{arrival_gaps.max() / PERIOD:.2f} periods; stamp gaps > 1.5 periods: '
-          f'{int(np.sum(stamp_gaps > 1.5 * PERIOD))}')
+          f'node: {len(stamps)} samples over {window:.2f} s ({(len(stamps) - 1) / window:.1f} Hz)'
+          f', largest gap {largest:.2f} periods (arrivals {arrival_gaps.max() / PERIOD:.2f}), '
+          f'gaps > 1.5 periods: {int(np.sum(stamp_gaps > 1.5 * PERIOD))}; bare publisher: '
+          f'{len(bare)} samples ({(len(bare) - 1) / window:.1f} Hz), largest gap '
+          f'{bare_largest:.2f} periods')
     assert window >= burst_seconds - 0.5
-    assert stamp_gaps.max() < GAP_TOLERANCE, \
-        f'the stream stalled: largest gap {stamp_gaps.max() * 1e3:.2f} ms at {RATE:g} Hz'
-    assert (len(stamps) - 1) / window > 0.5 * RATE
+    if bare_largest < GAP_PERIODS:
+        assert largest < GAP_PERIODS, \
+            f'largest gap {largest:.2f} periods at {RATE:g} Hz (bare publisher {bare_largest:.2f})'
+    else:  # the machine stalled every process
+        assert largest <= STALL_RATIO * bare_largest, \
+            f'largest gap {largest:.2f} periods, bare publisher {bare_largest:.2f} in the same run'
 
     # Still responsive: one last movement from wherever the burst left the reference,
     # to a known goal, ends there at rest.
@@ -171,8 +210,3 @@ def test_burst_of_calls_while_publishing_at_500_hz(node_process):
     status, stderr = proc.finish(signal.SIGINT)
     assert status == 0, stderr
     assert 'Traceback' not in stderr, stderr
-    largest = stamp_gaps.max() / PERIOD
-    if largest >= GAP_PERIODS:
-        pytest.xfail(f'issue 5 bound not met: largest gap {largest:.1f} periods '
-                     f'(>= {GAP_PERIODS:g}) during the burst, {(len(stamps) - 1) / window:.0f} Hz '
-                     f'achieved of {RATE:g}; see BENCHMARKS.md')

@@ -10,10 +10,12 @@ params file; the test talks to it only through ROS: parameter services,
 import re
 import signal
 import subprocess
+import threading
 import time
 
 from conftest import call_future, PACKAGE, REPO, wait_until
 from geometry_msgs.msg import Twist, TwistStamped
+from minjerk_ros.timegrid import on_nanosecond_grid
 from minjerk_ros.trajectory import plan
 from nav_msgs.msg import Path
 import numpy as np
@@ -108,7 +110,8 @@ def test_installed_node_streams_the_plan(node_process):
         Parameter('duration', Parameter.Type.DOUBLE, -1.0)])).results
     assert not refused.successful and 'duration' in refused.reason
 
-    expected = plan([0.0, 0.0], goal, duration, [via])
+    # What the node runs: the plan with its passage times on whole nanoseconds.
+    expected = on_nanosecond_grid(plan([0.0, 0.0], goal, duration, [via]))
     paths_before = len(proc.paths)
     count_before = len(proc.velocities)
     began = time.perf_counter()
@@ -176,3 +179,73 @@ def test_sigterm_mid_movement_exits_cleanly_with_a_final_zero(node_process):
     assert 'Traceback' not in stderr, stderr
     assert wait_until(lambda: len(proc.velocities) > count and
                       np.all(_linear(proc.velocities[-1][1]) == 0.0), timeout=2.0)
+
+
+CLIENTS = 5
+CALLS_PER_CLIENT = 60
+
+
+def test_five_concurrent_clients_get_every_reply(node_process, ros_context):
+    # Five clients at once, each with its own node and executor thread, calling
+    # ~/start, ~/stop and set_parameters one after the other; every second
+    # Trigger call comes from a client created just before it (a client that has
+    # just appeared is what rmw may not have matched yet: replies.py).
+    proc = node_process('-p', 'stop_duration:=0.05')
+    lost, answered, errors = [], [], []
+
+    def client(k):
+        node = rclpy.create_node(f'concurrent_client_{k}', context=ros_context)
+        executor = SingleThreadedExecutor(context=ros_context)
+        executor.add_node(node)
+        stop = threading.Event()
+        spinner = threading.Thread(target=lambda: [
+            executor.spin_once(timeout_sec=0.05) for _ in iter(stop.is_set, True)])
+        spinner.start()
+        try:
+            parameters = AsyncParameterClient(node, 'minjerk')
+            assert parameters.wait_for_services(timeout_sec=DISCOVERY_TIMEOUT)
+            kept = {name: node.create_client(Trigger, f'minjerk/{name}')
+                    for name in ('start', 'stop')}
+            for i in range(CALLS_PER_CLIENT):
+                kind = ('start', 'stop', 'duration')[i % 3]
+                fresh = None
+                if kind == 'duration':
+                    future = parameters.set_parameters(
+                        [Parameter('duration', Parameter.Type.DOUBLE, 0.5 + 0.1 * (i % 4))])
+                else:
+                    trigger = kept[kind]
+                    if i % 2:
+                        trigger = fresh = node.create_client(Trigger, f'minjerk/{kind}')
+                    assert trigger.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT)
+                    future = trigger.call_async(Trigger.Request())
+                done = threading.Event()
+                future.add_done_callback(lambda _: done.set())
+                if future.done() or done.wait(5.0):
+                    answered.append(kind)
+                else:
+                    lost.append((k, i, kind))
+                if fresh is not None:
+                    node.destroy_client(fresh)
+        except Exception as error:  # reported below, the test fails there
+            errors.append(error)
+        finally:
+            stop.set()
+            spinner.join(timeout=5.0)
+            executor.shutdown(timeout_sec=2.0)
+            node.destroy_node()
+
+    threads = [threading.Thread(target=client, args=(k,)) for k in range(CLIENTS)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(timeout=120.0)
+    assert not any(thread.is_alive() for thread in threads)
+    assert errors == []
+    print(f'\n[minjerk] {CLIENTS} concurrent clients: {len(answered)} replies, '
+          f'{len(lost)} lost')
+    assert lost == [], lost
+    assert len(answered) == CLIENTS * CALLS_PER_CLIENT
+    assert proc.process.poll() is None, proc.stderr()
+    status, stderr = proc.finish(signal.SIGINT)
+    assert status == 0 and 'Traceback' not in stderr, stderr
+    assert 'reply not delivered' not in stderr, stderr

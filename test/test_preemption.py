@@ -20,7 +20,8 @@ running one. Properties, for every chain:
 """
 
 from hypothesis import given, Phase, settings, strategies as st
-from minjerk_ros.trajectory import plan
+from minjerk_ros.timegrid import on_nanosecond_grid
+from minjerk_ros.trajectory import plan as _plan
 import numpy as np
 import pytest
 from reliability_support import linear, NS, pad3, position, sim_harness, stamp_ns
@@ -28,6 +29,13 @@ from reliability_support import linear, NS, pad3, position, sim_harness, stamp_n
 pytestmark = pytest.mark.timeout(240)
 
 RATE = 100.0
+
+
+def plan(*args, **kwargs):
+    """Return the plan as the node runs it: passage times on whole nanoseconds."""
+    return on_nanosecond_grid(_plan(*args, **kwargs))
+
+
 DT = 1.0 / RATE
 EXAMPLES = 40
 SLACK = 1.02  # the plans' bounds are taken from dense samples, not exact maxima

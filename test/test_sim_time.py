@@ -9,7 +9,8 @@ taken), that is ``now + period``, and its first sample is its start state.
 import time
 
 from conftest import wait_until
-from minjerk_ros.trajectory import plan
+from minjerk_ros.timegrid import on_nanosecond_grid
+from minjerk_ros.trajectory import plan as _plan
 import numpy as np
 import pytest
 from reliability_support import linear, NS, pad3, position, sim_harness, stamp_ns
@@ -17,6 +18,13 @@ from reliability_support import linear, NS, pad3, position, sim_harness, stamp_n
 pytestmark = pytest.mark.timeout(60)
 
 RATE = 100.0
+
+
+def plan(*args, **kwargs):
+    """Return the plan as the node runs it: passage times on whole nanoseconds."""
+    return on_nanosecond_grid(_plan(*args, **kwargs))
+
+
 CHAPTER = {'start': [0.0, 0.0], 'goal': [0.0, 0.3], 'duration': 1.0, 'via_points': [[0.1, 0.2]]}
 
 
