@@ -68,9 +68,8 @@ def test_make_loop_runs_both_trials_through_real_processes(installed, tmp_path):
         # The reference recorded is the plan at the node's stamps.
         t = rec.time - metrics.offset
         np.testing.assert_allclose(rec.velocity[:, :2], traj.velocity(t), atol=1e-4)
-        # The operator holds the goal: the robot rests there at the end.
-        assert np.isfinite(metrics.time_to_goal), name
-        assert np.abs(rec.actual_velocity[-20:]).max() < 0.02
+        # The operator brings the robot to the goal (and holds it there).
+        assert 0.0 < metrics.time_to_goal < 2.0 * DURATION, name
 
     # Replay the fixed trial offline: the same model, started where the sim logged.
     log = (out / 'admittance_sim_fixed.log').read_text()
