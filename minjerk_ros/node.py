@@ -157,7 +157,10 @@ class MinJerkNode(Node):
         # as rclpy.init takes them by default, the process's arguments.
         self._ros_argv = list(kwargs.get('cli_args') or ()) + (
             list(sys.argv) if kwargs.get('use_global_arguments', True) else [])
-        super().__init__(node_name, **kwargs)
+        try:
+            super().__init__(node_name, **kwargs)
+        except RuntimeError as error:  # rcl refused a params file or -p rule of cli_args
+            raise ValueError(params.explain_startup_error(error, self._ros_argv)) from None
         self._path_lock = threading.Lock()
         self._path_cache = (None, None, None)
         self._path_request = None

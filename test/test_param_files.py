@@ -349,6 +349,16 @@ def test_start_up_refusals_name_the_cause(ros_context, tmp_path, text, rules, ma
     assert '\n' not in str(refused.value)
 
 
+def test_cli_args_rcl_refuses_are_explained_in_one_line(ros_context, tmp_path):
+    from minjerk_ros.node import MinJerkNode
+    path = _write(tmp_path, HEAD + '    goal: [0, 0.3]\n')
+    with pytest.raises(ValueError) as refused:
+        MinJerkNode(context=ros_context, cli_args=['--ros-args', '--params-file', path])
+    assert str(refused.value) == (
+        f'--params-file {path}, line 3: goal: [0, 0.3] mixes integers and decimals, which '
+        f'ROS 2 refuses in a list; write every number with a decimal point: goal: [0.0, 0.3]')
+
+
 def test_a_dimension_change_with_its_via_points_starts(running, tmp_path):
     h = running('--params-file', _write(
         tmp_path, HEAD + '    goal: [0.3]\n    via_points: [0.1]\n    initial_position: [0.0]\n'))
