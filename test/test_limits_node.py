@@ -48,6 +48,12 @@ def _shortest_from_rest(start, goal, via, max_velocity, max_acceleration):
     return max(needed)
 
 
+def _untouched(h, running):
+    """The reference still runs ``running``, or it has ended on its own (its Rest)."""
+    state = h.node._reference.state
+    return state is running or getattr(state, 'after', None) is running
+
+
 def _stream_matches(h, movement, count):
     for msg in h.messages_after(count):
         stamp = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
@@ -79,14 +85,14 @@ def test_parameter_refusal_names_limit_peak_and_shortest_duration(harness):
     # Refused: nothing changed, the running movement is the same object, stream exact.
     assert h.node.get_parameter('duration').value == 1.0
     assert h.node.pending_trajectory is pending
-    assert h.node.running_motion is running
+    assert _untouched(h, running)
     # The duration the reason names is accepted, and is the limit within round-off.
     (accepted,) = h.set_params(duration=shortest)
     assert accepted.successful, accepted.reason
     chosen = h.node.pending_trajectory
     assert chosen.duration == shortest
     assert _independent_peak(chosen, 2) <= 6.0 < _independent_peak(chosen, 2) * (1 + 1e-8)
-    assert h.node.running_motion is running
+    assert _untouched(h, running)
     assert wait_until(lambda: h.node.running_motion is None, timeout=5.0)
     _stream_matches(h, running, count)
 
@@ -134,34 +140,41 @@ def test_duration_zero_without_a_limit_is_refused(harness):
 
 
 def test_start_while_moving_beyond_the_limits_is_refused(harness):
-    h = harness(stamped=True, **LIMITS)
+    # A 3 s movement (faster than 0.02 m/s from t = 0.185 s to 2.812 s), so that
+    # slow planning on a loaded machine cannot outlast it.
+    h = harness(stamped=True, duration=3.0, **LIMITS)
     count = len(h.velocities)
     assert h.trigger('start').success
     running = h.node.running_motion
-    time.sleep(0.45)
-    # From rest at the running goal this is fine (0.3 m back in 0.6 s); from the
-    # moving reference, reversing at full speed in 0.6 s is not.
-    assert h.set_params_atomically(goal=[0.0, 0.0], via_points=[], duration=0.6).successful
+    time.sleep(0.5)
+    # The next movement from rest at the running goal is a zero-length one, within any
+    # limit: accepted. From the moving reference, which is faster than the new limit,
+    # no duration works.
+    assert h.set_params_atomically(via_points=[], max_velocity=0.02).successful
     response = h.trigger('start')
     assert not response.success
-    assert response.message.startswith('not started: ') and 'exceeds max_' in response.message
-    assert 'the shortest duration within the limits is' in response.message
-    assert h.node.running_motion is running
-    assert wait_until(lambda: h.node.running_motion is None, timeout=5.0)
+    assert response.message.startswith('not started: ') and \
+        'exceeds max_velocity=0.02 m/s' in response.message, response.message
+    assert 'no duration satisfies the limits: the start speed' in response.message
+    assert _untouched(h, running)
+    assert wait_until(lambda: h.node.running_motion is None, timeout=10.0)
     _stream_matches(h, running, count)
 
 
 def test_bounded_stop_is_the_shortest_within_the_limits(harness):
-    h = harness(stop_duration=2.0, **LIMITS)
+    h = harness(stop_duration=2.0, duration=3.0, **LIMITS)
     listener = PlanListener(h.client)
     assert h.trigger('start').success
     moving = h.node.running_motion
-    time.sleep(0.4)
+    time.sleep(0.6)
     response = h.trigger('stop')
     assert response.success
     assert 'the shortest stop within max_velocity=1.0 m/s and max_acceleration=6.0 m/s^2' \
-        in response.message, response.message
-    stop = h.node.running_motion
+        in response.message, (response.message, h.round_trips[-1])
+    # The stop is short (tens of ms): it may have ended already; its Rest keeps it.
+    state = h.node._reference.state
+    stop = state if state is not moving and hasattr(state, 'trajectory') else state.after
+    assert stop.kind == 'stopping'
     msg = listener.plan_stamped(stop.start_ns)
     stopped = messages.trajectory_from_message(msg, dim=2)
     t = (stop.start_ns - moving.start_ns) * 1e-9
@@ -218,11 +231,11 @@ def test_client_duration_zero_and_refusal(harness):
 
 
 def test_duration_zero_while_moving_is_the_shortest_from_the_moving_state(harness):
-    h = harness(**LIMITS)
+    h = harness(duration=3.0, **LIMITS)
     listener = PlanListener(h.client)
     assert h.trigger('start').success
     first = h.node.running_motion
-    time.sleep(0.3)
+    time.sleep(0.6)
     assert h.set_params_atomically(goal=[0.3, 0.0], via_points=[], duration=0.0).successful
     response = h.trigger('start')
     assert response.success and 're-planned' in response.message, response.message
