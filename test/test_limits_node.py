@@ -49,7 +49,7 @@ def _shortest_from_rest(start, goal, via, max_velocity, max_acceleration):
 
 
 def _untouched(h, running):
-    """The reference still runs ``running``, or it has ended on its own (its Rest)."""
+    """Return True if the reference still runs ``running`` or rests after it on its own."""
     state = h.node._reference.state
     return state is running or getattr(state, 'after', None) is running
 
