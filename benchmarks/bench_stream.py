@@ -197,12 +197,30 @@ def _end(process):
     process.log.close()
 
 
-def run_rate(sub, rate, seconds, in_flight):
+# The node's real main(), with its GIL switch interval and yield window replaced
+# (for --switch-interval / --yield-window: what the chosen values are measured against).
+_NODE_WITH = ('import sys, minjerk_ros.node as node; '
+              'node.SWITCH_INTERVAL, node.YIELD_WINDOW = float(sys.argv[1]), float(sys.argv[2]); '
+              'del sys.argv[1:3]; raise SystemExit(node.main())')
+
+
+def node_command(rate, switch_interval=None, yield_window=None):
+    """Return the command that starts the node at ``rate`` (optionally other settings)."""
+    ros_args = ['--ros-args', '-p', f'rate_hz:={rate!r}', '-p', 'stop_duration:=0.0',
+                '-p', 'max_velocity:=0.0', '-p', 'max_acceleration:=0.0']
+    if switch_interval is None and yield_window is None:
+        return [sys.executable, '-m', 'minjerk_ros.node', *ros_args]
+    from minjerk_ros import node
+    return [sys.executable, '-c', _NODE_WITH,
+            repr(node.SWITCH_INTERVAL if switch_interval is None else switch_interval),
+            repr(node.YIELD_WINDOW if yield_window is None else yield_window), *ros_args]
+
+
+def run_rate(sub, rate, seconds, in_flight, command):
     """Measure node and baseline side by side at ``rate``, idle then under a burst."""
     baseline = _spawn([sys.executable, str(BASELINE), '--rate', repr(rate), '--ros-args',
                        '-r', 'reference_velocity:=baseline_velocity'])
-    node = _spawn([sys.executable, '-m', 'minjerk_ros.node', '--ros-args',
-                   '-p', f'rate_hz:={rate!r}', '-p', 'stop_duration:=0.0'])
+    node = _spawn(command)
     results = {}
     try:
         if not sub.start_client.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT):
@@ -331,6 +349,10 @@ def main(argv=None):
                         help='each measured window (idle, burst) per rate (default 10)')
     parser.add_argument('--in-flight', type=int, default=8,
                         help='requests outstanding at once in the burst (default 8)')
+    parser.add_argument('--switch-interval', type=float, default=None,
+                        help='run the node with this GIL switch interval, s (default: its own)')
+    parser.add_argument('--yield-window', type=float, default=None,
+                        help='run the node with this yield window, periods (0 = no yield)')
     parser.add_argument('--burst', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     _isolate_dds()
@@ -341,7 +363,9 @@ def main(argv=None):
 
     print(f'machine: {machine()}', flush=True)
     print(f'ROS_DOMAIN_ID={os.environ["ROS_DOMAIN_ID"]}, windows of {args.seconds:g} s, '
-          f'{args.in_flight} requests in flight in the burst', flush=True)
+          f'{args.in_flight} requests in flight in the burst; node: '
+          f'{" ".join(node_command(0.0, args.switch_interval, args.yield_window)[1:3])}',
+          flush=True)
     rclpy.init()
     sub = Subscriber()
     table = []
@@ -350,7 +374,8 @@ def main(argv=None):
         for rate in args.rates:
             loads.append(f'{rate:g} Hz: {load_average()}')
             print(f'... {rate:g} Hz (load average {load_average()})', flush=True)
-            results = run_rate(sub, rate, args.seconds, args.in_flight)
+            command = node_command(rate, args.switch_interval, args.yield_window)
+            results = run_rate(sub, rate, args.seconds, args.in_flight, command)
             for window in ('idle', 'burst'):
                 arrivals = results[window]
                 table += rows(rate, window, stream_stats(arrivals['minjerk'], rate),

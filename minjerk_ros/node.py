@@ -758,7 +758,7 @@ def main(args=None):
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not requested and rclpy.ok():
-            node.yield_to_stream()
+            node.yield_to_stream(YIELD_WINDOW)
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -354,3 +354,91 @@ def test_explicit_start_position(harness):
     assert motion.trajectory is h.node.pending_trajectory
     assert h.set_params(start=[])[0].successful
     assert h.node.get_parameter('start').type_ == Parameter.Type.DOUBLE_ARRAY
+
+
+def _slow_planner(node, seconds):
+    """Make the node's planner take ``seconds`` longer (an injected delay), through ROS."""
+    original = node._plan_within_limits
+
+    def slow(*args, **kwargs):
+        time.sleep(seconds)
+        return original(*args, **kwargs)
+
+    node._plan_within_limits = slow
+
+
+def _no_velocity_step(msgs, trajectories):
+    """Assert each sample-to-sample change is within the plans' acceleration times dt."""
+    velocities = np.array([_linear(m) for m in msgs])
+    stamps = np.array([_stamp_ns(m) for m in msgs]) * 1e-9
+    times = np.linspace(0.0, 1.0, 4001)
+    bound = max(np.linalg.norm(t.acceleration(times * t.duration), axis=1).max()
+                for t in trajectories)
+    steps = np.linalg.norm(np.diff(velocities, axis=0), axis=1)
+    assert np.all(steps <= 1.02 * bound * np.diff(stamps) + 1e-12), \
+        (steps.max(), bound * np.diff(stamps)[steps.argmax()])
+
+
+def test_a_slow_plan_at_rest_starts_with_its_start_state(harness):
+    # The second ~/start after a movement has ended plans from where it rests;
+    # the plan takes 0.25 s longer: the movement starts after it, no step.
+    h = harness(stamped=True)
+    _run_movement(h, extra=0.1)
+    _slow_planner(h.node, 0.25)
+    before = len(h.velocities)
+    sent_ns = h.node.get_clock().now().nanoseconds
+    response = h.trigger('start')
+    assert response.success, response.message
+    motion = h.node.running_motion
+    assert motion.start_ns >= sent_ns + 250_000_000  # timed from after planning
+    assert wait_until(lambda: h.node.running_motion is None, timeout=10.0)
+    time.sleep(0.1)
+    msgs = h.messages_after(before)
+    first = [m for m in msgs if _stamp_ns(m) >= motion.start_ns][0]
+    assert _stamp_ns(first) == motion.start_ns
+    assert np.all(_linear(first) == 0.0)
+    _no_velocity_step(msgs, [motion.trajectory])
+
+
+def test_a_slow_replan_while_moving_is_continuous(harness):
+    h = harness(stamped=True, rate_hz=200.0)
+    assert h.set_params(duration=2.0)[0].successful
+    before = len(h.velocities)
+    assert h.trigger('start').success
+    first = h.node.running_motion
+    time.sleep(0.5)
+    assert h.set_params_atomically(goal=[0.3, 0.0], via_points=[]).successful
+    _slow_planner(h.node, 0.25)  # 50 periods: the first prediction is overrun
+    response = h.trigger('start')
+    assert response.success and 're-planned' in response.message, response.message
+    second = h.node.running_motion
+    # Planned from the first movement's state at the instant the second starts.
+    p, v, a = first.trajectory.state((second.start_ns - first.start_ns) * 1e-9)
+    assert second.trajectory.start.tolist() == p.tolist()
+    assert second.trajectory.start_velocity.tolist() == v.tolist()
+    assert second.trajectory.start_acceleration.tolist() == a.tolist()
+    assert wait_until(lambda: h.node.running_motion is None, timeout=10.0)
+    time.sleep(0.1)
+    _no_velocity_step(h.messages_after(before), [first.trajectory, second.trajectory])
+    assert h.poses[-1].pose.position.x == pytest.approx(0.3)
+
+
+def test_with_publish_when_idle_false_a_stop_at_rest_sends_nothing(harness):
+    h = harness(publish_when_idle=False, stop_duration=0.0)
+    response = h.trigger('stop')
+    assert response.success and response.message == 'already at rest at [0.0, 0.0] m'
+    time.sleep(0.3)
+    assert h.velocities == []
+    # An immediate stop while moving sends its one zero, and nothing after it.
+    assert h.trigger('start').success
+    time.sleep(0.3)
+    response = h.trigger('stop')
+    assert response.message.startswith('stopped at [')
+    assert wait_until(lambda: h.node.running_motion is None, timeout=2.0)
+    time.sleep(0.3)
+    count = len(h.velocities)
+    assert np.all(_linear(h.velocities[-1][1]) == 0.0)
+    assert not np.all(_linear(h.velocities[-2][1]) == 0.0)
+    assert h.trigger('stop').message.startswith('already at rest at [')
+    time.sleep(0.3)
+    assert len(h.velocities) == count
