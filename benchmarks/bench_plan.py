@@ -2,12 +2,18 @@
 """
 Time trajectory.plan() and trajectory evaluation; print a Markdown table.
 
-    .venv/bin/python benchmarks/bench_plan.py [--repeats N]
+    .venv/bin/python benchmarks/bench_plan.py [--repeats N] [--tree DIR] [--max-vias N]
 
 Each row plans random 2-axis movements (fixed seed, via points drawn in a
 1 m box, start at rest unless stated) and reports the median and 95th
-percentile wall time per plan() call. Evaluation throughput is
+percentile wall time per plan() call, and the median CPU time of the
+process (less disturbed when other programs share the cores). "crowded"
+rows put a second via point 10 um beside the first. Evaluation throughput is
 position + velocity at 10 000 times, in samples per second.
+
+``--tree DIR`` imports ``minjerk_ros`` from another checkout (for a
+before/after table: ``git archive <commit> | tar -x -C DIR``); rows with more
+than ``--max-vias`` via points are skipped (the old search took seconds).
 """
 
 import argparse
@@ -18,16 +24,14 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from minjerk_ros.trajectory import plan  # noqa: E402, I100
-
-
-def _cases(rng, vias, count, moving=False):
+def _cases(rng, vias, count, moving=False, crowded=False):
     for _ in range(count):
         start = rng.uniform(-0.5, 0.5, 2)
         goal = rng.uniform(-0.5, 0.5, 2)
         points = rng.uniform(-0.5, 0.5, (vias, 2))
+        if crowded:
+            points[1] = points[0] + 1e-5 * rng.uniform(-1.0, 1.0, 2)
         kwargs = {}
         if moving:
             kwargs = {'start_velocity': rng.uniform(-0.3, 0.3, 2),
@@ -35,23 +39,24 @@ def _cases(rng, vias, count, moving=False):
         yield start, goal, rng.uniform(0.5, 3.0), points, kwargs
 
 
-def time_plans(vias, repeats, moving=False, fixed_times=False):
-    """Return wall times in seconds of ``repeats`` plan() calls."""
+def time_plans(plan, vias, repeats, moving=False, fixed_times=False, crowded=False):
+    """Return wall and CPU times in seconds of ``repeats`` plan() calls."""
     rng = np.random.default_rng(2026 + vias)
-    cases = list(_cases(rng, vias, repeats, moving))
-    for start, goal, duration, points, kwargs in cases[:5]:  # warm caches
+    cases = list(_cases(rng, vias, repeats, moving, crowded))
+    for start, goal, duration, points, kwargs in cases[:2]:  # warm caches
         plan(start, goal, duration, points, **kwargs)
-    times = []
+    wall, cpu = [], []
     for start, goal, duration, points, kwargs in cases:
         if fixed_times:
             kwargs = dict(kwargs, via_times=np.linspace(0, duration, vias + 2)[1:-1])
-        begin = time.perf_counter()
+        begin, begin_cpu = time.perf_counter(), time.process_time()
         plan(start, goal, duration, points, **kwargs)
-        times.append(time.perf_counter() - begin)
-    return np.array(times)
+        wall.append(time.perf_counter() - begin)
+        cpu.append(time.process_time() - begin_cpu)
+    return np.array(wall), np.array(cpu)
 
 
-def evaluation_rate(vias, repeats=50):
+def evaluation_rate(plan, vias, repeats=50):
     """Return samples per second of position + velocity on 10 000 times."""
     traj = plan([0.0, 0.0], [0.3, 0.1], 2.0, np.random.default_rng(1).uniform(0, 0.3, (vias, 2)))
     t = np.linspace(0.0, 2.0, 10000)
@@ -64,28 +69,44 @@ def evaluation_rate(vias, repeats=50):
     return len(t) / np.median(median)
 
 
+ROWS = [  # label, via points, moving start, fixed times, crowded, repeats divisor
+    ('0 (straight)', 0, False, False, False, 1), ('1', 1, False, False, False, 1),
+    ('1, moving start', 1, True, False, False, 1), ('1, fixed time', 1, False, True, False, 1),
+    ('2', 2, False, False, False, 1), ('2, crowded (10 um pair)', 2, False, False, True, 1),
+    ('3', 3, False, False, False, 1), ('3, fixed times', 3, False, True, False, 1),
+    ('10', 10, False, False, False, 10), ('20', 20, False, False, False, 20),
+    ('100', 100, False, False, False, 40), ('100, fixed times', 100, False, True, False, 10),
+]
+
+
 def main(argv=None):
     """Run the benchmark and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--repeats', type=int, default=400,
-                        help='plan() calls per row (default 400; 10 via points use a tenth)')
+                        help='plan() calls per row (default 400; fewer for many via points)')
+    parser.add_argument('--tree', default=os.path.join(os.path.dirname(
+        os.path.abspath(__file__)), '..'), help='checkout to import minjerk_ros from')
+    parser.add_argument('--max-vias', type=int, default=1000,
+                        help='skip rows with more via points than this')
     args = parser.parse_args(argv)
-    rows = [('0 (straight)', 0, False, False), ('1', 1, False, False),
-            ('1, moving start', 1, True, False), ('1, fixed time', 1, False, True),
-            ('3', 3, False, False), ('3, fixed times', 3, False, True),
-            ('10', 10, False, False)]
+    sys.path.insert(0, os.path.abspath(args.tree))
+    from minjerk_ros.trajectory import plan
     print(f'python {platform.python_version()}, numpy {np.__version__}, '
-          f'{os.cpu_count()} cores, {platform.processor() or platform.machine()}')
+          f'{os.cpu_count()} cores, {platform.processor() or platform.machine()}, '
+          f'load average {os.getloadavg()[0]:.1f}, tree {os.path.abspath(args.tree)}')
     print()
-    print('| via points | plan() median | plan() p95 | evaluation (pos+vel) |')
-    print('|---|---:|---:|---:|')
-    for label, vias, moving, fixed in rows:
-        repeats = max(20, args.repeats // 10) if vias >= 10 else args.repeats
-        times = time_plans(vias, repeats, moving, fixed) * 1e6
-        rate = evaluation_rate(vias) if not (moving or fixed) else None
+    print('| via points | plan() median | plan() p95 | CPU median | evaluation (pos+vel) |')
+    print('|---|---:|---:|---:|---:|')
+    for label, vias, moving, fixed, crowded, divisor in ROWS:
+        if vias > args.max_vias:
+            continue
+        repeats = max(5, args.repeats // divisor)
+        wall, cpu = time_plans(plan, vias, repeats, moving, fixed, crowded)
+        wall, cpu = wall * 1e3, cpu * 1e3
+        rate = evaluation_rate(plan, vias) if not (moving or fixed or crowded) else None
         rate_text = f'{rate / 1e6:.1f} M samples/s' if rate else ''
-        print(f'| {label} | {np.median(times):,.0f} µs | {np.percentile(times, 95):,.0f} µs '
-              f'| {rate_text} |')
+        print(f'| {label} | {np.median(wall):,.2f} ms | {np.percentile(wall, 95):,.2f} ms '
+              f'| {np.median(cpu):,.2f} ms | {rate_text} |', flush=True)
 
 
 if __name__ == '__main__':

@@ -27,11 +27,6 @@ SEGMENT_COST = np.array([
     [360.0, 168.0, 24.0, -360.0, 192.0, -36.0],
     [-60.0, -24.0, -3.0, 60.0, -36.0, 9.0],
 ])
-# For a segment of length h in time the end states scale as (p, v h, a h^2),
-# and the cost carries 1 / h^5: in physical end states entry (i, j) scales as
-# h ** (STATE_ORDER[i] + STATE_ORDER[j] - 5).
-STATE_ORDER = np.array([0, 1, 2, 0, 1, 2])
-
 # Coefficients (ascending powers of s) of the quintic on [0, 1] with end
 # states z = (p0, v0, a0, p1, v1, a1): c = QUINTIC @ z.
 QUINTIC = np.array([
@@ -44,91 +39,13 @@ QUINTIC = np.array([
 ])
 
 
-@lru_cache(maxsize=64)
-def _system_basis(n):
-    """
-    Constant part of the via-state system for n via points.
-
-    The system matrix is ``sum_k sum_e h_k^-e * basis[3 k + e - 1]`` for
-    e = 1, 2, 3 (k the segment); each entry comes from a row of
-    SEGMENT_COST (docs/math.md). Unknowns are ordered (v_1, a_1, v_2, ...).
-    """
-    basis = np.zeros((3 * (n + 1), 2 * n, 2 * n))
-    for k in range(n + 1):
-        # Local state index in the segment -> unknown index, for the
-        # velocity and acceleration at the segment's ends that are via points.
-        unknown = {}
-        if k >= 1:
-            unknown.update({1: 2 * (k - 1), 2: 2 * (k - 1) + 1})
-        if k <= n - 1:
-            unknown.update({4: 2 * k, 5: 2 * k + 1})
-        for i, row in unknown.items():
-            for j, col in unknown.items():
-                power = 5 - STATE_ORDER[i] - STATE_ORDER[j]
-                basis[3 * k + power - 1, row, col] += SEGMENT_COST[i, j]
-    basis = basis.reshape(3 * (n + 1), 4 * n * n)
-    basis.flags.writeable = False
-    return basis
-
-
-def knot_states(steps, points, v0, a0, with_cost=True):
-    """
-    Solve the optimal velocity and acceleration at every knot.
-
-    ``steps`` has shape ``(batch, n + 1)``: segment lengths in normalised time
-    for ``batch`` candidate sets of passage times. Returns velocities and
-    accelerations of shape ``(batch, n + 2, dim)`` and the costs ``(batch,)``
-    (None unless ``with_cost``).
-
-    The unknowns are (v_i, a_i) at the n via points; setting the derivative of
-    the summed segment costs to zero gives a symmetric block-tridiagonal
-    system shared by all axes (docs/math.md). The cost at the solution is
-    ``c0 - y . r``, with c0 the cost of zero via velocities and accelerations.
-    """
-    batch, segments = steps.shape
-    n = segments - 1
-    dim = points.shape[1]
-    delta = points[1:] - points[:-1]
-    power = (1.0 / steps)[:, :, None] ** _POWERS  # h^-1 ... h^-5
-    cost = None
-    if with_cost:
-        start_terms = (-720.0 * (delta[0] @ v0) * power[:, 0, 3]
-                       - 120.0 * (delta[0] @ a0) * power[:, 0, 2]
-                       + 192.0 * (v0 @ v0) * power[:, 0, 2]
-                       + 72.0 * (v0 @ a0) * power[:, 0, 1] + 9.0 * (a0 @ a0) * power[:, 0, 0])
-        cost = 720.0 * (power[:, :, 4] @ (delta * delta).sum(axis=1)) + start_terms
-    velocity = np.zeros((batch, n + 2, dim))
-    acceleration = np.zeros((batch, n + 2, dim))
-    velocity[:, 0] = v0
-    acceleration[:, 0] = a0
-    if n:
-        matrix = (power[:, :, :3].reshape(batch, -1) @ _system_basis(n)).reshape(
-            batch, 2 * n, 2 * n)
-        rhs = np.empty((batch, 2 * n, dim))
-        by4 = power[:, :, 3, None] * delta
-        by3 = power[:, :, 2, None] * delta
-        rhs[:, 0::2] = 360.0 * (by4[:, :-1] + by4[:, 1:])
-        rhs[:, 1::2] = 60.0 * (by3[:, 1:] - by3[:, :-1])
-        rhs[:, 0] -= 168.0 * power[:, 0, 2, None] * v0 + 24.0 * power[:, 0, 1, None] * a0
-        rhs[:, 1] += 24.0 * power[:, 0, 1, None] * v0 + 3.0 * power[:, 0, 0, None] * a0
-        solution = _solve_spd(matrix, rhs)
-        if with_cost:
-            cost -= (solution * rhs).sum(axis=(1, 2))
-        velocity[:, 1:-1] = solution[:, 0::2]
-        acceleration[:, 1:-1] = solution[:, 1::2]
-    return velocity, acceleration, cost
-
-
-_POWERS = np.arange(1, 6, dtype=float)
-
-
 def one_via_states(steps, points, v0, a0):
     """
     Return knot velocities and accelerations for one via point.
 
-    This is knot_states for a batch of one, written out (the 2 x 2 system by
-    Cramer's rule): it is on the path of every one-via plan, at a tenth of
-    the cost.
+    The velocity-acceleration solve (the 2 x 2 system by Cramer's rule):
+    cheaper than knot_derivatives, and as accurate when neither segment is
+    short (plan() uses it for one via point with both segments >= 0.05).
     """
     g, k = 1.0 / float(steps[0]), 1.0 / float(steps[1])  # Python floats: cheaper
     g2, k2 = g * g, k * k
@@ -146,43 +63,6 @@ def one_via_states(steps, points, v0, a0):
     velocity[0], acceleration[0] = v0, a0
     velocity[1], acceleration[1] = state
     return velocity, acceleration
-
-
-def _solve_spd(matrix, rhs):
-    """Solve a batch of small symmetric positive definite systems."""
-    if matrix.shape[1] == 2:  # one via point: Cramer's rule, much cheaper
-        a, b, d = matrix[:, 0, 0, None], matrix[:, 0, 1, None], matrix[:, 1, 1, None]
-        first, second = rhs[:, 0], rhs[:, 1]
-        determinant = a * d - b * b
-        return np.stack([(d * first - b * second) / determinant,
-                         (a * second - b * first) / determinant], axis=1)
-    # Symmetric diagonal scaling: states next to short segments carry much
-    # larger entries than the others.
-    norm = 1.0 / np.sqrt(np.diagonal(matrix, axis1=1, axis2=2))[:, :, None]
-    return np.linalg.solve(matrix * norm * np.swapaxes(norm, 1, 2), rhs * norm) * norm
-
-
-def cost_gradient(steps, points, velocity, acceleration):
-    """
-    Return d cost / d tau_i from the jump of the fifth derivative at each via.
-
-    The first variation of the cost with respect to a passage time is
-    ``2 pi_i . v_i`` (docs/math.md), with ``pi_i`` the jump of the fifth
-    derivative; it vanishes at the optimum: the chapter's Hamiltonian
-    condition (eq. 5.13).
-    """
-    fifth = fifth_derivatives(steps, points, velocity, acceleration)
-    jump = fifth[:, 1:] - fifth[:, :-1]
-    return 2.0 * (jump * velocity[:, 1:-1]).sum(axis=-1)
-
-
-def fifth_derivatives(steps, points, velocity, acceleration):
-    """Constant fifth derivative on each segment, shape ``(batch, n + 1, dim)``."""
-    inverse = (1.0 / steps)[:, :, None]
-    delta = points[1:] - points[:-1]
-    return inverse ** 3 * (720.0 * inverse * inverse * delta
-                           - 360.0 * inverse * (velocity[:, :-1] + velocity[:, 1:])
-                           + 60.0 * (acceleration[:, 1:] - acceleration[:, :-1]))
 
 
 def segment_coefficients(points, velocities, accelerations, steps):
@@ -256,10 +136,26 @@ def knot_derivatives(steps, deltas, v0, a0, dense=False):
     derivatives are that sensitive to its end points. ``dense`` allows the
     dense solve for small systems (see DENSE_VIA_LIMIT).
     """
-    slopes = deltas[None] / steps[:, :, None]
+    batch, segments = steps.shape
+    dim = deltas.shape[1]
+    relations = np.zeros((batch, segments, 4, dim))
+    relations[:, :, 3] = deltas[None] / steps[:, :, None]
+    start = np.broadcast_to(np.stack([v0, a0])[None], (batch, 2, dim))
+    return solve_relations(steps, relations, start, dense)
+
+
+def solve_relations(steps, relations, start, dense=False):
+    """
+    Solve the segment relations (the four above) for given right-hand sides.
+
+    ``relations`` ``(batch, n + 1, 4, columns)`` holds each segment's four
+    right-hand sides (for the curve: 0, 0, 0 and its slope), ``start``
+    ``(batch, 2, columns)`` the start's velocity and acceleration; the goal's
+    are zero. Returns the knot states ``(batch, n + 2, 4, columns)``.
+    """
     if dense and steps.shape[1] - 1 <= DENSE_VIA_LIMIT:
-        return _dense(steps, slopes, v0, a0)
-    return _staircase(steps, slopes, v0, a0)
+        return _dense(steps, relations, start)
+    return _staircase(steps, relations, start)
 
 
 # Up to this many via points the passage-time search may solve the whole
@@ -269,24 +165,26 @@ def knot_derivatives(steps, deltas, v0, a0, dense=False):
 DENSE_VIA_LIMIT = 12
 
 
-def _dense(steps, slopes, v0, a0):
+def _dense(steps, relations, start):
     """All segment relations as one (4n + 4)-square system per row of ``steps``."""
     batch, segments = steps.shape
-    dim = slopes.shape[-1]
+    columns = relations.shape[-1]
     size = 4 * segments
     flat, segment, power, value = _dense_pattern(segments)
     matrix = np.zeros((batch, size * size))
     matrix[:, flat] = (steps[:, segment] ** power) * value
-    rhs = np.zeros((batch, segments, 4, dim))
-    rhs[:, :, 3] = slopes
+    rhs = relations.copy()
+    # The start's known velocity and acceleration (columns v, a of _LEFT).
     first = steps[:, 0, None]
+    v0, a0 = start[:, 0], start[:, 1]
     rhs[:, 0, 1] += a0
     rhs[:, 0, 2] += v0 + first * a0
     rhs[:, 0, 3] -= v0 + 0.5 * first * a0
-    unknowns = np.linalg.solve(matrix.reshape(batch, size, size), rhs.reshape(batch, size, dim))
-    states = np.empty((batch, segments + 1, 4, dim))
-    states[:, 0, 0], states[:, 0, 1] = v0, a0
-    flat_states = states.reshape(batch, -1, dim)
+    unknowns = np.linalg.solve(matrix.reshape(batch, size, size),
+                               rhs.reshape(batch, size, columns))
+    states = np.empty((batch, segments + 1, 4, columns))
+    states[:, 0, :2] = start
+    flat_states = states.reshape(batch, -1, columns)
     flat_states[:, 2:-4] = unknowns[:, :-2]
     flat_states[:, -2:] = unknowns[:, -2:]
     states[:, -1, :2] = 0.0
@@ -311,20 +209,23 @@ def _dense_pattern(segments):
     return flat, segment, power.astype(float), value
 
 
-def _staircase(steps, slopes, v0, a0):
+def _staircase(steps, relations, start):
     """
     Eliminate the segment relations knot by knot: O(n), vectorised over the batch.
 
     The relations of a segment solved for its left knot (exact, by the same
-    Taylor identities read backwards)::
+    Taylor identities read backwards; r1..r4 the right-hand sides of the
+    four relations, for the curve 0, 0, 0 and the slope)::
 
-        j_L = j_R - h (s_L + s_R) / 2
-        a_L = a_R - h j_R + h^2 (s_L + 2 s_R) / 6
-        v_L = slope - h a_R / 2 + h^2 j_R / 3 - h^3 (4 s_L + 11 s_R) / 120
+        j_L = j_R - h (s_L + s_R) / 2                              - r1
+        a_L = a_R - h j_R + h^2 (s_L + 2 s_R) / 6                  + h r1 - r2
+        v_L = -h a_R / 2 + h^2 j_R / 3 - h^3 (4 s_L + 11 s_R) / 120
+              + r4 + h r2 / 2 - h^2 r1 / 3
 
     and the one left over, on the right knot and s_L::
 
-        v_R - h a_R / 2 + h^2 j_R / 6 - h^3 (s_L + 4 s_R) / 120 = slope
+        v_R - h a_R / 2 + h^2 j_R / 6 - h^3 (s_L + 4 s_R) / 120
+            = r3 + r4 - h r2 / 2 + h^2 r1 / 6
 
     Two relations on knot k are carried in (at the start v = v0, a = a0);
     substituting the first three leaves three relations in (s_k, knot k + 1);
@@ -334,7 +235,7 @@ def _staircase(steps, slopes, v0, a0):
     at most 1 in size: the growth bound of partial pivoting.
     """
     batch, segments = steps.shape
-    dim = slopes.shape[-1]
+    columns = relations.shape[-1]
     h = steps
     h2, h3 = h * h, h * h * h
     # Substitution: coefficients on (v, a, j, s)_k -> on (s_k, v, a, j, s)_{k+1}.
@@ -351,21 +252,30 @@ def _staircase(steps, slopes, v0, a0):
     sub[:, :, 2, 3] = 1.0
     sub[:, :, 2, 4] = -0.5 * h
     sub[:, :, 3, 0] = 1.0
-    rows3 = np.zeros((batch, segments, 3, 5 + dim))
+    r1, r2, r3, r4 = (relations[:, :, i] for i in range(4))
+    hh, hh2 = h[:, :, None], h2[:, :, None]
+    known = np.empty((batch, segments, 3, columns))   # right-hand parts of v_L, a_L, j_L
+    known[:, :, 0] = r4 + 0.5 * hh * r2 - hh2 * r1 / 3.0
+    known[:, :, 1] = hh * r1 - r2
+    known[:, :, 2] = -r1
+    rows3 = np.zeros((batch, segments, 3, 5 + columns))
     rows3[:, :, 2, 0] = -h3 / 120.0
     rows3[:, :, 2, 1] = 1.0
     rows3[:, :, 2, 2] = -0.5 * h
     rows3[:, :, 2, 3] = h2 / 6.0
     rows3[:, :, 2, 4] = -h3 / 30.0
-    rows3[:, :, 2, 5:] = slopes
-    carry = np.zeros((batch, 2, 4 + dim))
+    rows3[:, :, 2, 5:] = r3 + r4 - 0.5 * hh * r2 + hh2 * r1 / 6.0
+    carry = np.zeros((batch, 2, 4 + columns))
     carry[:, 0, 0] = carry[:, 1, 1] = 1.0
-    carry[:, 0, 4:], carry[:, 1, 4:] = v0, a0
+    carry[:, :, 4:] = start
     index = np.arange(batch)
     for k in range(segments):
         block = rows3[:, k]
-        block[:, :2, :5] = carry[:, :, :4] @ sub[:, k]
-        block[:, :2, 5:] = carry[:, :, 4:] - carry[:, :, :1] * slopes[:, k, None]
+        # (einsum, not matmul: these products are tiny, and BLAS threads on a
+        # busy machine cost far more than the arithmetic)
+        block[:, :2, :5] = np.einsum('bri,bij->brj', carry[:, :, :4], sub[:, k])
+        block[:, :2, 5:] = carry[:, :, 4:] - np.einsum('bri,bic->brc', carry[:, :, :3],
+                                                       known[:, k])
         pivot = np.argmax(np.abs(block[:, :, 0]), axis=1)
         chosen = block[index, pivot]
         block[index, pivot] = block[:, 0]
@@ -373,7 +283,7 @@ def _staircase(steps, slopes, v0, a0):
         block[:, 1:] -= (block[:, 1:, :1] / chosen[:, None, :1]) * chosen[:, None]
         carry = block[:, 1:, 1:]
         carry = carry / np.abs(carry[:, :, :4]).max(axis=2, keepdims=True)
-    states = np.empty((batch, segments + 1, 4, dim))
+    states = np.empty((batch, segments + 1, 4, columns))
     states[:, -1, :2] = 0.0
     states[:, -1, 2:] = np.linalg.solve(carry[:, :, 2:4], carry[:, :, 4:])
     for k in range(segments - 1, -1, -1):
@@ -381,12 +291,61 @@ def _staircase(steps, slopes, v0, a0):
         pivot_row = rows3[:, k, 0]
         snap = (pivot_row[:, 5:] - np.einsum('bi,bid->bd', pivot_row[:, 1:5], after)) \
             / pivot_row[:, :1]
-        terms = sub[:, k, :3, 1:] @ after + sub[:, k, :3, :1] * snap[:, None]
-        states[:, k, 0] = terms[:, 0] + slopes[:, k]
-        states[:, k, 1:3] = terms[:, 1:]
+        states[:, k, :3] = np.einsum('bij,bjc->bic', sub[:, k, :3, 1:], after) \
+            + sub[:, k, :3, :1] * snap[:, None] + known[:, k]
         states[:, k, 3] = snap
-    states[:, 0, 0], states[:, 0, 1] = v0, a0
+    states[:, 0, :2] = start
     return states
+
+
+def state_sensitivities(steps, deltas, states, dense=False):
+    """
+    Return the derivatives of the knot states with respect to each segment length.
+
+    Differentiating the relations ``M(h) x = b(h)`` gives
+    ``M dx/dh_k = db/dh_k - (dM/dh_k) x``, nonzero only in segment k's four
+    rows: one more solve with the same matrix and (n + 1) * dim right-hand
+    sides. Returns ``(batch, n + 2, 4, n + 1, dim)``: [b, knot, order, k, axis].
+    """
+    batch, segments = steps.shape
+    dim = deltas.shape[1]
+    # d/dh of h^p: p h^(p - 1)
+    h = steps[:, :, None]
+    rates = np.concatenate([np.zeros_like(h), np.ones_like(h), 2.0 * h, 3.0 * h * h],
+                           axis=2).reshape(-1, 4)
+    d_left = (rates @ _LEFT.reshape(4, 16)).reshape(batch, segments, 4, 4)
+    d_right = (rates @ _RIGHT.reshape(4, 16)).reshape(batch, segments, 4, 4)
+    own = -(d_left @ states[:, :-1] + d_right @ states[:, 1:])            # (b, k, 4, dim)
+    own[:, :, 3] -= deltas[None] / (steps * steps)[:, :, None]
+    relations = np.zeros((batch, segments, 4, segments, dim))
+    index = np.arange(segments)
+    relations[:, index, :, index, :] = np.moveaxis(own, 1, 0)
+    solution = solve_relations(steps, relations.reshape(batch, segments, 4, -1),
+                               np.zeros((batch, 2, segments * dim)), dense)
+    return solution.reshape(batch, segments + 1, 4, segments, dim)
+
+
+def cost_hessian(steps, states, sensitivities):
+    """
+    d^2 cost / d tau_i d tau_j ``(batch, n, n)`` from the states and their sensitivities.
+
+    The gradient is ``g_i = 2 pi_i . v_i`` with ``pi_i = d5_i - d5_(i-1)`` and
+    ``d5_k = (s_(k+1) - s_k) / h_k``; differentiate with respect to every
+    h_k, then ``d/dtau_j = d/dh_(j-1) - d/dh_j``.
+    """
+    h = steps[:, :, None]
+    snap, d_snap = states[:, :, 3], sensitivities[:, :, 3]   # [b, knot, axis], [b, knot, k, axis]
+    fifth = (snap[:, 1:] - snap[:, :-1]) / h                              # (b, k, dim)
+    d_fifth = (d_snap[:, 1:] - d_snap[:, :-1]) / h[:, :, :, None]         # (b, m, k, dim)
+    segments = steps.shape[1]
+    index = np.arange(segments)
+    d_fifth[:, index, index] -= fifth / h
+    jump, d_jump = fifth[:, 1:] - fifth[:, :-1], d_fifth[:, 1:] - d_fifth[:, :-1]
+    velocity, d_velocity = states[:, 1:-1, 0], sensitivities[:, 1:-1, 0]
+    by_gap = 2.0 * (np.einsum('bikd,bid->bik', d_jump, velocity)
+                    + np.einsum('bid,bikd->bik', jump, d_velocity))       # (b, i, k)
+    hessian = by_gap[:, :, :-1] - by_gap[:, :, 1:]
+    return 0.5 * (hessian + np.swapaxes(hessian, 1, 2))
 
 
 def coefficients_from_derivatives(points, states, steps):

@@ -18,8 +18,8 @@ from functools import lru_cache
 from itertools import combinations
 
 from minjerk_ros.errors import PlanningError
-from minjerk_ros.fixed_times import costs_from_derivatives, gradient_from_derivatives, \
-    knot_derivatives
+from minjerk_ros.fixed_times import cost_hessian, costs_from_derivatives, DENSE_VIA_LIMIT, \
+    gradient_from_derivatives, knot_derivatives, state_sensitivities
 from minjerk_ros.tau1 import tau1_polynomial, tau1_roots
 import numpy as np
 
@@ -33,7 +33,7 @@ MIN_GAP = 1e-6
 HAMILTONIAN_TOLERANCE = 1e-8
 # The most via points plan() accepts with free passage times, and the
 # search's work budget (Newton iterations; each is one batched evaluation).
-MAX_VIA_POINTS = 200
+MAX_VIA_POINTS = 100
 NEWTON_ITERATIONS = 60
 
 # Grid resolution per number of via points (interior points of a uniform
@@ -42,8 +42,7 @@ _GRID_DIVISIONS = {2: 12, 3: 8}
 _CHORD_POWERS = (0.0, 1.0 / 3.0, 0.5, 1.0)
 _BASINS = {2: 3, 3: 3}
 _RESEEDED = 4
-_MANY_BASINS = 4
-_PROBE = 1e-5      # finite-difference step of the Hessian, in log-gap units
+_MANY_BASINS = 5
 _MAX_STEP = 2.0    # Newton steps change no gap by more than a factor e^2
 
 
@@ -68,13 +67,7 @@ def optimal_passage_times(points, deltas, v0, a0):
         taus = _search(points, deltas, v0, a0)
     gaps = np.diff(np.concatenate([[0.0], taus, [1.0]]))
     if gaps.min() < MIN_GAP * (1.0 - 1e-9):
-        shortest = int(np.argmin(gaps))
-        raise PlanningError(
-            f'the least-cost passage times leave segment {shortest} only '
-            f'{float(gaps[shortest]):.3g} of the duration, shorter than {MIN_GAP} of the '
-            f'duration, the shortest segment plan() represents accurately: a via point '
-            f'lies too close to its neighbour for this movement (move it apart, or give '
-            f'via_times)')
+        _refuse_boundary(gaps)
     return taus
 
 
@@ -111,19 +104,38 @@ def _search(points, deltas, v0, a0):
     if not len(starts):
         raise PlanningError('no finite-cost passage times exist for this movement '
                             '(the request is beyond floating-point range)')
-    if n <= _FULL_HESSIAN:
-        gaps, cost, gradient, certified = _newton(np.log(starts), deltas, v0, a0)
-    else:
-        gaps, cost, gradient, certified = _newton_banded(starts, deltas, v0, a0)
-    best = int(np.argmin(cost))
+    gaps, cost, gradient, certified = _newton(np.log(starts), deltas, v0, a0)
+    # The least-cost certified start, unless an uncertified one is cheaper
+    # by more than round-off (then the search has not finished).
+    best = int(np.argmin(np.where(certified, cost, np.inf)))
+    if not certified[best] or cost[best] > cost.min() * (1.0 + 1e-9):
+        best = int(np.argmin(cost))
     gaps, cost, gradient = gaps[best], cost[best], gradient[best]
-    residual = stationarity(gaps[None], np.array([cost]), gradient[None])[0]
-    if not certified[best] and gaps.min() > 1.5 * MIN_GAP:
+    # Never costlier than evenly spaced or chord-length timing, by the
+    # solver plan() itself uses for the curve.
+    chords = np.linalg.norm(deltas, axis=1)
+    rows = np.vstack([gaps, _normalised(np.vstack([np.ones_like(chords), chords]))])
+    final = costs_from_derivatives(rows, knot_derivatives(rows, deltas, v0, a0))
+    if final[1:].min() < final[0]:
+        return np.cumsum(rows[1 + int(np.argmin(final[1:]))])[:-1]
+    if not certified[best]:
+        if gaps.min() <= 1.5 * MIN_GAP:
+            _refuse_boundary(gaps)
+        residual = stationarity(gaps[None], np.array([cost]), gradient[None])[0]
         raise PlanningError(
             f'the passage-time search did not reach a stationary point within its budget '
             f'({NEWTON_ITERATIONS} Newton iterations; Hamiltonian residual {residual:.2g} > '
             f'{HAMILTONIAN_TOLERANCE}); give via_times')
     return np.cumsum(gaps)[:-1]
+
+
+def _refuse_boundary(gaps):
+    shortest = int(np.argmin(gaps))
+    raise PlanningError(
+        f'the least-cost passage times leave segment {shortest} only '
+        f'{float(gaps[shortest]):.3g} of the duration, and would go below {MIN_GAP} of the '
+        f'duration, the shortest segment plan() represents accurately: a via point lies too '
+        f'close to its neighbour for this movement (move it apart, or give via_times)')
 
 
 def _candidates(deltas, v0):
@@ -207,14 +219,6 @@ def _softmax(z):
     return w / w.sum(axis=-1, keepdims=True)
 
 
-def _log_gradient(gaps, gradient):
-    """Return d cost / d z_k for gaps = softmax(z), from d cost / d tau (all rows)."""
-    taus = np.cumsum(gaps, axis=1)[:, :-1]
-    after = np.cumsum(gradient[:, ::-1], axis=1)[:, ::-1]   # sum over i > k of g_i
-    after = np.concatenate([after, np.zeros((len(gaps), 1))], axis=1)
-    return gaps * (after - (gradient * taus).sum(axis=1, keepdims=True))
-
-
 def _newton(z, deltas, v0, a0):
     """
     Refine log-gap vectors ``z`` (rows, gaps = softmax(z)) to local minima of the cost.
@@ -234,10 +238,8 @@ def _newton(z, deltas, v0, a0):
     its cost can no longer decrease. Returns gaps, costs, d cost / d tau and
     the certificate of every start.
     """
-    count, width = z.shape
-    n = width - 1
-    probes = _probe_pattern(n)
-    gaps, cost, gradient, step = _probe(z, probes, deltas, v0, a0)
+    count = len(z)
+    gaps, cost, gradient, step = _probe(z, deltas, v0, a0)
     certified = np.zeros(count, dtype=bool)
     factor = np.ones(count)
     active = np.arange(count)
@@ -251,7 +253,7 @@ def _newton(z, deltas, v0, a0):
         if not active.size:
             break
         trial = z[active] - factor[active, None] * step[active]
-        t_gaps, t_cost, t_gradient, t_step = _probe(trial, probes, deltas, v0, a0)
+        t_gaps, t_cost, t_gradient, t_step = _probe(trial, deltas, v0, a0)
         # Lower cost; or, within the cost's round-off, closer to stationary.
         better = (t_gaps.min(axis=1) >= MIN_GAP) & (
             (t_cost < cost[active]) | ((t_cost <= cost[active] * (1.0 + 1e-12)) & (
@@ -265,127 +267,41 @@ def _newton(z, deltas, v0, a0):
     return gaps, cost, gradient, certified
 
 
-@lru_cache(maxsize=16)
-def _probe_pattern(n):
-    """Offsets in z (first coordinate fixed): one central difference per coordinate."""
-    probes = _PROBE * np.concatenate([np.zeros((1, n)), np.eye(n), -np.eye(n)])
-    probes = np.concatenate([np.zeros((2 * n + 1, 1)), probes], axis=1)
-    probes.flags.writeable = False
-    return probes
-
-
-_FULL_HESSIAN = 12
-_BAND = 6
 _STEP_TOLERANCE = 1e-10
 
 
-def _probe(z, probes, deltas, v0, a0):
-    """Gaps, cost, d cost / d tau and the Newton step in z at each row of ``z``."""
-    rows, width = z.shape
-    n = width - 1
-    count = len(probes)
-    points = (z[:, None, :] + probes[None]).reshape(-1, width)
-    gaps = _softmax(points)
-    cost, gradient = evaluate(np.maximum(gaps, MIN_GAP), deltas, v0, a0)
-    log_gradient = _log_gradient(gaps, gradient).reshape(rows, count, width)[:, :, 1:]
-    hessian = (log_gradient[:, 1:n + 1] - log_gradient[:, n + 1:]) / (2.0 * _PROBE)
-    step = np.zeros((rows, width))
-    step[:, 1:] = _descent_step(0.5 * (hessian + np.swapaxes(hessian, 1, 2)),
-                                log_gradient[:, 0])
-    first = slice(None, None, count)
-    return gaps[first], cost[first], gradient.reshape(rows, count, n)[:, 0], step
-
-
-def _newton_banded(starts, deltas, v0, a0):
+def _probe(z, deltas, v0, a0):
     """
-    Newton's method in the passage times themselves, for many via points.
+    Gaps, cost, d cost / d tau and the Newton step in z at each row of ``z``.
 
-    The Hessian in tau is taken as banded (a passage time interacts mostly
-    with its neighbours: the spline's influence decays geometrically along
-    the knots) and sampled by central differences of the exact gradient
-    with passage times 2 _BAND + 1 apart moved together (Curtis-Powell-
-    Reid), so an iteration costs 4 _BAND + 3 evaluations whatever n; each
-    probe moves a passage time by _PROBE of its shorter neighbouring gap.
-    Steps are made descent directions as in _newton, and shortened so that
-    no gap shrinks below a fifth of itself, then until the cost decreases.
-    Newton converges linearly with the banded Hessian; the certificate is
-    the same (the exact gradient's Hamiltonian residual, or a step below
-    _STEP_TOLERANCE of every gap). Returns gaps, costs, gradients and
-    certificates of the starts.
+    The Hessian is exact: d^2 cost / d tau^2 from the sensitivities of the
+    knot states (fixed_times.cost_hessian), carried to z = log gaps through
+    the softmax by the chain rule.
     """
-    count, width = starts.shape
-    n = width - 1
-    colours = min(n, 2 * _BAND + 1)
-    pattern = np.zeros((colours, n))
-    pattern[np.arange(n) % colours, np.arange(n)] = 1.0
-    signs = np.concatenate([np.zeros((1, n)), pattern, -pattern])
-    index = np.arange(n)
-    near = np.abs(index[:, None] - index[None, :]) <= _BAND
-
-    def probe(gaps):
-        rows = len(gaps)
-        taus = np.cumsum(gaps, axis=1)[:, :-1]
-        size = _PROBE * np.minimum(gaps[:, :-1], gaps[:, 1:])
-        moved = taus[:, None, :] + signs[None] * size[:, None, :]
-        steps = _gaps_of(moved.reshape(-1, n))
-        cost, gradient = evaluate(steps, deltas, v0, a0)
-        gradient = gradient.reshape(rows, 2 * colours + 1, n)
-        differences = gradient[:, 1:colours + 1] - gradient[:, colours + 1:]
-        return cost[::2 * colours + 1], gradient[:, 0], differences
-
-    def hessian_of(gaps, differences):
-        size = _PROBE * np.minimum(gaps[:, :-1], gaps[:, 1:])
-        # differences[b, c, m] = sum over k of colour c of H[m, k] * 2 size[b, k]
-        raw = differences[:, index % colours, :] / (2.0 * size[:, :, None])   # [b, k, m]
-        hessian = np.where(near[None], raw, 0.0)
-        return 0.5 * (hessian + np.swapaxes(hessian, 1, 2)), size
-
-    gaps = starts.copy()
-    cost, gradient, differences = probe(gaps)
-    certified = np.zeros(count, dtype=bool)
-    factor = np.ones(count)
-    active = np.arange(count)
-    step = np.zeros((count, n))
-    for _ in range(NEWTON_ITERATIONS):
-        residual = stationarity(gaps[active], cost[active], gradient[active])
-        hessian, _ = hessian_of(gaps[active], differences[active])
-        step[active] = _descent_step(hessian, gradient[active], limit=False)
-        relative = np.abs(np.diff(np.concatenate([np.zeros((len(active), 1)), step[active],
-                                                  np.zeros((len(active), 1))], axis=1),
-                                  axis=1)) / gaps[active]
-        done = (residual <= HAMILTONIAN_TOLERANCE) | (relative.max(axis=1) <= _STEP_TOLERANCE)
-        certified[active[done]] = True
-        done |= factor[active] < 1e-6
-        active = active[~done]
-        if not active.size:
-            break
-        # At most 0.8 of any gap may go, then shorter until the cost falls.
-        shrink = -np.diff(np.concatenate([np.zeros((len(active), 1)), -step[active],
-                                          np.zeros((len(active), 1))], axis=1), axis=1)
-        room = np.where(shrink < 0.0, 0.8 * gaps[active] / np.maximum(-shrink, 1e-300), np.inf)
-        scale = np.minimum(1.0, room.min(axis=1)) * factor[active]
-        trial_taus = np.cumsum(gaps[active], axis=1)[:, :-1] - scale[:, None] * step[active]
-        trial = _gaps_of(trial_taus)
-        t_cost, t_gradient, t_differences = probe(trial)
-        t_residual = stationarity(trial, t_cost, t_gradient)
-        better = (trial.min(axis=1) >= MIN_GAP) & ((t_cost < cost[active]) | (
-            (t_cost <= cost[active] * (1.0 + 1e-12)) & (t_residual < residual[~done])))
-        moved = active[better]
-        gaps[moved], cost[moved] = trial[better], t_cost[better]
-        gradient[moved], differences[moved] = t_gradient[better], t_differences[better]
-        factor[moved] = 1.0
-        factor[active[~better]] *= 0.25
-    certified |= stationarity(gaps, cost, gradient) <= HAMILTONIAN_TOLERANCE
-    return gaps, cost, gradient, certified
-
-
-def _gaps_of(taus):
-    """Segment lengths for rows of passage times in (0, 1)."""
-    steps = np.empty((taus.shape[0], taus.shape[1] + 1))
-    steps[:, 0] = taus[:, 0]
-    steps[:, 1:-1] = taus[:, 1:] - taus[:, :-1]
-    steps[:, -1] = 1.0 - taus[:, -1]
-    return steps
+    gaps = _softmax(z)
+    dense = z.shape[1] <= DENSE_VIA_LIMIT + 1
+    states = knot_derivatives(gaps, deltas, v0, a0, dense=dense)
+    cost = costs_from_derivatives(gaps, states)
+    gradient = gradient_from_derivatives(gaps, states)
+    hessian_tau = cost_hessian(gaps, states, state_sensitivities(gaps, deltas, states, dense))
+    # d tau_i / d z_a = sum over k < i of (diag(h) - h h^T)[k, a]
+    width = gaps.shape[1]
+    jacobian = np.cumsum(gaps[:, :, None] * (np.eye(width)[None] - gaps[:, None, :]),
+                         axis=1)[:, :-1]
+    log_gradient = np.einsum('bia,bi->ba', jacobian, gradient)
+    after = np.concatenate([np.cumsum(gradient[:, ::-1], axis=1)[:, ::-1],
+                            np.zeros((len(gaps), 1))], axis=1)     # d cost / d h_k
+    weighted = after * gaps
+    mean = weighted.sum(axis=1)
+    curvature = np.swapaxes(jacobian, 1, 2) @ (hessian_tau @ jacobian)
+    diagonal = np.arange(width)
+    curvature[:, diagonal, diagonal] += weighted - mean[:, None] * gaps
+    outer = weighted[:, :, None] * gaps[:, None, :]
+    curvature += (2.0 * mean[:, None, None] * gaps[:, :, None] * gaps[:, None, :]
+                  - outer - np.swapaxes(outer, 1, 2))
+    step = np.zeros_like(z)
+    step[:, 1:] = _descent_step(curvature[:, 1:, 1:], log_gradient[:, 1:])
+    return gaps, cost, gradient, step
 
 
 def _joined_cheaper(z, cost, active):
@@ -395,15 +311,34 @@ def _joined_cheaper(z, cost, active):
     return ((gaps < 1e-4) & (cost[None, :] < cost[active, None])).any(axis=1)
 
 
-def _descent_step(hessian, grad, limit=True):
-    """Newton step with the Hessian's eigenvalues made positive (at most _MAX_STEP)."""
-    eigenvalues, eigenvectors = np.linalg.eigh(hessian)
-    magnitude = np.abs(eigenvalues)
-    floor = 1e-10 * magnitude.max(axis=1, keepdims=True) + 1e-300
-    eigenvalues = np.maximum(magnitude, floor)
-    projected = np.einsum('bji,bj->bi', eigenvectors, grad) / eigenvalues
-    step = np.einsum('bij,bj->bi', eigenvectors, projected)
-    if not limit:
-        return step
+def _descent_step(hessian, grad):
+    """
+    Newton step, the Hessian made positive definite if it is not; at most _MAX_STEP.
+
+    Jacobi-scaled, then shifted by mu I (mu = 0, 1e-10, 1e-8, ... of the unit
+    diagonal) until its Cholesky factor exists: the exact Newton step near a
+    minimum, a shorter step along the gradient far from one.
+    """
+    diagonal = np.abs(np.diagonal(hessian, axis1=1, axis2=2))
+    norm = 1.0 / np.sqrt(np.where(diagonal > 0.0, diagonal, 1.0))
+    scaled = hessian * norm[:, :, None] * norm[:, None, :]
+    try:
+        np.linalg.cholesky(scaled)   # positive definite: plain Newton, all rows at once
+        step = np.linalg.solve(scaled, (grad * norm)[:, :, None])[:, :, 0] * norm
+    except np.linalg.LinAlgError:
+        step = np.zeros_like(grad)
+        eye = np.eye(grad.shape[1])
+        for row in range(len(grad)):
+            for shift in _SHIFTS:
+                try:
+                    factor = np.linalg.cholesky(scaled[row] + shift * eye)
+                except np.linalg.LinAlgError:
+                    continue
+                inner = np.linalg.solve(factor.T, np.linalg.solve(factor, grad[row] * norm[row]))
+                step[row] = inner * norm[row]
+                break
     largest = np.abs(step).max(axis=1, keepdims=True)
     return step * np.minimum(1.0, _MAX_STEP / np.maximum(largest, 1e-300))
+
+
+_SHIFTS = (0.0,) + tuple(10.0 ** np.arange(-10.0, 7.0, 2.0))

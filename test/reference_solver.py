@@ -7,8 +7,11 @@ system in the polynomial coefficients (physical time, no normalisation):
 start state, goal at rest, every via point met from both sides and the
 first four derivatives continuous there (the Euler-Lagrange conditions of
 Flash & Hogan). The cost is integrated exactly with numpy's polynomial
-class. Free passage times are found by a dense search plus Nelder-Mead
-polishing in an unconstrained softmax parametrisation.
+class (``solve_fixed``) or from the jerk coefficients' Gram matrix
+(``fixed_cost``, the same system assembled faster, for the searches). Free
+passage times are found by a dense search plus Nelder-Mead polishing in an
+unconstrained softmax parametrisation; ``solve_fixed_mp`` solves the same
+system in 50 digits to settle disputes.
 """
 
 from itertools import combinations
@@ -72,9 +75,10 @@ def optimal_cost(start, goal, vias, duration, v0=None, a0=None, grid=24):
     vias = np.reshape(vias, (-1, np.size(start)))
     n = len(vias)
 
+    points = np.vstack([np.reshape(start, (1, -1)), vias, np.reshape(goal, (1, -1))])
+
     def cost_of_fractions(fractions):
-        times = np.cumsum(fractions)[:-1] * duration
-        return solve_fixed(start, goal, vias, times, duration, v0, a0)[1]
+        return fixed_cost(points, np.asarray(fractions) * duration, v0, a0)
 
     def cost_of_logits(z):
         w = np.exp(np.concatenate([[0.0], z]) - np.max(np.concatenate([[0.0], z])))

@@ -194,7 +194,7 @@ def test_crowded_geometry_reaches_the_least_cost_stationary_point(movement):
         traj = plan(start, goal, duration, vias, start_velocity=v0, start_acceleration=a0)
     except PlanningError as error:
         # Refused only where the optimum needs a segment below the limit.
-        assert 'shorter than 1e-06 of the duration' in str(error)
+        assert 'below 1e-06 of the duration' in str(error)
         gaps = np.diff(np.concatenate([[0.0], oracle_times, [duration]]))
         assert gaps.min() < 3 * MIN_SEGMENT * duration
         return
@@ -208,3 +208,57 @@ def test_crowded_geometry_reaches_the_least_cost_stationary_point(movement):
         _, oracle_exact = hamiltonian_residual_mp(start, goal, vias, oracle_times, duration,
                                                   v0, a0)
         assert oracle_exact >= exact * (1.0 - 1e-9)
+
+
+# --- many via points ---------------------------------------------------------------
+
+def spaced_costs(start, goal, duration, vias, **kwargs):
+    """Costs of evenly spaced and of chord-length passage times (fixed-time plans)."""
+    points = np.vstack([start, vias, goal])
+    chords = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    costs = []
+    for weights in (np.ones(len(chords)), chords):
+        times = np.cumsum(weights / weights.sum())[:-1] * duration
+        costs.append(plan(start, goal, duration, vias, via_times=times, **kwargs).cost())
+    return costs
+
+
+@pytest.mark.parametrize('count, box, seed', [(4, 0.5, 1), (7, 0.3, 2), (12, 1.0, 3),
+                                              (25, 0.5, 4), (60, 1.0, 5)])
+def test_many_via_points_never_cost_more_than_even_or_chord_timing(count, box, seed):
+    # The issue's case: 60 random via points within +-1 m, 2-D, 1 s (it took
+    # 26.8 s and cost 4e10 times the evenly spaced timing).
+    rng = np.random.default_rng(seed)
+    start, goal = rng.uniform(-box, box, 2), rng.uniform(-box, box, 2)
+    vias = rng.uniform(-box, box, (count, 2))
+    traj = plan(start, goal, 1.0, vias)
+    assert traj.cost() <= min(spaced_costs(start, goal, 1.0, vias))
+    # A stationary point: the Hamiltonian condition from the published curve
+    # (via times inside, and the left and right fifth derivatives there).
+    knots = traj.breakpoints
+    fifth = traj.coefficients[:, 5] * 120.0 / np.diff(knots)[:, None] ** 5
+    velocity = traj.coefficients[1:, 1] / np.diff(knots)[1:, None]
+    gradient = 2.0 * ((fifth[1:] - fifth[:-1]) * velocity).sum(axis=1)
+    shorter = np.minimum(np.diff(knots)[:-1], np.diff(knots)[1:])
+    assert (np.abs(gradient) * shorter).max() <= 1e-6 * traj.cost()
+
+
+def test_a_recorded_path_sampled_every_millimetre_is_planned():
+    # 80 via points 1 mm apart on a circle arc, passed in about 1.4 s.
+    angles = np.linspace(0.0, 0.08 / 0.1, 82)
+    points = 0.1 * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    traj = plan(points[0], points[-1], 1.5, points[1:-1])
+    assert traj.cost() <= min(spaced_costs(points[0], points[-1], 1.5, points[1:-1]))
+    np.testing.assert_allclose(traj.position(traj.via_times), points[1:-1], atol=1e-12)
+
+
+def test_more_via_points_than_the_limit_are_refused_before_any_work():
+    from minjerk_ros.trajectory import MAX_VIA_POINTS
+
+    vias = np.random.default_rng(0).uniform(-1, 1, (MAX_VIA_POINTS + 1, 2))
+    with pytest.raises(PlanningError, match=rf'via_points has {MAX_VIA_POINTS + 1} points, '
+                                            rf'more than the {MAX_VIA_POINTS} plan\(\) accepts'):
+        plan([0.0, 0.0], [0.3, 0.1], 1.0, vias)
+    # 300 via points once tried to allocate 4 GiB: now the same clear refusal.
+    with pytest.raises(PlanningError, match='more than the'):
+        plan([0.0, 0.0], [0.3, 0.1], 1.0, np.random.default_rng(1).uniform(-1, 1, (300, 2)))
