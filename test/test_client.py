@@ -155,7 +155,9 @@ def test_stop_returns_where_it_comes_to_rest(harness):
     time.sleep(0.3)
     stopped = client.stop()
     assert stopped.trajectory is not None
-    running = _running(h)
+    state = h.node._reference.state  # the stop, or its Rest if it has ended already
+    running = state if hasattr(state, 'trajectory') else state.after
+    assert running.kind == 'stopping'
     _assert_same_curve(running.trajectory, stopped.trajectory)
     assert stopped.start_time.nanoseconds == running.start_ns
     np.testing.assert_array_equal(stopped.position, stopped.trajectory.goal)
