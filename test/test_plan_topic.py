@@ -117,7 +117,8 @@ def test_replan_while_moving_and_smooth_stop(harness):
     time.sleep(0.3)
     response = h.trigger('stop')
     assert response.success and 'stopping' in response.message, response.message
-    stop = h.node.running_motion
+    state = h.node._reference.state  # the stop, or its Rest if it has ended already
+    stop = state if hasattr(state, 'trajectory') else state.after
     assert stop.kind == 'stopping'
     stop_msg = listener.plan_stamped(stop.start_ns)
     assert f'{stop.start_ns % 10 ** 9:09d} s' in response.message
