@@ -10,8 +10,8 @@ node's own ``goal``, ``via_points`` and ``duration`` from ``initial_position``
 it with the first ``reference_velocity`` message that moves: the reference is
 the controller's model of the person's intention, and its start is the cue
 both react to. A ``TwistStamped`` starts the intention at its stamp (when
-within the last second of simulation time, so transport delays do not shift
-the trial), a ``Twist`` on arrival. The operator never reads the reference; the node uses it only
+that lies within this simulation's time, so transport delays do not shift the
+trial), a ``Twist`` on arrival. The operator never reads the reference; the node uses it only
 for the velocity error ``e = v_ref - v`` that drives the optional damping
 adaptation. One movement per run: later starts of the reference only feed
 the error.
@@ -242,7 +242,7 @@ class AdmittanceSim(Node):
     def _subscribe(self, msg_type):
         self.get_logger().info(f'subscribing {self._reference_topic} as {msg_type.__name__}')
         self._reference_sub = self.create_subscription(
-            msg_type, 'reference_velocity', self._on_reference, QoSProfile(depth=100))
+            msg_type, 'reference_velocity', self._on_reference, QoSProfile(depth=1000))
 
     def _on_reference(self, msg):
         stamped = isinstance(msg, TwistStamped)
@@ -253,10 +253,10 @@ class AdmittanceSim(Node):
             start, source = self.robot.time, 'on arrival'
             if stamped and self._origin_ns is not None:
                 # The sample's own time: the start does not depend on how late the
-                # message arrived (a plausible stamp: within the last second).
+                # message arrived (a plausible stamp: since this simulation began).
                 stamp = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
                          - self._origin_ns) * 1e-9
-                if self.robot.time - 1.0 <= stamp <= self.robot.time + 0.1:
+                if 0.0 <= stamp <= self.robot.time + 0.1:
                     start, source = stamp, 'at its stamp'
             self.robot.start_intention(start)
             self.started_at = start

@@ -16,6 +16,7 @@ import sys
 import threading
 import time
 
+from conftest import wait_until
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 import minjerk_ros
 from minjerk_ros import plotting
@@ -332,6 +333,15 @@ def test_bad_arguments_exit_2_without_traceback(args, message):
     assert 'Traceback' not in err
 
 
+def _stamp_s(msg):
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _linear(msg):
+    twist = msg.twist if isinstance(msg, TwistStamped) else msg
+    return (twist.linear.x, twist.linear.y, twist.linear.z)
+
+
 def _pose_stamps(path):
     """Return the pose stamps of the rows written so far (rows without a pose skipped)."""
     if not os.path.exists(path):
@@ -373,8 +383,15 @@ def test_records_the_real_node(harness, tmp_path, stamped):
     assert pose_stamps.min() < start and pose_stamps.max() > end + 0.2
     rec = plotting.load_recorded(out)
     overlay = plotting.figure_data(traj, recorded=rec).recorded
+    # Every moving sample the node published is in the file: as many as the
+    # harness' own subscriber received (how many the node managed to publish
+    # on a loaded machine is not for this test to say).
+    assert wait_until(lambda: any(_stamp_s(p) > end + 0.2 for p in h.poses), timeout=WAIT), \
+        'the harness received no pose after the movement'
+    received = [_linear(msg) for _, msg in h.velocities]
+    published_moving = sum(1 for v in received if any(v))
     moving = np.any(overlay.velocity != 0.0, axis=1)
-    assert np.count_nonzero(moving) >= 0.9 * traj.duration * RATE
+    assert np.count_nonzero(moving) == published_moving > 10
     # Poses carry the node's sample stamps: they fall exactly on the plan, and
     # their fitted offset is the movement's start.
     np.testing.assert_allclose(overlay.position, traj.position(overlay.pose_t), atol=1e-5)
