@@ -17,9 +17,10 @@ load change hits every column alike:
 - 1000 times in one array, position + velocity: PPoly, before, now
   (``position`` + ``velocity``), now ``sample`` (both from one gather).
 
-Each cell is the least over rounds of the mean time per call in a round
-(microseconds; the least is what a call costs when nothing else runs on
-the core, and is the steadiest figure on a shared machine); the ratio
+Each cell is the least over rounds (200; each 200 calls for one time, 10
+for 1000 times) of the mean time per call in a round (microseconds; the
+least is what a call costs when nothing else runs on the core, and is the
+steadiest figure on a shared machine: short rounds, many of them); the ratio
 columns divide by the plain Horner loop (one time) and by PPoly (1000
 times).
 """
@@ -116,7 +117,7 @@ def measure(functions, rounds, number):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--repeats', type=int, default=30, help='rounds per cell')
+    parser.add_argument('--repeats', type=int, default=200, help='rounds per cell')
     parser.add_argument('--before', default='3a09f29', help='commit of the "before" column')
     args = parser.parse_args()
     before_class = load_before(args.before)
@@ -146,8 +147,8 @@ def main():
                                   trajectory.start_acceleration)
             one['before'] = lambda: (before.position(t), before.velocity(t))
             many['before'] = lambda: (before.position(times), before.velocity(times))
-        single = measure(one, args.repeats, 2000)
-        array = measure(many, args.repeats, 100)
+        single = measure(one, args.repeats, 200)
+        array = measure(many, args.repeats, 10)
 
         def cell(values, name):
             return f'{values[name] * 1e6:.2f}' if name in values else '-'

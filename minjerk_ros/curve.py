@@ -22,6 +22,7 @@ a ``(dim, n)`` buffer (Fortran order); the values are what they always were.
 """
 
 from bisect import bisect_right
+from functools import lru_cache
 
 import numpy as np
 
@@ -412,48 +413,40 @@ def _horner(rows, local):
 def _peaks(coefficients, knots, orders):
     """Return [(max norm of the k-th derivative, a time it is reached)] for k in orders."""
     steps = knots[1:] - knots[:-1]
-    count = len(steps)
+    count, dim = coefficients.shape[0], coefficients.shape[2]
     top = 5 - min(orders)            # the highest degree among the orders
-    blocks, slopes = [], []
-    for order in orders:
-        degree = 5 - order
-        # d[seg, m, axis]: the order-th derivative in normalised time s, times
-        # h**order; zero-padded above its degree (which changes nothing).
-        d = np.zeros((count, top + 1, coefficients.shape[2]))
-        d[:, :degree + 1] = coefficients[:, order:, :] * _FALLING[order, order:, None]
-        blocks.append(d)
-        slope = np.zeros((count, 2 * top))
-        if degree > 0:
-            scale = np.abs(d).max(axis=(1, 2), keepdims=True)
-            unit = d[:, :degree + 1] / np.where(scale > 0.0, scale, 1.0)
-            # Squared norm: coefficient n of ||sum_m unit[m] s^m||^2 sums i + j = n.
-            outer = np.einsum('sid,sjd->sij', unit, unit).reshape(count, -1)
-            squared = outer @ _ANTIDIAGONALS[degree]
-            # Its derivative, times s**(2 (top - degree)) so that all orders
-            # share one length (extra roots at 0, a candidate anyway).
-            slope[:, 2 * (top - degree):] = squared[:, 1:] * np.arange(1, 2 * degree + 1)
-        slopes.append(slope)
-    d = np.concatenate(blocks)
-    candidates = np.tile([0.0, 1.0], (d.shape[0], 1))
+    # d[row, m, axis], rows order by order: the order-th derivative in
+    # normalised time s, times h**order; zero above its degree.
+    d = np.zeros((len(orders), count, top + 1, dim))
+    for block, order in enumerate(orders):
+        d[block, :, :6 - order] = coefficients[:, order:, :] * _FALLING[order, order:, None]
+    d = d.reshape(-1, top + 1, dim)
+    candidates = np.empty((d.shape[0], 2 * top + 1 if top else 2))
+    candidates[:, 0] = 0.0
+    candidates[:, 1] = 1.0
     if top > 0:
-        slope = np.concatenate(slopes)
-        roots = _newton(slope, np.minimum(np.maximum(_real_parts_of_roots(slope), 0.0), 1.0))
-        candidates = np.concatenate([candidates, roots], axis=1)
-    # values[row, candidate, axis] by Horner in s, then divided by h**order.
-    values = d[:, -1, None, :] * np.ones((1, candidates.shape[1], 1))
-    for m in range(top - 1, -1, -1):
-        values = values * candidates[:, :, None] + d[:, m, None, :]
-    norms = np.sqrt((values * values).sum(axis=2))
+        scale = np.abs(d).max(axis=(1, 2), keepdims=True)
+        unit = d / np.where(scale > 0.0, scale, 1.0)
+        outer = np.einsum('rid,rjd->rij', unit, unit).reshape(len(orders), count, -1)
+        # slope: the derivative of the squared norm, times s**(2 (top - degree))
+        # so that every order has the same length (extra roots at 0).
+        slope = np.concatenate([outer[block] @ _slope_matrix(top, 5 - order)
+                                for block, order in enumerate(orders)])
+        roots = np.minimum(np.maximum(_real_parts_of_roots(slope), 0.0), 1.0)
+        candidates[:, 2:] = _newton(slope, roots)
+    # values[row, candidate, axis], then the norms divided by h**order.
+    powers = candidates[:, :, None] ** _POWERS_16[:top + 1]
+    values = np.einsum('rcm,rmd->rcd', powers, d)
+    norms = np.sqrt((values * values).sum(axis=2)).reshape(len(orders), count, -1)
     result = []
     for block, order in enumerate(orders):
-        rows = slice(block * count, (block + 1) * count)
-        norm = norms[rows]
+        norm = norms[block]
         with np.errstate(over='ignore'):
             for _ in range(order):
                 norm /= steps[:, None]
-        segment, index = np.unravel_index(int(np.argmax(norm)), norm.shape)
-        result.append((float(norm[segment, index]),
-                       float(knots[segment] + candidates[rows][segment, index] * steps[segment])))
+        segment, index = divmod(int(np.argmax(norm)), norm.shape[1])
+        when = knots[segment] + candidates[block * count + segment, index] * steps[segment]
+        result.append((float(norm[segment, index]), float(when)))
     return result
 
 
@@ -466,23 +459,53 @@ def _real_parts_of_roots(slope):
     end, which is a candidate anyway).
     """
     count, size = slope.shape
-    result = np.zeros((count, size - 1))
-    largest = np.abs(slope).max(axis=1)
-    significant = np.abs(slope) > 1e-12 * largest[:, None]
+    magnitude = np.abs(slope)
+    significant = magnitude > 1e-12 * magnitude.max(axis=1, keepdims=True)
     full = significant[:, -1]
-    if full.any():
+    if full.all():
         # Companion matrices of the monic polynomials, all rows at once.
-        monic = slope[full, :-1] / slope[full, -1:]
-        companion = np.zeros((monic.shape[0], size - 1, size - 1))
-        companion[:, 1:, :-1] = np.eye(size - 2)
-        companion[:, :, -1] = -monic
-        result[full] = np.linalg.eigvals(companion).real
+        companion = np.array(np.broadcast_to(_companion_base(size - 1), (count, size - 1,
+                                                                           size - 1)))
+        companion[:, :, -1] = -slope[:, :-1] / slope[:, -1:]
+        return np.linalg.eigvals(companion).real
+    result = np.zeros((count, size - 1))
+    if full.any():
+        result[full] = _real_parts_of_roots(slope[full])
     for row in np.flatnonzero(~full):
         top = np.flatnonzero(significant[row])
         if top.size and top[-1] > 0:
             roots = np.polynomial.polynomial.polyroots(slope[row, :top[-1] + 1]).real
             result[row, :roots.size] = roots
     return result
+
+
+@lru_cache(maxsize=None)
+def _companion_base(size):
+    """Return the companion matrix of size ``size`` without its last column (ones below)."""
+    base = np.zeros((size, size))
+    base[1:, :-1] = np.eye(size - 1)
+    base.flags.writeable = False
+    return base
+
+
+@lru_cache(maxsize=None)
+def _slope_matrix(top, degree):
+    """
+    Return M with ``outer.ravel() @ M`` = the shifted derivative of the squared norm.
+
+    ``outer[i, j]`` (i, j up to ``top``) holds the products of the coefficients
+    of s**i and s**j of a polynomial of ``degree`` (zero above it); entry
+    ``n - 1 + 2 (top - degree)`` of the result is ``n`` times the coefficient
+    of s**n of its squared norm.
+    """
+    matrix = np.zeros(((top + 1) ** 2, 2 * top))
+    shift = 2 * (top - degree)
+    for i in range(degree + 1):
+        for j in range(degree + 1):
+            if i + j >= 1:
+                matrix[i * (top + 1) + j, i + j - 1 + shift] = i + j
+    matrix.flags.writeable = False
+    return matrix
 
 
 def _newton(slope, points):
@@ -496,18 +519,6 @@ def _newton(slope, points):
     trial_value = np.einsum('skn,sn->sk', trial[:, :, None] ** _POWERS_16[:size], slope)
     better = np.abs(trial_value) < np.abs(value)   # (False for nan)
     return np.where(better, trial, points)
-
-
-def _antidiagonals(degree):
-    """Return the 0/1 matrix summing entry (i, j) of a flattened outer product into i + j."""
-    matrix = np.zeros(((degree + 1) ** 2, 2 * degree + 1))
-    for i in range(degree + 1):
-        for j in range(degree + 1):
-            matrix[i * (degree + 1) + j, i + j] = 1.0
-    return matrix
-
-
-_ANTIDIAGONALS = {degree: _antidiagonals(degree) for degree in range(1, 6)}
 
 
 def _frozen(array):
