@@ -464,8 +464,8 @@ def _real_parts_of_roots(slope):
     full = significant[:, -1]
     if full.all():
         # Companion matrices of the monic polynomials, all rows at once.
-        companion = np.array(np.broadcast_to(_companion_base(size - 1), (count, size - 1,
-                                                                           size - 1)))
+        base = _companion_base(size - 1)
+        companion = np.array(np.broadcast_to(base, (count,) + base.shape))
         companion[:, :, -1] = -slope[:, :-1] / slope[:, -1:]
         return np.linalg.eigvals(companion).real
     result = np.zeros((count, size - 1))
