@@ -42,7 +42,7 @@ _GRID_DIVISIONS = {2: 12, 3: 8}
 _CHORD_POWERS = (0.0, 1.0 / 3.0, 0.5, 1.0)
 _BASINS = {2: 3, 3: 3}
 _RESEEDED = 4
-_MANY_BASINS = 5
+_MANY_BASINS = 3
 _MAX_STEP = 2.0    # Newton steps change no gap by more than a factor e^2
 
 
@@ -72,7 +72,13 @@ def optimal_passage_times(points, deltas, v0, a0):
 
 
 def _one_via(points, deltas, v0, a0):
-    roots = tau1_roots(tau1_polynomial(points[0], points[2], points[1], v0, a0))
+    coefficients = tau1_polynomial(points[0], points[2], points[1], v0, a0)
+    if not (np.isfinite(coefficients).all() and coefficients.any()):
+        # (every product under- or overflowed: magnitudes 1e150 apart)
+        raise PlanningError('the movement cannot be represented in floating point: its '
+                            'via point, goal and start state differ by too many orders of '
+                            'magnitude')
+    roots = tau1_roots(coefficients)
     if roots.size == 1:
         return roots
     if not roots.size:  # not seen; the polynomial changes sign on (0, 1)

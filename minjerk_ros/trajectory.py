@@ -39,6 +39,7 @@ MIN_SEGMENT = 1e-6
 # One via point with both segments at least this long takes the 2 x 2
 # velocity-acceleration solve (cheaper, and as accurate there).
 _SHORTCUT_SEGMENT = 0.05
+_DENSE_SEGMENT = 1e-3
 # (A gap given as exactly MIN_SEGMENT of the duration may come out a few
 # ulps shorter after division by the duration.)
 _MIN_STEP = MIN_SEGMENT * (1.0 - 1e-9)
@@ -129,7 +130,10 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
             coefficients = segment_coefficients(offsets, velocities, accelerations, steps)
             cost = exact_cost(coefficients, steps)
         else:
-            states = knot_derivatives(steps[None], deltas, v0, a0)
+            # (LAPACK's dense solve where no segment is short: cheaper for few
+            # via points, and as accurate there.)
+            states = knot_derivatives(steps[None], deltas, v0, a0,
+                                      dense=steps.min() >= _DENSE_SEGMENT)
             coefficients = coefficients_from_derivatives(offsets, states[0], steps)
             cost = float(costs_from_derivatives(steps[None], states)[0])
         physical_cost = cost * (scale / duration ** 2.5) ** 2
