@@ -38,7 +38,10 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 __all__ = ['MinJerkClient', 'MinJerkError', 'MoveResult', 'StopResult']
 
-PLAN_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+# Matches the node's ~/plan (transient local, reliable); deeper than its depth 1 so
+# that a plan followed at once by another (a start, then someone's stop) is not
+# overwritten before this node's executor takes it.
+PLAN_QOS = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                       reliability=ReliabilityPolicy.RELIABLE)
 # The node's ~/start and ~/stop responses name the ~/plan message they published
 # by its header stamp, written exactly: 'plan stamp 1765749762.123456789 s'.
