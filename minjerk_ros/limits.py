@@ -256,9 +256,11 @@ def bounded_stop(position, velocity, acceleration, limits, stop_duration, *,
 
     """
     limits = _limits(limits)
-    p = np.array(position, dtype=float)
-    v = np.array(velocity, dtype=float)
-    a = np.array(acceleration, dtype=float)
+    p, v, a = (_state_vector(name, value) for name, value in (
+        ('position', position), ('velocity', velocity), ('acceleration', acceleration)))
+    if p.shape != v.shape or p.shape != a.shape:
+        raise PlanningError(f'position, velocity and acceleration need the same number of '
+                            f'coordinates, got {p.size}, {v.size}, {a.size}')
 
     def stop(duration):
         goal = p + v * (duration / 2.0) + a * (duration ** 2 / 12.0)
@@ -275,9 +277,6 @@ def bounded_stop(position, velocity, acceleration, limits, stop_duration, *,
                                 f'{stop_duration!r} (0 = stop at once, without one)')
         return Stop(stop(float(stop_duration)), '')
     min_duration, max_duration = _range(min_duration, max_duration)
-    if p.shape != v.shape or p.shape != a.shape:
-        raise PlanningError(f'position, velocity and acceleration need the same number of '
-                            f'coordinates, got {p.shape}, {v.shape}, {a.shape}')
     if not (v.any() or a.any()):
         return Stop(stop(float(stop_duration) if stop_duration > 0.0 else min_duration), '')
     speed, magnitude = float(np.linalg.norm(v)), float(np.linalg.norm(a))
@@ -319,6 +318,19 @@ def _limits(limits):
     except TypeError:
         raise PlanningError(f'limits must be Limits(max_velocity, max_acceleration), '
                             f'got {limits!r}') from None
+
+
+def _state_vector(name, value):
+    """Return ``value`` as a finite 1-D float array of 1 to 3 values, or raise PlanningError."""
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise PlanningError(f'{name} must be 1 to 3 numbers, got {value!r}') from None
+    if array.ndim != 1 or not 1 <= array.size <= 3:
+        raise PlanningError(f'{name} must be 1 to 3 numbers, got {value!r}')
+    if not np.isfinite(array).all():
+        raise PlanningError(f'{name} must be finite, got {array.tolist()}')
+    return array
 
 
 def _range(low, high):

@@ -255,6 +255,18 @@ def test_a_stop_beyond_the_limits_comes_closest_and_says_why():
         assert excess(other, BOTH) >= least * (1 - 1e-9)
 
 
+@pytest.mark.parametrize('p, v, a, match', [
+    ([0.0, 0.0], [0.1], [0.0, 0.0], 'same number of coordinates, got 2, 1, 2'),
+    ([0.0, 0.0], [math.nan, 0.0], [0.0, 0.0], r'velocity must be finite, got \[nan, 0.0\]'),
+    ([0.0, 0.0], [0.1, 0.0], 'fast', 'acceleration must be 1 to 3 numbers'),
+    ([[0.0]], [0.1], [0.0], 'position must be 1 to 3 numbers'),
+])
+@pytest.mark.parametrize('limits', [Limits(), BOTH])
+def test_a_malformed_state_is_refused(p, v, a, match, limits):
+    with pytest.raises(PlanningError, match=match):
+        bounded_stop(p, v, a, limits, 0.2)
+
+
 def test_a_stop_at_rest_does_not_move():
     stop = bounded_stop([0.3, 0.1], [0.0, 0.0], [0.0, 0.0], BOTH, 0.2)
     assert stop.reason == ''
