@@ -165,14 +165,15 @@ def solve_relations(steps, relations, start, dense=False):
 DENSE_VIA_LIMIT = 12
 
 
-def _dense(steps, relations, start):
-    """All segment relations as one (4n + 4)-square system per row of ``steps``."""
+def _dense(steps, relations, start, inverse=None):
+    """
+    All segment relations as one (4n + 4)-square system per row of ``steps``.
+
+    With ``inverse`` (from _dense_inverse) the system is not factorised again.
+    """
     batch, segments = steps.shape
     columns = relations.shape[-1]
     size = 4 * segments
-    flat, segment, power, value = _dense_pattern(segments)
-    matrix = np.zeros((batch, size * size))
-    matrix[:, flat] = (steps[:, segment] ** power) * value
     rhs = relations.copy()
     # The start's known velocity and acceleration (columns v, a of _LEFT).
     first = steps[:, 0, None]
@@ -180,8 +181,11 @@ def _dense(steps, relations, start):
     rhs[:, 0, 1] += a0
     rhs[:, 0, 2] += v0 + first * a0
     rhs[:, 0, 3] -= v0 + 0.5 * first * a0
-    unknowns = np.linalg.solve(matrix.reshape(batch, size, size),
-                               rhs.reshape(batch, size, columns))
+    rhs = rhs.reshape(batch, size, columns)
+    if inverse is None:
+        unknowns = np.linalg.solve(_dense_matrix(steps), rhs)
+    else:
+        unknowns = inverse @ rhs
     states = np.empty((batch, segments + 1, 4, columns))
     states[:, 0, :2] = start
     flat_states = states.reshape(batch, -1, columns)
@@ -189,6 +193,34 @@ def _dense(steps, relations, start):
     flat_states[:, -2:] = unknowns[:, -2:]
     states[:, -1, :2] = 0.0
     return states
+
+
+def _dense_matrix(steps):
+    batch, segments = steps.shape
+    size = 4 * segments
+    flat, segment, power, value = _dense_pattern(segments)
+    matrix = np.zeros((batch, size * size))
+    matrix[:, flat] = (steps[:, segment] ** power) * value
+    return matrix.reshape(batch, size, size)
+
+
+def derivatives_and_sensitivities(steps, deltas, v0, a0):
+    """
+    Return ``knot_derivatives`` and ``state_sensitivities`` together.
+
+    For few via points the dense system is inverted once and used for both.
+    """
+    if steps.shape[1] - 1 > DENSE_VIA_LIMIT:
+        states = knot_derivatives(steps, deltas, v0, a0)
+        return states, state_sensitivities(steps, deltas, states)
+    batch, segments = steps.shape
+    dim = deltas.shape[1]
+    inverse = np.linalg.inv(_dense_matrix(steps))
+    relations = np.zeros((batch, segments, 4, dim))
+    relations[:, :, 3] = deltas[None] / steps[:, :, None]
+    start = np.broadcast_to(np.stack([v0, a0])[None], (batch, 2, dim))
+    states = _dense(steps, relations, start, inverse)
+    return states, state_sensitivities(steps, deltas, states, inverse=inverse)
 
 
 @lru_cache(maxsize=32)
@@ -298,7 +330,7 @@ def _staircase(steps, relations, start):
     return states
 
 
-def state_sensitivities(steps, deltas, states, dense=False):
+def state_sensitivities(steps, deltas, states, dense=False, inverse=None):
     """
     Return the derivatives of the knot states with respect to each segment length.
 
@@ -320,8 +352,12 @@ def state_sensitivities(steps, deltas, states, dense=False):
     relations = np.zeros((batch, segments, 4, segments, dim))
     index = np.arange(segments)
     relations[:, index, :, index, :] = np.moveaxis(own, 1, 0)
-    solution = solve_relations(steps, relations.reshape(batch, segments, 4, -1),
-                               np.zeros((batch, 2, segments * dim)), dense)
+    relations = relations.reshape(batch, segments, 4, -1)
+    start = np.zeros((batch, 2, segments * dim))
+    if inverse is not None:
+        solution = _dense(steps, relations, start, inverse)
+    else:
+        solution = solve_relations(steps, relations, start, dense)
     return solution.reshape(batch, segments + 1, 4, segments, dim)
 
 

@@ -18,8 +18,8 @@ from functools import lru_cache
 from itertools import combinations
 
 from minjerk_ros.errors import PlanningError
-from minjerk_ros.fixed_times import cost_hessian, costs_from_derivatives, DENSE_VIA_LIMIT, \
-    gradient_from_derivatives, knot_derivatives, state_sensitivities
+from minjerk_ros.fixed_times import cost_hessian, costs_from_derivatives, \
+    derivatives_and_sensitivities, gradient_from_derivatives, knot_derivatives
 from minjerk_ros.tau1 import tau1_polynomial, tau1_roots
 import numpy as np
 
@@ -121,7 +121,8 @@ def _search(points, deltas, v0, a0):
     # solver plan() itself uses for the curve.
     chords = np.linalg.norm(deltas, axis=1)
     rows = np.vstack([gaps, _normalised(np.vstack([np.ones_like(chords), chords]))])
-    final = costs_from_derivatives(rows, knot_derivatives(rows, deltas, v0, a0))
+    final = costs_from_derivatives(rows, knot_derivatives(
+        rows, deltas, v0, a0, dense=rows.min() >= 1e-3))
     if final[1:].min() < final[0]:
         return np.cumsum(rows[1 + int(np.argmin(final[1:]))])[:-1]
     if not certified[best]:
@@ -285,11 +286,10 @@ def _probe(z, deltas, v0, a0):
     the softmax by the chain rule.
     """
     gaps = _softmax(z)
-    dense = z.shape[1] <= DENSE_VIA_LIMIT + 1
-    states = knot_derivatives(gaps, deltas, v0, a0, dense=dense)
+    states, sensitivities = derivatives_and_sensitivities(gaps, deltas, v0, a0)
     cost = costs_from_derivatives(gaps, states)
     gradient = gradient_from_derivatives(gaps, states)
-    hessian_tau = cost_hessian(gaps, states, state_sensitivities(gaps, deltas, states, dense))
+    hessian_tau = cost_hessian(gaps, states, sensitivities)
     # d tau_i / d z_a = sum over k < i of (diag(h) - h h^T)[k, a]
     width = gaps.shape[1]
     jacobian = np.cumsum(gaps[:, :, None] * (np.eye(width)[None] - gaps[:, None, :]),
