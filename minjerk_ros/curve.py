@@ -355,27 +355,41 @@ class Trajectory:
 
         ``rows`` holds ``table``'s column of each time's segment (times clamped
         to [0, duration], a time at or after the end in the rest segment),
-        ``local`` (shape ``(dim, len(t))``) each time minus its segment's start.
+        ``local`` (shape ``(dim, len(t))``) each time's normalised time in its
+        segment. Sorted times take runs of columns, others a one-hot product
+        (or ``take`` for very large arrays); the columns are exact copies either
+        way.
         """
         times = np.asarray(t, dtype=float)
         if times.ndim > 1:
             raise ValueError(f't must be a float or a 1-D array of times, got shape '
                              f'{np.shape(t)}')
-        times = np.maximum(times.reshape(-1), 0.0)
-        np.minimum(times, self._end, out=times)
+        times = times.reshape(-1)
         segments, count = table.shape[1], times.shape[0]
-        if segments * count > _ONE_HOT_LIMIT:
-            gathered = table.take(np.searchsorted(self._inner, times, side='right'), axis=1)
+        if count > 1 and (times[1:] >= times[:-1]).all():
+            # Sorted (the usual case: a grid; not with nan): each segment's
+            # times are one run, and its column is repeated over the run.
+            if times[0] < 0.0 or times[-1] > self._end:
+                times = np.minimum(np.maximum(times, 0.0), self._end)
+            bounds = np.searchsorted(times, self._inner, side='left').tolist()
+            runs = [end - begin for begin, end in zip([0] + bounds, bounds + [count])]
+            gathered = table.repeat(runs, axis=1)
         else:
-            # One-hot selection as a matrix product (exact: one term is x * 1,
-            # the others x * 0, all finite). at_or_after[j] = times >= inner[j].
-            at_or_after = times >= self._inner[:, None]
-            one_hot = np.empty((segments, count), dtype=bool)
-            np.logical_not(at_or_after[0], out=one_hot[0])
-            if segments > 2:
-                np.greater(at_or_after[:-1], at_or_after[1:], out=one_hot[1:-1])
-            one_hot[-1] = at_or_after[-1]
-            gathered = table @ one_hot.astype(float)   # (a float product: BLAS)
+            times = np.maximum(times, 0.0)
+            np.minimum(times, self._end, out=times)
+            if segments * count > _ONE_HOT_LIMIT:
+                gathered = table.take(np.searchsorted(self._inner, times, side='right'), axis=1)
+            else:
+                # One-hot selection as a matrix product (exact: one term is
+                # x * 1, the others x * 0, all finite). at_or_after[j] = times
+                # >= inner[j].
+                at_or_after = times >= self._inner[:, None]
+                one_hot = np.empty((segments, count), dtype=bool)
+                np.logical_not(at_or_after[0], out=one_hot[0])
+                if segments > 2:
+                    np.greater(at_or_after[:-1], at_or_after[1:], out=one_hot[1:-1])
+                one_hot[-1] = at_or_after[-1]
+                gathered = table @ one_hot.astype(float)   # (a float product: BLAS)
         dim = self._goal.shape[0]
         local = gathered[:dim]
         np.subtract(times, local, out=local)

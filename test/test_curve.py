@@ -172,14 +172,29 @@ def test_one_time_and_array_paths_are_bit_identical(traj):
             np.testing.assert_array_equal(one[k], arrays[k][i])
 
 
-def test_both_array_gathers_agree(monkeypatch):
-    traj = MOVEMENTS[5]           # 1-D, three via points, moving start
+@pytest.mark.parametrize('traj', [MOVEMENTS[0], MOVEMENTS[5], MOVEMENTS[17]], ids=repr)
+def test_every_array_gather_agrees(traj, monkeypatch):
+    # Sorted times take runs of columns, unsorted ones a one-hot product, or
+    # take() above _ONE_HOT_LIMIT: all three give the same bits.
     t = np.linspace(-0.2, traj.duration + 0.2, 5001)
-    one_hot = [traj.derivative(t, order) for order in range(6)]
-    monkeypatch.setattr(curve, '_ONE_HOT_LIMIT', 0)
-    for order in range(6):
-        np.testing.assert_array_equal(traj.derivative(t, order), one_hot[order])
-    np.testing.assert_array_equal(traj.sample(t)[1], one_hot[1])
+    order = np.random.default_rng(4).permutation(t.size)
+    runs = [traj.derivative(t, k) for k in range(6)]
+    for limit in (curve._ONE_HOT_LIMIT, 0):
+        monkeypatch.setattr(curve, '_ONE_HOT_LIMIT', limit)
+        for k in range(6):
+            np.testing.assert_array_equal(traj.derivative(t[order], k), runs[k][order])
+        p, v = traj.sample(t[order])
+        np.testing.assert_array_equal(p, runs[0][order])
+        np.testing.assert_array_equal(v, runs[1][order])
+    # A sorted grid inside [0, duration] (no clamping) and times repeated.
+    inside = np.repeat(np.linspace(0.0, traj.duration, 301), 2)
+    np.testing.assert_array_equal(traj.velocity(inside), previous_velocity_bits(traj, inside))
+
+
+def previous_velocity_bits(traj, t):
+    """The velocities of an unsorted evaluation, put back in order."""
+    order = np.arange(t.size)[::-1]
+    return traj.velocity(t[order])[::-1]
 
 
 def test_shapes_nan_and_bad_times():
