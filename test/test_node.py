@@ -439,6 +439,8 @@ def test_with_publish_when_idle_false_a_stop_at_rest_sends_nothing(harness):
     count = len(h.velocities)
     assert np.all(_linear(h.velocities[-1][1]) == 0.0)
     assert not np.all(_linear(h.velocities[-2][1]) == 0.0)
-    assert h.trigger('stop').message.startswith('already at rest at [')
+    # At rest it says where, with the movement's two axes, numbers as repr.
+    rest = h.poses[-1].pose.position
+    assert h.trigger('stop').message == f'already at rest at [{rest.x!r}, {rest.y!r}] m'
     time.sleep(0.3)
     assert len(h.velocities) == count
