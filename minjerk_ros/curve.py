@@ -198,10 +198,14 @@ class Trajectory:
 
     def position(self, t):
         """Return the position in metres at time(s) ``t`` in seconds."""
+        if type(t) is float:  # (the one-time case, without the dispatch below)
+            return np.array(self._scalar(t, 0))
         return self._evaluate(t, 0)
 
     def velocity(self, t):
         """Return the velocity in m/s at time(s) ``t`` in seconds."""
+        if type(t) is float:
+            return np.array(self._scalar(t, 1))
         return self._evaluate(t, 1)
 
     def acceleration(self, t):
@@ -336,18 +340,18 @@ class Trajectory:
         segment = bisect_right(self._via_list, t)
         u = (t - self._seg_starts[segment]) / self._seg_steps[segment]
         if order == 0:
-            return tuple([((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
-                          for c0, c1, c2, c3, c4, c5 in rows[0][segment]])
+            return [((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
+                    for c0, c1, c2, c3, c4, c5 in rows[0][segment]]
         if order == 1:
-            return tuple([(((c4 * u + c3) * u + c2) * u + c1) * u + c0
-                          for c0, c1, c2, c3, c4, _ in rows[1][segment]])
+            return [(((c4 * u + c3) * u + c2) * u + c1) * u + c0
+                    for c0, c1, c2, c3, c4, _ in rows[1][segment]]
         values = []
         for axis in rows[order][segment]:
             value = axis[5 - order]
             for c in reversed(axis[:5 - order]):
                 value = value * u + c
             values.append(value)
-        return tuple(values)
+        return values
 
     def _gather(self, table, t):
         """

@@ -192,7 +192,7 @@ def test_every_array_gather_agrees(traj, monkeypatch):
 
 
 def previous_velocity_bits(traj, t):
-    """The velocities of an unsorted evaluation, put back in order."""
+    """Return the velocities of an unsorted evaluation, put back in order."""
     order = np.arange(t.size)[::-1]
     return traj.velocity(t[order])[::-1]
 
