@@ -75,6 +75,9 @@ class ResendOnTimeout:
             name, send, response, header, give_up = item
             if send_or_report(send, response, header):
                 self.resent += 1
+                self._node.get_logger().warning(
+                    f'{name}: reply sent again, {RETRY_FOR - (give_up - now)!r} s late (rmw '
+                    f"timed out waiting for the client's reply reader at the first attempt)")
             elif now < give_up:
                 self._pending.append(item)
             else:

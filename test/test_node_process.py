@@ -241,8 +241,9 @@ def test_five_concurrent_clients_get_every_reply(node_process, ros_context):
         thread.join(timeout=120.0)
     assert not any(thread.is_alive() for thread in threads)
     assert errors == []
+    resent = proc.stderr().count('reply sent again')
     print(f'\n[minjerk] {CLIENTS} concurrent clients: {len(answered)} replies, '
-          f'{len(lost)} lost')
+          f'{len(lost)} lost, {resent} sent again after an rmw timeout')
     assert lost == [], lost
     assert len(answered) == CLIENTS * CALLS_PER_CLIENT
     assert proc.process.poll() is None, proc.stderr()

@@ -32,6 +32,7 @@ class FakeNode:
         self.services = services
         self.timers = []
         self.errors = []
+        self.warnings = []
 
     def create_timer(self, period, callback, clock=None):
         self.timers.append((period, callback))
@@ -42,6 +43,9 @@ class FakeNode:
         class Logger:
             def error(self, text):
                 node.errors.append(text)
+
+            def warning(self, text):
+                node.warnings.append(text)
         return Logger()
 
 
@@ -70,6 +74,8 @@ def test_a_timed_out_reply_is_sent_again_until_it_goes_out(timeouts):
     assert service.sent == [('reply', 'header')]  # exactly once
     assert service.attempts == timeouts + 1
     assert resend.resent == (1 if timeouts else 0) and node.errors == []
+    assert len(node.warnings) == resend.resent
+    assert all('/minjerk/start: reply sent again' in text for text in node.warnings)
 
 
 def test_a_reply_that_never_goes_out_is_given_up_with_an_error():
