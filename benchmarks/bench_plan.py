@@ -8,7 +8,7 @@ Each row plans random 2-axis movements (fixed seed, via points drawn in a
 1 m box, start at rest unless stated) and reports the median and 95th
 percentile wall time per plan() call, and the median CPU time of the
 process (less disturbed when other programs share the cores). "crowded"
-rows put a second via point 10 um beside the first. Evaluation throughput is
+rows put a second via point 0.1 mm beside the first. Evaluation throughput is
 position + velocity at 10 000 times, in samples per second.
 
 ``--tree DIR`` imports ``minjerk_ros`` from another checkout (for a
@@ -31,7 +31,7 @@ def _cases(rng, vias, count, moving=False, crowded=False):
         goal = rng.uniform(-0.5, 0.5, 2)
         points = rng.uniform(-0.5, 0.5, (vias, 2))
         if crowded:
-            points[1] = points[0] + 1e-5 * rng.uniform(-1.0, 1.0, 2)
+            points[1] = points[0] + 1e-4 * rng.uniform(-1.0, 1.0, 2)
         kwargs = {}
         if moving:
             kwargs = {'start_velocity': rng.uniform(-0.3, 0.3, 2),
@@ -72,7 +72,7 @@ def evaluation_rate(plan, vias, repeats=50):
 ROWS = [  # label, via points, moving start, fixed times, crowded, repeats divisor
     ('0 (straight)', 0, False, False, False, 1), ('1', 1, False, False, False, 1),
     ('1, moving start', 1, True, False, False, 1), ('1, fixed time', 1, False, True, False, 1),
-    ('2', 2, False, False, False, 1), ('2, crowded (10 um pair)', 2, False, False, True, 1),
+    ('2', 2, False, False, False, 1), ('2, crowded (0.1 mm pair)', 2, False, False, True, 1),
     ('3', 3, False, False, False, 1), ('3, fixed times', 3, False, True, False, 1),
     ('10', 10, False, False, False, 10), ('20', 20, False, False, False, 20),
     ('100', 100, False, False, False, 40), ('100, fixed times', 100, False, True, False, 10),
