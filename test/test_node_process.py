@@ -250,3 +250,16 @@ def test_five_concurrent_clients_get_every_reply(node_process, ros_context):
     status, stderr = proc.finish(signal.SIGINT)
     assert status == 0 and 'Traceback' not in stderr, stderr
     assert 'reply not delivered' not in stderr, stderr
+
+
+def test_the_start_up_log_names_resolved_topics_and_services(node_process):
+    proc = node_process('-p', 'publish_when_idle:=false',
+                        '-r', 'reference_velocity:=/arm/reference_twist',
+                        '-r', 'reference_pose:=arm/reference_pose')
+    assert wait_until(lambda: 'publishing' in proc.stderr(), DISCOVERY_TIMEOUT)
+    (line,) = [line for line in proc.stderr().splitlines() if 'publishing' in line]
+    for name in ('/arm/reference_twist (Twist)', '/arm/reference_pose',
+                 '/minjerk/start', '/minjerk/stop', '/minjerk/path'):
+        assert name in line, line
+    status, stderr = proc.finish(signal.SIGINT)
+    assert status == 0 and 'Traceback' not in stderr, stderr
