@@ -204,23 +204,20 @@ def _dense_matrix(steps):
     return matrix.reshape(batch, size, size)
 
 
-def derivatives_and_sensitivities(steps, deltas, v0, a0):
+def dense_derivatives(steps, deltas, v0, a0):
     """
-    Return ``knot_derivatives`` and ``state_sensitivities`` together.
+    Return ``knot_derivatives`` by the dense solve, and the dense system's inverses.
 
-    For few via points the dense system is inverted once and used for both.
+    For few via points (the passage-time search): the inverse is reused for
+    the sensitivities (``state_sensitivities(..., inverse=...)``).
     """
-    if steps.shape[1] - 1 > DENSE_VIA_LIMIT:
-        states = knot_derivatives(steps, deltas, v0, a0)
-        return states, state_sensitivities(steps, deltas, states)
     batch, segments = steps.shape
     dim = deltas.shape[1]
     inverse = np.linalg.inv(_dense_matrix(steps))
     relations = np.zeros((batch, segments, 4, dim))
     relations[:, :, 3] = deltas[None] / steps[:, :, None]
     start = np.broadcast_to(np.stack([v0, a0])[None], (batch, 2, dim))
-    states = _dense(steps, relations, start, inverse)
-    return states, state_sensitivities(steps, deltas, states, inverse=inverse)
+    return _dense(steps, relations, start, inverse), inverse
 
 
 @lru_cache(maxsize=32)
@@ -241,9 +238,15 @@ def _dense_pattern(segments):
     return flat, segment, power.astype(float), value
 
 
-def _staircase(steps, relations, start):
+def _staircase(steps, relations, start, diagonal=None):
     """
     Eliminate the segment relations knot by knot: O(n), vectorised over the batch.
+
+    With ``diagonal`` ``(batch, n + 1, 4, dim)`` (``relations`` and ``start``
+    then unused, the start's right-hand sides zero) the right-hand sides are
+    block diagonal, segment k's in columns k * dim to (k + 1) * dim: the
+    sensitivities' case. The zeros are then never formed or eliminated (knot
+    k's carried relations have no entries beyond column (k + 1) * dim yet).
 
     The relations of a segment solved for its left knot (exact, by the same
     Taylor identities read backwards; r1..r4 the right-hand sides of the
@@ -267,7 +270,13 @@ def _staircase(steps, relations, start):
     at most 1 in size: the growth bound of partial pivoting.
     """
     batch, segments = steps.shape
-    columns = relations.shape[-1]
+    if diagonal is None:
+        columns = relations.shape[-1]
+        fill = None
+    else:
+        fill = diagonal.shape[-1]
+        columns = segments * fill
+        relations = diagonal
     h = steps
     h2, h3 = h * h, h * h * h
     # Substitution: coefficients on (v, a, j, s)_k -> on (s_k, v, a, j, s)_{k+1}.
@@ -286,48 +295,76 @@ def _staircase(steps, relations, start):
     sub[:, :, 3, 0] = 1.0
     r1, r2, r3, r4 = (relations[:, :, i] for i in range(4))
     hh, hh2 = h[:, :, None], h2[:, :, None]
-    known = np.empty((batch, segments, 3, columns))   # right-hand parts of v_L, a_L, j_L
-    known[:, :, 0] = r4 + 0.5 * hh * r2 - hh2 * r1 / 3.0
-    known[:, :, 1] = hh * r1 - r2
-    known[:, :, 2] = -r1
+    compact = np.empty((batch, segments, 4, relations.shape[-1]))
+    compact[:, :, 0] = r4 + 0.5 * hh * r2 - hh2 * r1 / 3.0    # right-hand parts of v_L,
+    compact[:, :, 1] = hh * r1 - r2                            # a_L, j_L
+    compact[:, :, 2] = -r1
+    compact[:, :, 3] = r3 + r4 - 0.5 * hh * r2 + hh2 * r1 / 6.0   # the one left over
     rows3 = np.zeros((batch, segments, 3, 5 + columns))
     rows3[:, :, 2, 0] = -h3 / 120.0
     rows3[:, :, 2, 1] = 1.0
     rows3[:, :, 2, 2] = -0.5 * h
     rows3[:, :, 2, 3] = h2 / 6.0
     rows3[:, :, 2, 4] = -h3 / 30.0
-    rows3[:, :, 2, 5:] = r3 + r4 - 0.5 * hh * r2 + hh2 * r1 / 6.0
     carry = np.zeros((batch, 2, 4 + columns))
     carry[:, 0, 0] = carry[:, 1, 1] = 1.0
-    carry[:, :, 4:] = start
-    index = np.arange(batch)
+    if fill is None:
+        known = compact[:, :, :3]
+        rows3[:, :, 2, 5:] = compact[:, :, 3]
+        carry[:, :, 4:] = start
+    else:
+        known = np.zeros((batch, segments, 3, segments, fill))
+        own = np.arange(segments)
+        known[:, own, :, own] = np.moveaxis(compact[:, :, :3], 1, 0)
+        known = known.reshape(batch, segments, 3, columns)
+        leftover = rows3[:, :, 2, 5:].reshape(batch, segments, segments, fill)   # a view
+        leftover[:, own, own] = compact[:, :, 3]
+    index = np.arange(batch)[:, None]
+    sub_v = np.ascontiguousarray(sub[:, :, :3, 1:])      # on (v, a, j, s)_(k+1)
+    sub_s = np.ascontiguousarray(sub[:, :, :3, :1])      # on s_k
     for k in range(segments):
-        block = rows3[:, k]
-        # (einsum, not matmul: these products are tiny, and BLAS threads on a
-        # busy machine cost far more than the arithmetic)
-        block[:, :2, :5] = np.einsum('bri,bij->brj', carry[:, :, :4], sub[:, k])
-        block[:, :2, 5:] = carry[:, :, 4:] - np.einsum('bri,bic->brc', carry[:, :, :3],
-                                                       known[:, k])
-        pivot = np.argmax(np.abs(block[:, :, 0]), axis=1)
-        chosen = block[index, pivot]
-        block[index, pivot] = block[:, 0]
-        block[:, 0] = chosen
-        block[:, 1:] -= (block[:, 1:, :1] / chosen[:, None, :1]) * chosen[:, None]
-        carry = block[:, 1:, 1:]
-        carry = carry / np.abs(carry[:, :, :4]).max(axis=2, keepdims=True)
+        wide = columns if fill is None else (k + 1) * fill   # columns not yet all zero
+        block = rows3[:, k, :, :5 + wide]
+        # (matmul on stacks of tiny matrices, no einsum dispatch: this loop's
+        # cost is the number of numpy calls, not the arithmetic)
+        block[:, :2, :5] = carry[:, :, :4] @ sub[:, k]
+        block[:, :2, 5:] = carry[:, :, 4:4 + wide] - carry[:, :, :3] @ known[:, k, :, :wide]
+        # Partial pivoting: the row with the largest coefficient on s_k first.
+        block = block[index, _PIVOT_ORDER[np.abs(block[:, :, 0]).argmax(1)]]
+        rows3[:, k, :, :5 + wide] = block
+        eliminated = block[:, 1:, 1:] - (block[:, 1:, :1] / block[:, :1, :1]) * block[:, :1, 1:]
+        if k % 4 == 3 or k == segments - 1:
+            # Unit-size rows (every few knots suffice against under/overflow:
+            # the elimination itself is invariant to row scaling).
+            eliminated /= np.abs(eliminated[:, :, :4]).max(axis=2, keepdims=True)
+        if fill is None:
+            carry = eliminated
+        else:
+            carry[:, :, :4 + wide] = eliminated
     states = np.empty((batch, segments + 1, 4, columns))
     states[:, -1, :2] = 0.0
     states[:, -1, 2:] = np.linalg.solve(carry[:, :, 2:4], carry[:, :, 4:])
+    # Back-substitution: each knot's state is an affine map of the next one's,
+    # x_k = F_k x_(k+1) + g_k (the pivot row gives s_k), assembled for all
+    # knots at once so that the loop does one product per knot.
+    pivot_rows = rows3[:, :, 0]                                  # (b, k, 5 + columns)
+    on_next = -pivot_rows[:, :, None, 1:5] / pivot_rows[:, :, None, :1]   # s_k on x_(k+1)
+    snap_part = pivot_rows[:, :, None, 5:] / pivot_rows[:, :, None, :1]
+    maps = np.empty((batch, segments, 4, 4))
+    maps[:, :, :3] = sub_v + sub_s * on_next
+    maps[:, :, 3:] = on_next
+    offsets = np.empty((batch, segments, 4, columns))
+    offsets[:, :, :3] = sub_s * snap_part
+    offsets[:, :, :3] += known
+    offsets[:, :, 3:] = snap_part
     for k in range(segments - 1, -1, -1):
-        after = states[:, k + 1]
-        pivot_row = rows3[:, k, 0]
-        snap = (pivot_row[:, 5:] - np.einsum('bi,bid->bd', pivot_row[:, 1:5], after)) \
-            / pivot_row[:, :1]
-        states[:, k, :3] = np.einsum('bij,bjc->bic', sub[:, k, :3, 1:], after) \
-            + sub[:, k, :3, :1] * snap[:, None] + known[:, k]
-        states[:, k, 3] = snap
-    states[:, 0, :2] = start
+        states[:, k] = maps[:, k] @ states[:, k + 1] + offsets[:, k]
+    states[:, 0, :2] = 0.0 if fill else start
     return states
+
+
+# Row orders that put row p first, the others after it in order.
+_PIVOT_ORDER = np.array([[0, 1, 2], [1, 0, 2], [2, 0, 1]])
 
 
 def state_sensitivities(steps, deltas, states, dense=False, inverse=None):
@@ -349,6 +386,9 @@ def state_sensitivities(steps, deltas, states, dense=False, inverse=None):
     d_right = (rates @ _RIGHT.reshape(4, 16)).reshape(batch, segments, 4, 4)
     own = -(d_left @ states[:, :-1] + d_right @ states[:, 1:])            # (b, k, 4, dim)
     own[:, :, 3] -= deltas[None] / (steps * steps)[:, :, None]
+    if inverse is None and not (dense and segments - 1 <= DENSE_VIA_LIMIT):
+        solution = _staircase(steps, None, None, diagonal=own)
+        return solution.reshape(batch, segments + 1, 4, segments, dim)
     relations = np.zeros((batch, segments, 4, segments, dim))
     index = np.arange(segments)
     relations[:, index, :, index, :] = np.moveaxis(own, 1, 0)

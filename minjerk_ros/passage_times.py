@@ -19,7 +19,8 @@ from itertools import combinations
 
 from minjerk_ros.errors import PlanningError
 from minjerk_ros.fixed_times import cost_hessian, costs_from_derivatives, \
-    derivatives_and_sensitivities, gradient_from_derivatives, knot_derivatives
+    dense_derivatives, DENSE_VIA_LIMIT, gradient_from_derivatives, knot_derivatives, \
+    state_sensitivities
 from minjerk_ros.tau1 import tau1_polynomial, tau1_roots
 import numpy as np
 
@@ -43,6 +44,9 @@ _CHORD_POWERS = (0.0, 1.0 / 3.0, 0.5, 1.0)
 _BASINS = {2: 3, 3: 3}
 _RESEEDED = 4
 _MANY_BASINS = 3
+# From this many via points on, starts costlier than a certified one are
+# not refined further (_newton's ``abandon``).
+_ABANDON_FROM = 4
 _MAX_STEP = 2.0    # Newton steps change no gap by more than a factor e^2
 
 
@@ -110,7 +114,8 @@ def _search(points, deltas, v0, a0):
     if not len(starts):
         raise PlanningError('no finite-cost passage times exist for this movement '
                             '(the request is beyond floating-point range)')
-    gaps, cost, gradient, certified = _newton(np.log(starts), deltas, v0, a0)
+    gaps, cost, gradient, certified = _newton(np.log(starts), deltas, v0, a0,
+                                              abandon=n >= _ABANDON_FROM)
     # The least-cost certified start, unless an uncertified one is cheaper
     # by more than round-off (then the search has not finished).
     best = int(np.argmin(np.where(certified, cost, np.inf)))
@@ -226,69 +231,102 @@ def _softmax(z):
     return w / w.sum(axis=-1, keepdims=True)
 
 
-def _newton(z, deltas, v0, a0):
+def _newton(z, deltas, v0, a0, abandon=False):
     """
     Refine log-gap vectors ``z`` (rows, gaps = softmax(z)) to local minima of the cost.
 
-    Newton steps on the analytic gradient with a central-difference Hessian
-    (made positive definite), at most _MAX_STEP per coordinate, shortened
-    until the cost decreases (or, within the cost's round-off, the
-    Hamiltonian residual does); gaps stay at least MIN_GAP. The gauge (z up
-    to a constant) is fixed by keeping the first coordinate. Each iteration
-    is one batched evaluation: every active start's trial point with its
-    Hessian probes. A start is certified stationary when the Hamiltonian
-    residual is below HAMILTONIAN_TOLERANCE, or when the Newton step to the
-    stationary point changes no gap by more than a relative _STEP_TOLERANCE
+    Newton steps on the analytic gradient with the exact Hessian (made
+    positive definite), at most _MAX_STEP per coordinate, shortened until
+    the cost decreases (or, within the cost's round-off, the Hamiltonian
+    residual does); gaps stay at least MIN_GAP. The gauge (z up to a
+    constant) is fixed by keeping the first coordinate. Each iteration is
+    one batched evaluation of the active starts' trial points; the Hessian
+    (the costly part: (n + 1) * dim more right-hand sides) is computed only
+    at accepted points that are neither certified nor stopped. A start is
+    certified stationary when the Hamiltonian residual is below
+    HAMILTONIAN_TOLERANCE, or when the Newton step to the stationary point
+    changes no gap by more than a relative _STEP_TOLERANCE
     (in the stiffest valleys the residual's round-off floor is above the
     tolerance: there the point is as stationary as the gaps can be
     represented). A start also stops when it has joined a cheaper start or
-    its cost can no longer decrease. Returns gaps, costs, d cost / d tau and
-    the certificate of every start.
+    its cost can no longer decrease; with ``abandon`` (four or more via
+    points, where the result is a local optimum anyway), once a start is
+    certified every start costlier than it at its current point stops too.
+    Returns gaps, costs, d cost / d tau and the certificate of every start.
     """
     count = len(z)
-    gaps, cost, gradient, step = _probe(z, deltas, v0, a0)
+    gaps, states, cost, gradient, inverse = _evaluate(z, deltas, v0, a0)
+    step = np.zeros_like(z)
     certified = np.zeros(count, dtype=bool)
     factor = np.ones(count)
     active = np.arange(count)
+    fresh = np.ones(count, dtype=bool)   # at a new point: its step is not known yet
     for _ in range(NEWTON_ITERATIONS):
         residual = stationarity(gaps[active], cost[active], gradient[active])
-        done = (residual <= HAMILTONIAN_TOLERANCE) \
-            | (np.abs(step[active]).max(axis=1) <= _STEP_TOLERANCE)
+        done = residual <= HAMILTONIAN_TOLERANCE
         certified[active[done]] = True
         done |= _joined_cheaper(z, cost, active) | (factor[active] < 1e-6)
+        if abandon and certified.any():
+            done |= cost[active] > cost[certified].min()
+        # The Hessian (the costly part) only where a step will be taken.
+        need = active[~done & fresh[active]]
+        if need.size:
+            step[need] = _newton_step(z[need], gaps[need], states[need], gradient[need],
+                                      deltas, None if inverse is None else inverse[need])
+            fresh[need] = False
+        small = ~done & (np.abs(step[active]).max(axis=1) <= _STEP_TOLERANCE)
+        certified[active[small]] = True
+        done |= small
+        residual = residual[~done]
         active = active[~done]
         if not active.size:
             break
         trial = z[active] - factor[active, None] * step[active]
-        t_gaps, t_cost, t_gradient, t_step = _probe(trial, deltas, v0, a0)
+        t_gaps, t_states, t_cost, t_gradient, t_inverse = _evaluate(trial, deltas, v0, a0)
         # Lower cost; or, within the cost's round-off, closer to stationary.
         better = (t_gaps.min(axis=1) >= MIN_GAP) & (
             (t_cost < cost[active]) | ((t_cost <= cost[active] * (1.0 + 1e-12)) & (
-                stationarity(t_gaps, t_cost, t_gradient) < residual[~done])))
+                stationarity(t_gaps, t_cost, t_gradient) < residual)))
         moved = active[better]
         z[moved], gaps[moved], cost[moved] = trial[better], t_gaps[better], t_cost[better]
-        gradient[moved], step[moved] = t_gradient[better], t_step[better]
+        states[moved], gradient[moved] = t_states[better], t_gradient[better]
+        if inverse is not None:
+            inverse[moved] = t_inverse[better]
+        fresh[moved] = True
         factor[moved] = 1.0
         factor[active[~better]] *= 0.25
     certified |= stationarity(gaps, cost, gradient) <= HAMILTONIAN_TOLERANCE
     return gaps, cost, gradient, certified
 
 
+def _evaluate(z, deltas, v0, a0):
+    """
+    Gaps, knot states, cost and d cost / d tau at each row of log gaps ``z``.
+
+    For few via points also the inverse of the dense system (reused for the
+    Hessian's sensitivities), else None.
+    """
+    gaps = _softmax(z)
+    if gaps.shape[1] - 1 <= DENSE_VIA_LIMIT:
+        states, inverse = dense_derivatives(gaps, deltas, v0, a0)
+    else:
+        states, inverse = knot_derivatives(gaps, deltas, v0, a0), None
+    return gaps, states, costs_from_derivatives(gaps, states), \
+        gradient_from_derivatives(gaps, states), inverse
+
+
 _STEP_TOLERANCE = 1e-10
 
 
-def _probe(z, deltas, v0, a0):
+def _newton_step(z, gaps, states, gradient, deltas, inverse=None):
     """
-    Gaps, cost, d cost / d tau and the Newton step in z at each row of ``z``.
+    Return the Newton step in z at each row (gaps = softmax(z), knot states given).
 
     The Hessian is exact: d^2 cost / d tau^2 from the sensitivities of the
     knot states (fixed_times.cost_hessian), carried to z = log gaps through
     the softmax by the chain rule.
     """
-    gaps = _softmax(z)
-    states, sensitivities = derivatives_and_sensitivities(gaps, deltas, v0, a0)
-    cost = costs_from_derivatives(gaps, states)
-    gradient = gradient_from_derivatives(gaps, states)
+    sensitivities = state_sensitivities(gaps, deltas, states, inverse=inverse)
     hessian_tau = cost_hessian(gaps, states, sensitivities)
     # d tau_i / d z_a = sum over k < i of (diag(h) - h h^T)[k, a]
     width = gaps.shape[1]
@@ -307,7 +345,7 @@ def _probe(z, deltas, v0, a0):
                   - outer - np.swapaxes(outer, 1, 2))
     step = np.zeros_like(z)
     step[:, 1:] = _descent_step(curvature[:, 1:, 1:], log_gradient[:, 1:])
-    return gaps, cost, gradient, step
+    return step
 
 
 def _joined_cheaper(z, cost, active):
