@@ -115,6 +115,7 @@ def test_installed_node_streams_the_plan(node_process):
     paths_before = len(proc.paths)
     count_before = len(proc.velocities)
     began = time.perf_counter()
+    sent_ns = time.time_ns()  # the node's clock is this machine's system time
     response = proc.call(proc.start.call_async(Trigger.Request()))
     round_trip = time.perf_counter() - began
     assert response.success, response.message
@@ -122,7 +123,10 @@ def test_installed_node_streams_the_plan(node_process):
     tau1 = float(re.search(r'tau1=(\S+),', response.message).group(1))
     assert tau1 == expected.via_times[0] / expected.duration, response.message
     assert tau1 == pytest.approx(0.5245, abs=5e-5)
-    assert wait_until(lambda: len(proc.paths) > paths_before)
+    # The path of the start (not the one of the accepted parameters, which may
+    # arrive later than they were accepted): stamped with the start.
+    assert wait_until(lambda: len(proc.paths) > paths_before and
+                      _stamp_ns(proc.paths[-1].header.stamp) >= sent_ns)
     start_ns = _stamp_ns(proc.paths[-1].header.stamp)
     time.sleep(duration + 0.5)
 
