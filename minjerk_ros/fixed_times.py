@@ -308,15 +308,12 @@ def _staircase(steps, relations, start, diagonal=None):
     rows3[:, :, 2, 4] = -h3 / 30.0
     carry = np.zeros((batch, 2, 4 + columns))
     carry[:, 0, 0] = carry[:, 1, 1] = 1.0
+    known = compact[:, :, :3]
     if fill is None:
-        known = compact[:, :, :3]
         rows3[:, :, 2, 5:] = compact[:, :, 3]
         carry[:, :, 4:] = start
     else:
-        known = np.zeros((batch, segments, 3, segments, fill))
         own = np.arange(segments)
-        known[:, own, :, own] = np.moveaxis(compact[:, :, :3], 1, 0)
-        known = known.reshape(batch, segments, 3, columns)
         leftover = rows3[:, :, 2, 5:].reshape(batch, segments, segments, fill)   # a view
         leftover[:, own, own] = compact[:, :, 3]
     index = np.arange(batch)[:, None]
@@ -328,7 +325,11 @@ def _staircase(steps, relations, start, diagonal=None):
         # (matmul on stacks of tiny matrices, no einsum dispatch: this loop's
         # cost is the number of numpy calls, not the arithmetic)
         block[:, :2, :5] = carry[:, :, :4] @ sub[:, k]
-        block[:, :2, 5:] = carry[:, :, 4:4 + wide] - carry[:, :, :3] @ known[:, k, :, :wide]
+        if fill is None:
+            block[:, :2, 5:] = carry[:, :, 4:] - carry[:, :, :3] @ known[:, k]
+        else:   # (segment k's right-hand sides: its own columns only)
+            block[:, :2, 5:] = carry[:, :, 4:4 + wide]
+            block[:, :2, 5 + wide - fill:] -= carry[:, :, :3] @ known[:, k]
         # Partial pivoting: the row with the largest coefficient on s_k first.
         block = block[index, _PIVOT_ORDER[np.abs(block[:, :, 0]).argmax(1)]]
         rows3[:, k, :, :5 + wide] = block
@@ -341,24 +342,28 @@ def _staircase(steps, relations, start, diagonal=None):
             carry = eliminated
         else:
             carry[:, :, :4 + wide] = eliminated
-    states = np.empty((batch, segments + 1, 4, columns))
-    states[:, -1, :2] = 0.0
-    states[:, -1, 2:] = np.linalg.solve(carry[:, :, 2:4], carry[:, :, 4:])
-    # Back-substitution: each knot's state is an affine map of the next one's,
-    # x_k = F_k x_(k+1) + g_k (the pivot row gives s_k), assembled for all
-    # knots at once so that the loop does one product per knot.
+    # Back-substitution: each knot's state is an affine map of the next one's
+    # and of its pivot row's right-hand side r_k (which gives s_k):
+    # x_k = F_k [x_(k+1); r_k] + (known parts), F_k assembled for all knots
+    # at once; r_k is stored beside x_(k+1), so the loop does one product.
+    buffer = np.empty((batch, segments + 1, 5, columns))
     pivot_rows = rows3[:, :, 0]                                  # (b, k, 5 + columns)
+    buffer[:, 1:, 4] = pivot_rows[:, :, 5:] / pivot_rows[:, :, :1]
     on_next = -pivot_rows[:, :, None, 1:5] / pivot_rows[:, :, None, :1]   # s_k on x_(k+1)
-    snap_part = pivot_rows[:, :, None, 5:] / pivot_rows[:, :, None, :1]
-    maps = np.empty((batch, segments, 4, 4))
-    maps[:, :, :3] = sub_v + sub_s * on_next
-    maps[:, :, 3:] = on_next
-    offsets = np.empty((batch, segments, 4, columns))
-    offsets[:, :, :3] = sub_s * snap_part
-    offsets[:, :, :3] += known
-    offsets[:, :, 3:] = snap_part
+    maps = np.empty((batch, segments, 4, 5))
+    maps[:, :, :3, :4] = sub_v + sub_s * on_next
+    maps[:, :, :3, 4:] = sub_s
+    maps[:, :, 3:, :4] = on_next
+    maps[:, :, 3, 4] = 1.0
+    buffer[:, -1, :2] = 0.0
+    buffer[:, -1, 2:4] = np.linalg.solve(carry[:, :, 2:4], carry[:, :, 4:])
     for k in range(segments - 1, -1, -1):
-        states[:, k] = maps[:, k] @ states[:, k + 1] + offsets[:, k]
+        buffer[:, k, :4] = maps[:, k] @ buffer[:, k + 1]
+        if fill is None:
+            buffer[:, k, :3] += known[:, k]
+        else:
+            buffer[:, k, :3, k * fill:(k + 1) * fill] += known[:, k]
+    states = buffer[:, :, :4]
     states[:, 0, :2] = 0.0 if fill else start
     return states
 

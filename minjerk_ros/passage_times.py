@@ -46,7 +46,7 @@ _RESEEDED = 4
 _MANY_BASINS = 3
 # From this many via points on, starts costlier than a certified one are
 # not refined further (_newton's ``abandon``).
-_ABANDON_FROM = 4
+_ABANDON_FROM = 2
 _MAX_STEP = 2.0    # Newton steps change no gap by more than a factor e^2
 
 
