@@ -317,6 +317,13 @@ def _staircase(steps, relations, start, diagonal=None):
         leftover = rows3[:, :, 2, 5:].reshape(batch, segments, segments, fill)   # a view
         leftover[:, own, own] = compact[:, :, 3]
     index = np.arange(batch)[:, None]
+    augmented = None
+    if fill is None and columns <= 8:
+        # Few columns: carry @ [[sub, -known], [0, I]] gives both parts at once.
+        augmented = np.zeros((batch, segments, 4 + columns, 5 + columns))
+        augmented[:, :, :4, :5] = sub
+        augmented[:, :, :3, 5:] = -known
+        augmented[:, :, np.arange(4, 4 + columns), np.arange(5, 5 + columns)] = 1.0
     sub_v = np.ascontiguousarray(sub[:, :, :3, 1:])      # on (v, a, j, s)_(k+1)
     sub_s = np.ascontiguousarray(sub[:, :, :3, :1])      # on s_k
     for k in range(segments):
@@ -324,9 +331,13 @@ def _staircase(steps, relations, start, diagonal=None):
         block = rows3[:, k, :, :5 + wide]
         # (matmul on stacks of tiny matrices, no einsum dispatch: this loop's
         # cost is the number of numpy calls, not the arithmetic)
-        block[:, :2, :5] = carry[:, :, :4] @ sub[:, k]
+        if augmented is not None:   # [coefficients | right-hand sides] in one product
+            block[:, :2] = carry @ augmented[:, k]
+        else:
+            block[:, :2, :5] = carry[:, :, :4] @ sub[:, k]
         if fill is None:
-            block[:, :2, 5:] = carry[:, :, 4:] - carry[:, :, :3] @ known[:, k]
+            if augmented is None:
+                block[:, :2, 5:] = carry[:, :, 4:] - carry[:, :, :3] @ known[:, k]
         else:   # (segment k's right-hand sides: its own columns only)
             block[:, :2, 5:] = carry[:, :, 4:4 + wide]
             block[:, :2, 5 + wide - fill:] -= carry[:, :, :3] @ known[:, k]

@@ -210,6 +210,33 @@ def test_crowded_geometry_reaches_the_least_cost_stationary_point(movement):
         assert oracle_exact >= exact * (1.0 - 1e-9)
 
 
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+@given(crowded_movements())
+def test_stopping_costlier_starts_early_loses_nothing(movement):
+    # Once a start is certified, the search stops every start that costs more
+    # at that moment (passage_times._ABANDON_FROM); refining every start to
+    # the end must not have found anything cheaper.
+    from minjerk_ros import passage_times
+
+    start, goal, duration, vias, v0, a0 = movement
+    costs = []
+    for abandon_from in (passage_times._ABANDON_FROM, passage_times.MAX_VIA_POINTS + 1):
+        saved = passage_times._ABANDON_FROM
+        passage_times._ABANDON_FROM = abandon_from
+        try:
+            costs.append(plan(start, goal, duration, vias, start_velocity=v0,
+                              start_acceleration=a0).cost())
+        except PlanningError as error:
+            costs.append(str(error))
+        finally:
+            passage_times._ABANDON_FROM = saved
+    if isinstance(costs[0], str) or isinstance(costs[1], str):
+        assert costs[0] == costs[1]
+    else:
+        assert costs[0] <= costs[1] * (1.0 + 1e-9)
+
+
 # --- many via points ---------------------------------------------------------------
 
 def spaced_costs(start, goal, duration, vias, **kwargs):
