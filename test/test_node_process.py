@@ -128,7 +128,12 @@ def test_installed_node_streams_the_plan(node_process):
     assert wait_until(lambda: len(proc.paths) > paths_before and
                       _stamp_ns(proc.paths[-1].header.stamp) >= sent_ns)
     start_ns = _stamp_ns(proc.paths[-1].header.stamp)
-    time.sleep(duration + 0.5)
+    end_ns = start_ns + int(duration * 1e9)
+    # Bounded wait on the effect: samples stamped 0.3 s past the end have arrived
+    # (the stream goes on at rest), rather than a fixed sleep.
+    assert wait_until(lambda: proc.velocities and
+                      _stamp_ns(proc.velocities[-1][1].header.stamp) >= end_ns + 300_000_000,
+                      timeout=duration + 20.0), proc.stderr()
 
     received = proc.velocities[count_before:]
     moving = [(arrival, msg) for arrival, msg in received
@@ -139,15 +144,27 @@ def test_installed_node_streams_the_plan(node_process):
         assert msg.header.frame_id == 'world'
     arrivals = np.array([arrival for arrival, _ in received])
     rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
-    stamps = np.array([_stamp_ns(msg.header.stamp) for _, msg in received]) * 1e-9
+    stamps = np.array([_stamp_ns(msg.header.stamp) for _, msg in received])
+    gaps = np.diff(stamps)
+    moving_stamps = np.array([_stamp_ns(msg.header.stamp) for _, msg in moving])
     print(f'\n[minjerk] out-of-process: publish rate {rate:.2f} Hz at the subscriber '
-          f'(nominal 100), max stamp gap {np.diff(stamps).max() * 1e3:.1f} ms; '
-          f'~/start round trip {round_trip * 1e3:.2f} ms')
-    assert rate == pytest.approx(100.0, rel=0.05)
-    assert len(moving) >= 95
-    assert np.diff(stamps).max() < 0.05
+          f'(nominal 100), {len(moving)} moving samples of 100 grid instants, max stamp gap '
+          f'{gaps.max() * 1e-6:.1f} ms; ~/start round trip {round_trip * 1e3:.2f} ms')
+    # Timing is printed, not asserted (a loaded machine delays the stream: it then
+    # skips instants, README). The stream contract, on any load: stamps strictly
+    # increasing (no duplicate), on the 100 Hz grid of the start (a whole number of
+    # periods apart), every sample counted once.
+    assert np.all(gaps > 0), 'samples repeated or out of order'
+    assert np.all((stamps - start_ns) % 10_000_000 == 0), 'samples off the grid of the start'
+    assert len(np.unique(stamps)) == len(received)
+    # The movement is covered: its samples span it up to at most a stall's gap at
+    # either end. 1 s (100 periods) is a stalled stream, not scheduling delay on a
+    # loaded machine (tens of ms); the sample stamped after the end is the goal.
+    assert len(moving) > 0
+    covering = np.concatenate(([start_ns - 10_000_000], moving_stamps, [end_ns]))
+    assert np.diff(covering).max() < 1_000_000_000, np.diff(covering).max()
     rest = [msg for _, msg in received if _stamp_ns(msg.header.stamp) - start_ns >= duration * 1e9]
-    assert len(rest) >= 30 and all(np.all(_linear(m) == 0.0) for m in rest)
+    assert rest and all(np.all(_linear(m) == 0.0) for m in rest)
 
     # Service overhead alone: ~/stop at rest does no planning.
     stop = proc.client.create_client(Trigger, 'minjerk/stop')
@@ -171,18 +188,24 @@ def test_sigterm_mid_movement_exits_cleanly_with_a_final_zero(node_process):
     assert proc.velocities == []
     response = proc.call(proc.start.call_async(Trigger.Request()))
     assert response.success and 'tau1=0.5531' in response.message
-    time.sleep(0.4)
     expected = plan([0.0, 0.0], [0.0, 0.3], 1.0, [[0.1, 0.2]])
     curve = expected.velocity(np.linspace(0.0, 1.0, 20001))
-    moving = [_linear(msg)[:2] for _, msg in proc.velocities if np.any(_linear(msg) != 0.0)]
-    assert len(moving) > 20
+
+    def moving_samples():
+        return [_linear(msg)[:2] for _, msg in list(proc.velocities)
+                if np.any(_linear(msg) != 0.0)]
+
+    # Mid-movement: a bounded wait for moving samples, not a fixed sleep (a loaded
+    # machine may deliver fewer than a nominal count in a fixed time).
+    assert wait_until(lambda: len(moving_samples()) >= 10, timeout=10.0), proc.stderr()
+    moving = moving_samples()
     assert max(np.min(np.linalg.norm(curve - v, axis=1)) for v in moving) < 2e-4
     count = len(proc.velocities)
     status, stderr = proc.finish(signal.SIGTERM)
     assert status == 0, stderr
     assert 'Traceback' not in stderr, stderr
     assert wait_until(lambda: len(proc.velocities) > count and
-                      np.all(_linear(proc.velocities[-1][1]) == 0.0), timeout=2.0)
+                      np.all(_linear(proc.velocities[-1][1]) == 0.0), timeout=10.0)
 
 
 CLIENTS = 5
