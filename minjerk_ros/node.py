@@ -42,14 +42,10 @@ import threading
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-from minjerk_ros import motion, params
-from minjerk_ros.limits import bounded_stop, Limits, shortest_duration, violation
+from minjerk_ros import motion, params, request_plans
 from minjerk_ros.messages import hold_message, plan_message
 from minjerk_ros.reference import fmt as _fmt, Movement, NS, plan_summary, Reference, Rest
 from minjerk_ros.replies import ResendOnTimeout
-from minjerk_ros.timegrid import ceil_nanoseconds, on_nanosecond_grid, seconds, \
-    shortest_on_grid
-from minjerk_ros.trajectory import plan
 from nav_msgs.msg import Path
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
@@ -92,22 +88,6 @@ _CANONICAL_TYPE = {
 
 def _stamp(nanoseconds):
     return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
-
-
-def _plan_on_grid(*args, **kwargs):
-    # Every plan the node runs has its breakpoints on whole nanoseconds, the
-    # resolution of ROS time: then ~/plan carries it exactly (messages.py).
-    return on_nanosecond_grid(plan(*args, **kwargs))
-
-
-def _limits(values):
-    return Limits(values['max_velocity'], values['max_acceleration'])
-
-
-def _describe_limits(limits):
-    return ' and '.join(f'{name}={value!r} {unit}' for name, value, unit in (
-        ('max_velocity', limits.max_velocity, 'm/s'),
-        ('max_acceleration', limits.max_acceleration, 'm/s^2')) if value)
 
 
 def _descriptor(name, spec, read_only=None):
@@ -199,8 +179,8 @@ class MinJerkNode(Node):
             raise ValueError(reason)
         self._values = values
         self._period_ns = int(round(NS / values['rate_hz']))
-        self._reference = Reference(
-            values['initial_position'], self._period_ns, self._now_ns, plan=_plan_on_grid)
+        self._reference = Reference(values['initial_position'], self._period_ns,
+                                    self._now_ns, plan=request_plans.plan_on_grid)
         self._pending = self._plan_next(values)
         # Store our parameters with their canonical types ([] as double[], 100 as 100.0).
         self.set_parameters([
@@ -410,18 +390,22 @@ class MinJerkNode(Node):
         stamp = self._publish_plan(plan_message, trajectory, movement.start_ns)
         how = ', re-planned from the moving reference' if outcome.replanned else ''
         response.success = True
+        chosen = request_plans.chosen_duration_note(values)
         response.message = (f'started to {_fmt(trajectory.goal)} m: '
-                            f'{plan_summary(trajectory)}{self._chosen(values)}{how}; {stamp}')
+                            f'{plan_summary(trajectory)}{chosen}{how}; {stamp}')
         self.get_logger().info(response.message)
         return response
 
     def _on_stop(self, request, response):
         values = self._values
-        limits = _limits(values)
+        limits = request_plans.limits_of(values)
         reasons = []  # why the stop cannot respect the limits ('' when it does)
 
         def stopper(p, v, a):
-            return self._bounded_stop(p, v, a, limits, values['stop_duration'], reasons)
+            trajectory, reason = request_plans.stop_within_limits(
+                p, v, a, limits, values['stop_duration'])
+            reasons.append(reason)
+            return trajectory
 
         try:
             outcome = self._reference.stop(values['stop_duration'],
@@ -438,7 +422,7 @@ class MinJerkNode(Node):
             how = ''
             if reasons:
                 how = (f' (it cannot keep within the limits: {reasons[-1]})' if reasons[-1] else
-                       f' (the shortest stop within {_describe_limits(limits)})')
+                       f' (the shortest stop within {request_plans.describe_limits(limits)})')
             response.message = (f'stopping in {state.trajectory.duration!r} s{how}, at rest at '
                                 f'{_fmt(state.trajectory.goal)} m; {stamp}')
         elif outcome.replanned:
@@ -581,67 +565,8 @@ class MinJerkNode(Node):
     # --- limits ---------------------------------------------------------------
 
     def _plan_within_limits(self, values, start, velocity=None, acceleration=None):
-        """
-        Plan the movement of ``values`` from a state, on the nanosecond grid, within limits.
-
-        ``duration`` 0 = the shortest duration within the limits; otherwise a
-        movement whose exact peak exceeds a limit raises ValueError with the
-        reason (limits.violation: the limit, the peak and when) and the
-        shortest duration on the grid within all limits (one this node accepts).
-        """
-        goal, via = values['goal'], params.via_point_list(values)
-        limits = _limits(values)
-
-        def make(duration):
-            return _plan_on_grid(start, goal, duration, via, start_velocity=velocity,
-                                 start_acceleration=acceleration)
-
-        def shortest():
-            return shortest_on_grid(make, shortest_duration(
-                start, goal, via, limits=limits, start_velocity=velocity,
-                start_acceleration=acceleration), limits)
-
-        if values['duration'] == 0.0:
-            return shortest()
-        trajectory = make(values['duration'])
-        reason = violation(trajectory, limits) if limits.active else ''
-        if reason:
-            marker = 'the shortest duration within the limits is '
-            head, found, tail = reason.partition(marker)
-            if found:
-                try:
-                    reason = f'{head}{marker}{shortest().duration!r} s{tail.partition(" s")[2]}'
-                except ValueError:  # PlanningError: keep the reason as it is
-                    pass
-            raise ValueError(reason)
-        return trajectory
-
-    @staticmethod
-    def _chosen(values):
-        """Return what a start response adds when the node chose the duration."""
-        if values['duration'] != 0.0:
-            return ''
-        return f' (duration 0: the shortest within {_describe_limits(_limits(values))})'
-
-    @staticmethod
-    def _bounded_stop(p, v, a, limits, stop_duration, reasons):
-        """Return the shortest stop within the limits (or the least-excess one) on the grid."""
-        stop = bounded_stop(p, v, a, limits, stop_duration)
-
-        def make(duration):
-            return _plan_on_grid(p, motion.stop_goal(p, v, a, duration), duration,
-                                 start_velocity=v, start_acceleration=a)
-
-        reason = stop.reason
-        if not reason:
-            try:
-                trajectory = shortest_on_grid(make, stop.trajectory.duration, limits)
-            except ValueError as error:  # PlanningError
-                reason = str(error)
-        if reason:
-            trajectory = make(seconds(ceil_nanoseconds(stop.trajectory.duration)))
-        reasons.append(reason)
-        return trajectory
+        """Plan ``values`` from a state within the limits (request_plans; tests wrap it)."""
+        return request_plans.movement_within_limits(values, start, velocity, acceleration)
 
     def _publish_plan(self, build, what, start_ns):
         """Publish ``build(what, frame_id, start_ns)`` on ~/plan; return its stamp as text."""

@@ -1,0 +1,106 @@
+"""
+The plans a request asks for: a snapshot's movement within the limits, and the stop.
+
+ROS-free (floor 1): the node hands a parameter snapshot (``params``) and a
+state here, and runs what comes back. Every plan the node runs has its
+breakpoints on whole nanoseconds, the resolution of ROS time, so that
+``~/plan`` carries it exactly (``timegrid``, ``messages``).
+"""
+
+from minjerk_ros import motion, params
+from minjerk_ros.limits import bounded_stop, Limits, MIN_DURATION, shortest_duration, \
+    violation
+from minjerk_ros.timegrid import ceil_nanoseconds, on_nanosecond_grid, seconds, \
+    shortest_on_grid
+from minjerk_ros.trajectory import plan
+
+__all__ = ['chosen_duration_note', 'describe_limits', 'limits_of', 'movement_within_limits',
+           'plan_on_grid', 'stop_within_limits']
+
+
+def plan_on_grid(*args, **kwargs):
+    """Return ``trajectory.plan(*args, **kwargs)`` with its breakpoints on whole nanoseconds."""
+    return on_nanosecond_grid(plan(*args, **kwargs))
+
+
+def limits_of(values):
+    """Return the ``Limits`` of a parameter snapshot."""
+    return Limits(values['max_velocity'], values['max_acceleration'])
+
+
+def describe_limits(limits):
+    """Return the limits that are set, as text (``max_velocity=1.0 m/s and ...``)."""
+    return ' and '.join(f'{name}={value!r} {unit}' for name, value, unit in (
+        ('max_velocity', limits.max_velocity, 'm/s'),
+        ('max_acceleration', limits.max_acceleration, 'm/s^2')) if value)
+
+
+def movement_within_limits(values, start, velocity=None, acceleration=None):
+    """
+    Plan the movement of ``values`` from a state, on the nanosecond grid, within limits.
+
+    ``duration`` 0 = the shortest duration within the limits; otherwise a
+    movement whose exact peak exceeds a limit raises ValueError with the
+    reason (limits.violation: the limit, the peak and when) and the
+    shortest duration on the grid within all limits (one the node accepts).
+    """
+    goal, via = values['goal'], params.via_point_list(values)
+    limits = limits_of(values)
+
+    def make(duration):
+        return plan_on_grid(start, goal, duration, via, start_velocity=velocity,
+                            start_acceleration=acceleration)
+
+    def shortest():
+        return shortest_on_grid(make, shortest_duration(
+            start, goal, via, limits=limits, start_velocity=velocity,
+            start_acceleration=acceleration), limits)
+
+    if values['duration'] == 0.0:
+        return shortest()
+    trajectory = make(values['duration'])
+    reason = violation(trajectory, limits) if limits.active else ''
+    if reason:
+        marker = 'the shortest duration within the limits is '
+        head, found, tail = reason.partition(marker)
+        if found:
+            try:
+                reason = f'{head}{marker}{shortest().duration!r} s{tail.partition(" s")[2]}'
+            except ValueError:  # PlanningError: keep the reason as it is
+                pass
+        raise ValueError(reason)
+    return trajectory
+
+
+def chosen_duration_note(values):
+    """Return what a start response adds when the node chose the duration ('' otherwise)."""
+    if values['duration'] != 0.0:
+        return ''
+    return f' (duration 0: the shortest within {describe_limits(limits_of(values))})'
+
+
+def stop_within_limits(p, v, a, limits, stop_duration):
+    """
+    Return ``(trajectory, reason)``: the stop from state (p, v, a) on the nanosecond grid.
+
+    The shortest minimum-jerk stop within ``limits`` (``limits.bounded_stop``),
+    or, when none keeps within them, the least-excess one and the reason.
+    Without ``max_acceleration`` nothing bounds the braking, and the shortest
+    stop would be a near step of the velocity (0.01 s): then the stop lasts
+    at least ``stop_duration``, as without limits, and only ``max_velocity``
+    is checked. (With no limit at all the node does not come here.)
+    """
+    floor = MIN_DURATION if limits.max_acceleration else max(MIN_DURATION, stop_duration)
+    stop = bounded_stop(p, v, a, limits, stop_duration, min_duration=floor)
+
+    def make(duration):
+        return plan_on_grid(p, motion.stop_goal(p, v, a, duration), duration,
+                            start_velocity=v, start_acceleration=a)
+
+    reason = stop.reason
+    if not reason:
+        try:
+            return shortest_on_grid(make, stop.trajectory.duration, limits), ''
+        except ValueError as error:  # PlanningError
+            reason = str(error)
+    return make(seconds(ceil_nanoseconds(stop.trajectory.duration))), reason
