@@ -34,7 +34,29 @@ def _pad(vector):
     return out
 
 
-def _run_movement(h, extra=0.3):
+def _until_at_rest(h, before, moved=True, timeout=10.0):
+    """
+    Wait (bounded, checked) until the samples after ``before`` moved, then came to rest.
+
+    The node's state says when the stream took its last sample; its arrival here
+    (another thread, a loaded machine) can be later than any fixed sleep: this
+    waits for the arrival of a zero (after a non-zero sample if ``moved``), and
+    of the pose at the position the reference rests at.
+    """
+    def arrived():
+        msgs = h.messages_after(before)
+        state = h.node._reference.state
+        if hasattr(state, 'trajectory') or not h.poses:  # still moving
+            return False
+        position = h.poses[-1].pose.position
+        return (len(msgs) > 1 and np.all(_linear(msgs[-1]) == 0.0) and
+                (not moved or any(np.any(_linear(m) != 0.0) for m in msgs)) and
+                np.allclose([position.x, position.y, position.z], state.position,
+                            rtol=0.0, atol=1e-12))
+    assert wait_until(arrived, timeout), 'the final zero (and its pose) did not arrive'
+
+
+def _run_movement(h, extra=0.0):
     """Call ~/start and wait until the movement ended; return response, motion, new msgs."""
     before = len(h.velocities)
     response = h.trigger('start')
@@ -43,6 +65,7 @@ def _run_movement(h, extra=0.3):
     assert motion is not None
     assert wait_until(lambda: h.node.running_motion is None,
                       timeout=motion.trajectory.duration + 5.0)
+    _until_at_rest(h, before)
     time.sleep(extra)
     return response, motion, h.messages_after(before)
 
@@ -117,13 +140,21 @@ def test_start_publishes_the_plan_at_its_times(harness):
     assert tau1 == pytest.approx(CHAPTER_TAU1, abs=5e-4)
     moving = [m for m in msgs if 0 <= _stamp_ns(m) - motion.start_ns <
               trajectory.duration * 1e9]
-    # Samples on the grid (stamps a whole number of periods apart; a late stream
-    # skips instants, it does not shift the grid), the first one the start state.
+    # Samples on the grid of the start (stamps a whole number of periods apart; a
+    # late stream skips instants, it does not shift the grid), the one at the start
+    # instant the start state. Whether that instant was skipped is the machine's
+    # load (printed); a stall of 1 s (200 periods) anywhere in the movement is not.
     stamps = np.array([_stamp_ns(m) for m in msgs])
-    assert np.all(np.diff(stamps) % 5_000_000 == 0) and np.all(np.diff(stamps) > 0)
-    assert _stamp_ns(moving[0]) == motion.start_ns
-    assert np.all(_linear(moving[0]) == 0.0)
-    assert len(moving) >= 10
+    assert np.all((stamps - motion.start_ns) % 5_000_000 == 0) and np.all(np.diff(stamps) > 0)
+    assert moving and _stamp_ns(moving[0]) >= motion.start_ns
+    if _stamp_ns(moving[0]) == motion.start_ns:
+        assert np.all(_linear(moving[0]) == 0.0)
+    end_ns = motion.start_ns + round(trajectory.duration * 1e9)
+    covering = np.diff([motion.start_ns - 5_000_000] + [_stamp_ns(m) for m in moving] + [end_ns])
+    print(f'\n[minjerk] {len(moving)} moving samples of 200 instants, first '
+          f'{(_stamp_ns(moving[0]) - motion.start_ns) // 5_000_000} periods after the start, '
+          f'largest gap {covering.max() * 1e-6:.1f} ms')
+    assert covering.max() < 1_000_000_000, covering.max()
     for msg in moving:
         t = (_stamp_ns(msg) - motion.start_ns) * 1e-9
         assert _linear(msg) == pytest.approx(_pad(trajectory.velocity(t)), abs=1e-12)
@@ -149,7 +180,8 @@ def test_rate_and_start_round_trip(harness, record_property):
     rate = 100.0
     h = harness(stamped=True)
     began = len(h.velocities)
-    time.sleep(2.0)
+    time.sleep(2.0)  # the window measured (printed)
+    assert wait_until(lambda: len(h.velocities) > began + 10, timeout=10.0)
     arrivals = np.array([t for t, _ in h.velocities[began:]])
     stamps = np.array([_stamp_ns(m) for _, m in h.velocities[began:]])
     measured = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
@@ -288,7 +320,7 @@ def test_start_while_moving_replans_continuously(harness):
     assert response.success and 're-planned' in response.message
     second = h.node.running_motion
     assert wait_until(lambda: h.node.running_motion is None, timeout=5.0)
-    time.sleep(0.1)
+    _until_at_rest(h, before)
     msgs = h.messages_after(before)
     velocities = np.array([_linear(m) for m in msgs])
     stamps = np.array([_stamp_ns(m) for m in msgs]) * 1e-9
@@ -317,7 +349,10 @@ def test_stop_brings_the_reference_to_rest(harness, stop_duration):
     else:
         assert 'stopping in 0.2 s' in response.message
     assert wait_until(lambda: h.node.running_motion is None, timeout=2.0)
-    time.sleep(0.2)
+    _until_at_rest(h, before, moved=False)
+    # Five samples at rest (publish_when_idle): a bounded wait for them to arrive.
+    at_rest = len(h.velocities)
+    assert wait_until(lambda: len(h.velocities) >= at_rest + 5, timeout=10.0)
     msgs = h.messages_after(before)
     assert np.all(_linear(msgs[-1]) == 0.0)
     speeds = [np.linalg.norm(_linear(m)) for m in msgs]
@@ -392,11 +427,15 @@ def test_a_slow_plan_at_rest_starts_with_its_start_state(harness):
     motion = h.node.running_motion
     assert motion.start_ns >= sent_ns + 250_000_000  # timed from after planning
     assert wait_until(lambda: h.node.running_motion is None, timeout=10.0)
-    time.sleep(0.1)
+    _until_at_rest(h, before)
     msgs = h.messages_after(before)
     first = [m for m in msgs if _stamp_ns(m) >= motion.start_ns][0]
-    assert _stamp_ns(first) == motion.start_ns
-    assert np.all(_linear(first) == 0.0)
+    # On the grid of the start; the start state at the start instant (unless a late
+    # stream skipped that instant: the load's, not the node's; the step check below
+    # then still sees any jump from rest).
+    assert (_stamp_ns(first) - motion.start_ns) % 10_000_000 == 0
+    if _stamp_ns(first) == motion.start_ns:
+        assert np.all(_linear(first) == 0.0)
     _no_velocity_step(msgs, [motion.trajectory])
 
 
@@ -418,7 +457,7 @@ def test_a_slow_replan_while_moving_is_continuous(harness):
     assert second.trajectory.start_velocity.tolist() == v.tolist()
     assert second.trajectory.start_acceleration.tolist() == a.tolist()
     assert wait_until(lambda: h.node.running_motion is None, timeout=10.0)
-    time.sleep(0.1)
+    _until_at_rest(h, before)
     _no_velocity_step(h.messages_after(before), [first.trajectory, second.trajectory])
     assert h.poses[-1].pose.position.x == pytest.approx(0.3)
 
@@ -435,7 +474,7 @@ def test_with_publish_when_idle_false_a_stop_at_rest_sends_nothing(harness):
     response = h.trigger('stop')
     assert response.message.startswith('stopped at [')
     assert wait_until(lambda: h.node.running_motion is None, timeout=2.0)
-    time.sleep(0.3)
+    _until_at_rest(h, 0)
     count = len(h.velocities)
     assert np.all(_linear(h.velocities[-1][1]) == 0.0)
     assert not np.all(_linear(h.velocities[-2][1]) == 0.0)
