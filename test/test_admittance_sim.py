@@ -115,7 +115,12 @@ def test_stream_follows_the_model_and_starts_with_the_reference(rig, stamped):
     else:
         assert sent[0] <= sim.started_at <= sim.robot.time
         assert sim.started_at * 200.0 == pytest.approx(round(sim.started_at * 200.0))
-    assert wait_until(lambda: sim.robot.time > sim.started_at + 1.5, timeout=30.0)
+    # Waited for on the receiving side (what is checked below), not on the sim's own
+    # time: delivery may lag the sim's steps on a loaded machine.
+    until_ns = sim._origin_ns + round((sim.started_at + 1.5) * 1e9)
+    assert wait_until(lambda: all(
+        r.received[name] and _stamp_ns(r.received[name][-1]) > until_ns
+        for name in ('velocity', 'pose', 'force')), timeout=30.0)
     r.thread.stop()
     # Offline: the same model, the intention started at the same time from the
     # same step on (the step at which the sim saw the reference move).

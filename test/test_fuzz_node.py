@@ -15,7 +15,6 @@ Property-based fuzzing: trajectory.plan with arbitrary input, and a live node's 
 """
 
 import math
-import time
 
 from conftest import call_future, wait_until
 from hypothesis import given, HealthCheck, settings, strategies as st
@@ -212,7 +211,9 @@ def test_live_node_survives_random_parameter_updates(harness):
     response = h.trigger('start')
     assert response.success, response.message
     assert wait_until(lambda: h.node.running_motion is None, timeout=5.0)
-    time.sleep(0.1)
+    # The node took its last sample; its arrival here is waited for (bounded), not slept.
+    assert wait_until(lambda: np.all(linear(h.velocities[-1][1]) == 0.0) and
+                      h.poses[-1].pose.position.x == pytest.approx(0.2), timeout=10.0)
     assert np.all(linear(h.velocities[-1][1]) == 0.0)
     assert h.poses[-1].pose.position.x == pytest.approx(0.2)
     assert h.poses[-1].pose.position.y == pytest.approx(0.1)
