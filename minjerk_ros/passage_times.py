@@ -328,16 +328,26 @@ def _newton_step(z, gaps, states, gradient, deltas, inverse=None):
     """
     sensitivities = state_sensitivities(gaps, deltas, states, inverse=inverse)
     hessian_tau = cost_hessian(gaps, states, sensitivities)
-    # d tau_i / d z_a = sum over k < i of (diag(h) - h h^T)[k, a]
+    # d tau_i / d z_a = sum over k <= i of A[k, a], A = diag(h) - h h^T: the
+    # Jacobian is C A with C the partial-sum operator, so both the gradient
+    # (A C^T g) and J^T H J = A (C^T H C) A come from partial sums and
+    # elementwise products: O(n^2), and no matrix product that would wake
+    # BLAS threads for many via points.
     width = gaps.shape[1]
-    jacobian = np.cumsum(gaps[:, :, None] * (np.eye(width)[None] - gaps[:, None, :]),
-                         axis=1)[:, :-1]
-    log_gradient = np.einsum('bia,bi->ba', jacobian, gradient)
+    count = len(gaps)
     after = np.concatenate([np.cumsum(gradient[:, ::-1], axis=1)[:, ::-1],
-                            np.zeros((len(gaps), 1))], axis=1)     # d cost / d h_k
+                            np.zeros((count, 1))], axis=1)     # C^T g = d cost / d h_k
     weighted = after * gaps
     mean = weighted.sum(axis=1)
-    curvature = np.swapaxes(jacobian, 1, 2) @ (hessian_tau @ jacobian)
+    log_gradient = weighted - mean[:, None] * gaps
+    summed = np.zeros((count, width, width))                   # C^T H C
+    summed[:, :-1, :-1] = np.cumsum(np.cumsum(hessian_tau[:, ::-1, ::-1], axis=1),
+                                    axis=2)[:, ::-1, ::-1]
+    row = (summed * gaps[:, None, :]).sum(axis=2)             # (C^T H C) h
+    column = (summed * gaps[:, :, None]).sum(axis=1)          # h^T (C^T H C)
+    middle = (row * gaps).sum(axis=1)
+    curvature = gaps[:, :, None] * gaps[:, None, :] * (
+        summed - row[:, :, None] - column[:, None, :] + middle[:, None, None])
     diagonal = np.arange(width)
     curvature[:, diagonal, diagonal] += weighted - mean[:, None] * gaps
     outer = weighted[:, :, None] * gaps[:, None, :]
@@ -368,21 +378,48 @@ def _descent_step(hessian, grad):
     scaled = hessian * norm[:, :, None] * norm[:, None, :]
     try:
         np.linalg.cholesky(scaled)   # positive definite: plain Newton, all rows at once
-        step = np.linalg.solve(scaled, (grad * norm)[:, :, None])[:, :, 0] * norm
+        step = _solve(scaled, grad * norm) * norm
     except np.linalg.LinAlgError:
         step = np.zeros_like(grad)
         eye = np.eye(grad.shape[1])
         for row in range(len(grad)):
             for shift in _SHIFTS:
                 try:
-                    factor = np.linalg.cholesky(scaled[row] + shift * eye)
+                    np.linalg.cholesky(scaled[row] + shift * eye)
                 except np.linalg.LinAlgError:
                     continue
-                inner = np.linalg.solve(factor.T, np.linalg.solve(factor, grad[row] * norm[row]))
-                step[row] = inner * norm[row]
+                step[row] = _solve((scaled[row] + shift * eye)[None],
+                                   (grad[row] * norm[row])[None])[0] * norm[row]
                 break
     largest = np.abs(step).max(axis=1, keepdims=True)
     return step * np.minimum(1.0, _MAX_STEP / np.maximum(largest, 1e-300))
 
 
 _SHIFTS = (0.0,) + tuple(10.0 ** np.arange(-10.0, 7.0, 2.0))
+
+
+def _solve(matrix, rhs):
+    """
+    Solve positive definite systems ``(batch, m, m) x = (batch, m)``.
+
+    From m = _SPLIT_SIZE on (100 via points), by two halves and the Schur
+    complement (block Cholesky): OpenBLAS factorises a system of 100 x 100 or
+    more with its worker threads, which on a busy machine cost far more than
+    the arithmetic (a 7x slower search in the default configuration); the
+    halves stay below that size.
+    """
+    size = matrix.shape[1]
+    if size < _SPLIT_SIZE:
+        return np.linalg.solve(matrix, rhs[:, :, None])[:, :, 0]
+    half = size // 2
+    first, coupling, second = matrix[:, :half, :half], matrix[:, :half, half:], \
+        matrix[:, half:, half:]
+    known = np.linalg.solve(first, np.concatenate([coupling, rhs[:, :half, None]], axis=2))
+    transposed = np.swapaxes(coupling, 1, 2)
+    schur = second - transposed @ known[:, :, :-1]
+    later = np.linalg.solve(schur, rhs[:, half:, None] - transposed @ known[:, :, -1:])
+    earlier = known[:, :, -1:] - known[:, :, :-1] @ later
+    return np.concatenate([earlier, later], axis=1)[:, :, 0]
+
+
+_SPLIT_SIZE = 100
