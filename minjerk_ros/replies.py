@@ -21,7 +21,8 @@ import warnings
 from rclpy.clock import Clock, ClockType
 
 RETRY_PERIOD = 0.05  # s between attempts
-RETRY_FOR = 5.0  # s, then the reply is given up (the client has most likely gone)
+RETRY_FOR = 30.0  # s, then the reply is given up (the client has most likely gone);
+# discovery of a new client took over 5 s on a loaded 2-core machine
 _TIMEOUT_TEXT = 'failed to send response (timeout)'
 
 

@@ -113,8 +113,15 @@ class SpinThread:
             raise self.error
 
 
-def call_future(future, timeout=5.0):
-    """Wait for an rclpy Future completed by a spinning thread; return its result."""
+def call_future(future, timeout=20.0):
+    """
+    Wait for an rclpy Future completed by a spinning thread; return its result.
+
+    The default is long: a request that plans (a re-plan within the limits
+    from a moving state) takes a second or more on a loaded 2-core machine,
+    and a late reply is not a lost one; a callback that never answers still
+    fails here.
+    """
     done = threading.Event()
     future.add_done_callback(lambda _: done.set())
     assert future.done() or done.wait(timeout), 'no response within timeout'
@@ -188,7 +195,7 @@ class NodeHarness:
             'publish_when_idle').value, timeout=5.0), 'no reference_velocity received'
         self.round_trips = []
 
-    def trigger(self, which='start', timeout=5.0):
+    def trigger(self, which='start', timeout=20.0):
         """Call ``~/start`` or ``~/stop``; return the response (round trip recorded)."""
         client = self.start_client if which == 'start' else self.stop_client
         began = time.perf_counter()

@@ -15,6 +15,7 @@ import time
 
 from conftest import call_future, PACKAGE, REPO, wait_until
 from geometry_msgs.msg import Twist, TwistStamped
+from minjerk_ros import replies
 from minjerk_ros.timegrid import on_nanosecond_grid
 from minjerk_ros.trajectory import plan
 from nav_msgs.msg import Path
@@ -247,7 +248,8 @@ def test_five_concurrent_clients_get_every_reply(node_process, ros_context):
                     future = trigger.call_async(Trigger.Request())
                 done = threading.Event()
                 future.add_done_callback(lambda _: done.set())
-                if future.done() or done.wait(5.0):
+                # Late is not lost: the node resends for up to replies.RETRY_FOR.
+                if future.done() or done.wait(replies.RETRY_FOR + 5.0):
                     answered.append(kind)
                 else:
                     lost.append((k, i, kind))
