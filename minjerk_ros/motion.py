@@ -50,15 +50,3 @@ def stop_goal(position, velocity, acceleration, duration):
     v = np.asarray(velocity, dtype=float)
     a = np.asarray(acceleration, dtype=float)
     return p + v * (duration / 2.0) + a * (duration ** 2 / 12.0)
-
-
-def plan_summary(trajectory):
-    """Return the human-readable summary of a plan: duration, tau and passage times."""
-    duration = trajectory.duration
-    times = [float(t) for t in trajectory.via_times]
-    text = f'duration={duration:.6g} s'
-    if not times:
-        return text + ', straight (no via points)'
-    taus = ', '.join(f'{t / duration:.4f}' for t in times)
-    passages = ', '.join(f'{t:.4f}' for t in times)
-    return f'{text}, tau1={times[0] / duration:.4f}, tau=[{taus}], passage times=[{passages}] s'

@@ -221,11 +221,3 @@ def test_stop_goal_gives_the_free_end_minimum_jerk_stop(v, a):
     for shift in ([0.001, 0.0], [0.0, -0.001]):
         other = plan(p, goal + shift, duration, start_velocity=v, start_acceleration=a)
         assert other.cost() > stop.cost()
-
-
-def test_plan_summary():
-    curved = plan([0.0, 0.0], [0.0, 0.3], 1.0, [[0.1, 0.2]])
-    assert motion.plan_summary(curved) == (
-        'duration=1 s, tau1=0.5531, tau=[0.5531], passage times=[0.5531] s')
-    straight = plan([0.0], [0.3], 2.0)
-    assert motion.plan_summary(straight) == 'duration=2 s, straight (no via points)'
