@@ -61,6 +61,9 @@ Outcome = namedtuple('Outcome', 'state replanned attempts')
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
+_PAD = {1: (0.0, 0.0), 2: (0.0,), 3: ()}  # unused axes of a 1-3 axis tuple, as zeros
+
+
 def _tuple3(vector):
     return tuple(float(v) for v in motion.pad3(vector))
 
@@ -145,7 +148,11 @@ class Reference:
         t = (t_ns - state.start_ns) * 1e-9
         if t >= trajectory.duration:
             return _ZERO3, _tuple3(trajectory.goal)
-        return _tuple3(trajectory.velocity(t)), _tuple3(trajectory.position(t))
+        # The per-tick path: Trajectory.sample gives Python-float tuples,
+        # bit-identical to position(t) and velocity(t), without numpy calls.
+        position, velocity = trajectory.sample(t)
+        pad = _PAD[len(position)]
+        return velocity + pad, position + pad
 
     @classmethod
     def state_at(cls, state, t_ns):
