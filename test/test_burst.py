@@ -167,12 +167,15 @@ def _run_burst(proc, bare):
     while pending:
         finish()
     burst_seconds = time.monotonic() - began
+    ended_ns = time.time_ns()  # the node clock is the system clock (no sim time)
     assert sum(answered.values()) == CALLS, answered
     assert proc.process.poll() is None, proc.stderr()
     assert bare.poll() is None
 
-    # The stream during the burst, plus what was still in flight.
-    time.sleep(0.2)
+    # The stream during the burst: wait (bounded) until the samples stamped after
+    # its end have arrived; a fixed sleep missed some on a loaded machine.
+    assert wait_until(lambda: stamp_ns(proc.velocities[-1][1]) >= ended_ns and
+                      bare_stamps[-1] >= ended_ns, timeout=20.0), 'the stream stopped'
     received = proc.velocities[first:]
     stamps = np.array([stamp_ns(msg) for _, msg in received], dtype=np.int64)
     arrivals = np.array([arrival for arrival, _ in received])

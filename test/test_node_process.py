@@ -68,7 +68,7 @@ class NodeProcess:
         self.parameters = AsyncParameterClient(self.client, 'minjerk')
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.client)
-        spin_thread(self.executor)
+        self._spinner = spin_thread(self.executor)
         assert self.start.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT), self.stderr()
         assert self.parameters.wait_for_services(timeout_sec=DISCOVERY_TIMEOUT)
         if 'publish_when_idle:=false' in ros_args:
@@ -95,8 +95,13 @@ class NodeProcess:
             self.process.kill()
             self.process.wait(timeout=10.0)
         self._stderr.close()
-        self.executor.shutdown(timeout_sec=2.0)
-        self.client.destroy_node()
+        # The spinning thread first: shutting the executor down under a spin_once
+        # raised InvalidHandle there (its guard condition destroyed mid-wait).
+        try:
+            self._spinner.stop()
+        finally:
+            self.executor.shutdown(timeout_sec=2.0)
+            self.client.destroy_node()
 
 
 def test_installed_node_streams_the_plan(node_process):
