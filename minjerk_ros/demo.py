@@ -201,10 +201,12 @@ def summarize(result):
     moving = [s for s, v in zip(samples, speeds) if v > 0.0]
     arrivals = np.array([s.arrival for s in samples])
     rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0]) if len(arrivals) > 1 else 0.0
+    # The arrival rate is this machine's scheduling as much as the node's: shown,
+    # not checked (a loaded machine delivers late; BENCHMARKS.md measures the stream).
     print(f'reference_velocity: {len(samples)} Twist messages, {len(moving)} while moving; '
-          f'measured rate {rate:.1f} Hz (nominal {rate_hz:g} Hz)')
-    if abs(rate - rate_hz) > 0.1 * rate_hz:
-        failed.append('rate')
+          f'arrival rate here {rate:.1f} Hz (nominal {rate_hz:g} Hz, not checked)')
+    if not moving:
+        failed.append('no moving sample received')
     planned = trajectory.peak_speed()  # exact, of the plan rebuilt from ~/plan
     peak = speeds.max() if len(speeds) else 0.0
     print(f'peak speed {peak:.4f} m/s received, {planned:.4f} m/s planned '
