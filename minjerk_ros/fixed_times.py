@@ -477,3 +477,104 @@ def gradient_from_derivatives(steps, states):
     fifth = (states[:, 1:, 3] - states[:, :-1, 3]) / steps[:, :, None]
     jump = fifth[:, 1:] - fifth[:, :-1]
     return 2.0 * (jump * states[:, 1:-1, 0]).sum(axis=-1)
+
+
+def screen_costs(steps, deltas, v0, a0):
+    """
+    Return costs ``(batch,)`` and via-point velocities ``(batch, n, dim)`` for a screen.
+
+    By the velocity-acceleration solve, for the passage-time search's screen
+    of many candidate timings: the unknowns
+    are only the velocity and acceleration at each via point (a 2n-square
+    symmetric positive definite system per row instead of the 4(n + 1)-square
+    one of ``dense_derivatives``), assembled and solved with a few batched
+    operations, and the cost is summed over segments from each segment's jerk
+    coefficients (each segment's cost a sum of squares). That system's
+    condition grows as the shortest segment shrinks, so the search uses it
+    only where every segment is at least SCREEN_SEGMENT long; it is not the
+    curve's solver.
+    """
+    batch, segments = steps.shape
+    size = 2 * (segments - 1)
+    system, jerks, width = _screen_pattern(segments)
+    known = np.concatenate([deltas, v0[None], a0[None]])
+    dim = known.shape[1]
+    # Rows last (each coefficient a contiguous vector over the batch). Each
+    # row's [K | G known] is linear in h^-5 .. h^-1 of each segment.
+    pattern = np.concatenate([system[:, :, :size], system[:, :, size:] @ known], axis=2)
+    inverse = 1.0 / steps.T                                           # (k, b)
+    inverse2 = inverse * inverse
+    inverse3 = inverse2 * inverse
+    powers = np.stack([inverse3 * inverse2, inverse2 * inverse2, inverse3, inverse2, inverse],
+                      axis=1).reshape(5 * segments, batch)
+    augmented = (pattern.reshape(len(pattern), -1).T @ powers).reshape(size, size + dim, batch)
+    # Gaussian elimination without pivoting (the matrix is positive definite).
+    for i in range(size - 1):
+        factor = augmented[i + 1:, i] / augmented[i, i]
+        augmented[i + 1:, i + 1:] -= factor[:, None] * augmented[i, None, i + 1:]
+    unknown = np.empty((size, dim, batch))
+    for i in range(size - 1, -1, -1):
+        row = augmented[i]
+        total = row[size:].copy()
+        for j in range(i + 1, size):
+            total += row[j] * unknown[j]
+        unknown[i] = total / -row[i]
+    # Scaled jerk coefficients of every segment (L^T of the jerk Gram matrix
+    # times c3..c5, over h^2.5): the cost is their sum of squares.
+    root = np.sqrt(inverse)
+    root3 = root * inverse
+    half = np.stack([root3 * inverse, root3, root], axis=1).reshape(3 * segments, batch)
+    matrix = (jerks.T @ half).reshape(3 * segments, width, batch)
+    scaled = np.einsum('rcb,cdb->rdb', matrix[:, :size], unknown) + np.einsum(
+        'rcb,cd->rdb', matrix[:, size:], known)
+    cost = (scaled * scaled).sum(axis=(0, 1))
+    return cost, np.moveaxis(unknown[0::2], 2, 0)
+
+
+@lru_cache(maxsize=16)
+def _screen_pattern(segments):
+    """
+    Return the screen's assembly tables for ``segments`` segments.
+
+    Values of a row: the unknowns (v_1, a_1, ..., v_n, a_n), then the known
+    deltas, v0 and a0. Segment k's ends (delta, v_L, a_L, v_R, a_R) are
+    value indices ``ends[k]`` (-1: the goal's zero velocity and
+    acceleration). Its cost is ``y^T C y``, C[i, j] = SEGMENT_COST entry times
+    h^(e_i + e_j - 5), e = (0, 1, 2, 1, 2); its scaled jerk coefficients
+    ``L^T J diag(h^(e - 2.5)) y`` (J the jerk rows of QUINTIC, L L^T =
+    JERK_GRAM). Returns the system table ``(5 k, 2n, values)`` (coefficient
+    of h^-(5 - p) of segment k in row p + 5 k), the jerk table ``(3 k, 3 k *
+    values)`` (of h^-(2.5 - p)) and the number of values.
+    """
+    n = segments - 1
+    size = 2 * n
+    width = size + segments + 2
+    ends = np.empty((segments, 5), dtype=int)
+    for k in range(segments):
+        left = [width - 2, width - 1] if k == 0 else [2 * (k - 1), 2 * (k - 1) + 1]
+        right = [-1, -1] if k == segments - 1 else [2 * k, 2 * k + 1]
+        ends[k] = [size + k] + left + right
+    exponent = np.array([0, 1, 2, 1, 2])
+    order = [3, 1, 2, 4, 5]   # (p_R = delta, v_L, a_L, v_R, a_R); p_L = 0
+    cost = SEGMENT_COST[np.ix_(order, order)]
+    system = np.zeros((5 * segments, size, width))
+    for k in range(segments):
+        for i in range(5):
+            if not 0 <= ends[k, i] < size:
+                continue   # only the unknowns' rows
+            for j in range(5):
+                if ends[k, j] < 0:
+                    continue
+                power = exponent[i] + exponent[j]          # h^(power - 5)
+                system[5 * k + power, ends[k, i], ends[k, j]] += cost[i, j]
+    factor = np.linalg.cholesky(JERK_GRAM).T @ QUINTIC[3:, order]  # (3, 5)
+    jerks = np.zeros((3 * segments, 3 * segments, width))
+    for k in range(segments):
+        for j in range(5):
+            if ends[k, j] < 0:
+                continue
+            jerks[3 * k + exponent[j], 3 * k:3 * k + 3, ends[k, j]] += factor[:, j]
+    jerks = jerks.reshape(3 * segments, -1)
+    for array in (system, jerks):
+        array.flags.writeable = False
+    return system, jerks, width

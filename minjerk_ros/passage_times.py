@@ -20,7 +20,7 @@ from itertools import combinations
 from minjerk_ros.errors import PlanningError
 from minjerk_ros.fixed_times import cost_hessian, costs_from_derivatives, \
     dense_derivatives, DENSE_VIA_LIMIT, gradient_from_derivatives, knot_derivatives, \
-    state_sensitivities
+    screen_costs, state_sensitivities
 from minjerk_ros.tau1 import tau1_polynomial, tau1_roots
 import numpy as np
 
@@ -48,6 +48,11 @@ _MANY_BASINS = 3
 # not refined further (_newton's ``abandon``).
 _ABANDON_FROM = 2
 _MAX_STEP = 2.0    # Newton steps change no gap by more than a factor e^2
+# Candidates whose segments are all at least this long are screened by the
+# velocity-acceleration solve (relative cost error below 1e-11 there against
+# the dense solve of the knot derivatives, measured on the search's own
+# candidates of ordinary, crowded and moving-start cases).
+SCREEN_SEGMENT = 1e-2
 
 
 def evaluate(steps, deltas, v0, a0):
@@ -96,21 +101,22 @@ def _one_via(points, deltas, v0, a0):
 def _search(points, deltas, v0, a0):
     n = len(points) - 2
     candidates = _candidates(deltas, v0)
-    states = knot_derivatives(candidates, deltas, v0, a0, dense=True)
-    cost = costs_from_derivatives(candidates, states)
-    cost = np.where(np.isfinite(cost), cost, np.inf)
+    cost, velocity = _screen(candidates, deltas, v0, a0)
     # Crowded via points have narrow valleys that no grid resolves: a via
     # point delta from its neighbour is passed about delta / speed later.
     # Re-time the best candidates' short segments by the speed their own
     # solution has there, and add those.
-    seeds = _distinct_best(candidates, cost, _RESEEDED)
-    speed = np.linalg.norm(states[:, :, 0], axis=-1)[
-        [int(np.flatnonzero(np.all(candidates == seed, axis=1))[0]) for seed in seeds]]
-    reseeded = _retimed(seeds, deltas, speed)
+    logs = np.log(candidates)
+    chosen = _distinct_best(logs, cost, _RESEEDED)
+    speed = np.zeros((len(chosen), n + 2))
+    speed[:, 0] = np.linalg.norm(v0)
+    speed[:, 1:-1] = np.linalg.norm(velocity[chosen], axis=-1)
+    reseeded = _retimed(candidates[chosen], deltas, speed)
     more, _ = evaluate(reseeded, deltas, v0, a0)
     candidates = np.concatenate([candidates, reseeded])
+    logs = np.concatenate([logs, np.log(reseeded)])
     cost = np.concatenate([cost, np.where(np.isfinite(more), more, np.inf)])
-    starts = _distinct_best(candidates, cost, _BASINS.get(n, _MANY_BASINS))
+    starts = candidates[_distinct_best(logs, cost, _BASINS.get(n, _MANY_BASINS))]
     if not len(starts):
         raise PlanningError('no finite-cost passage times exist for this movement '
                             '(the request is beyond floating-point range)')
@@ -211,9 +217,31 @@ def _simplex_grid(n, divisions):
     return gaps
 
 
-def _distinct_best(candidates, cost, count):
-    """Pick up to ``count`` low-cost candidates apart from each other in log-gap space."""
-    logs = np.log(candidates)
+def _screen(candidates, deltas, v0, a0):
+    """
+    Return costs (inf where not finite) and via-point velocities of candidate timings.
+
+    By the cheaper velocity-acceleration solve (fixed_times.screen_costs)
+    where every segment is at least SCREEN_SEGMENT long, else by the dense
+    solve of the knot derivatives.
+    """
+    long = candidates.min(axis=1) >= SCREEN_SEGMENT
+    if long.all():
+        cost, velocity = screen_costs(candidates, deltas, v0, a0)
+    else:
+        cost = np.empty(len(candidates))
+        velocity = np.empty((len(candidates), len(deltas) - 1, len(v0)))
+        if long.any():
+            cost[long], velocity[long] = screen_costs(candidates[long], deltas, v0, a0)
+        short = ~long
+        states = knot_derivatives(candidates[short], deltas, v0, a0, dense=True)
+        cost[short] = costs_from_derivatives(candidates[short], states)
+        velocity[short] = states[:, 1:-1, 0]
+    return np.where(np.isfinite(cost), cost, np.inf), velocity
+
+
+def _distinct_best(logs, cost, count):
+    """Return indices of up to ``count`` low-cost rows of log gaps ``logs``, apart in log space."""
     remaining = cost.copy()
     chosen = []
     while len(chosen) < count:
@@ -223,7 +251,7 @@ def _distinct_best(candidates, cost, count):
         chosen.append(best)
         near = np.abs(logs - logs[best]).max(axis=1) <= 0.5
         remaining[near] = np.inf
-    return candidates[chosen]
+    return chosen
 
 
 def _softmax(z):
