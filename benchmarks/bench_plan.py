@@ -2,7 +2,8 @@
 """
 Time trajectory.plan() and trajectory evaluation; print a Markdown table.
 
-    .venv/bin/python benchmarks/bench_plan.py [--repeats N] [--tree DIR] [--max-vias N]
+    .venv/bin/python benchmarks/bench_plan.py [--repeats N] [--tree DIR | --only-tree DIR]
+        [--max-vias N]
 
 Each row plans random 2-axis movements (fixed seed, via points drawn in a
 1 m box, start at rest unless stated) and reports the median and 95th
@@ -11,12 +12,17 @@ process (less disturbed when other programs share the cores). "crowded"
 rows put a second via point 0.1 mm beside the first. Evaluation throughput is
 position + velocity at 10 000 times, in samples per second.
 
-``--tree DIR`` imports ``minjerk_ros`` from another checkout (for a
-before/after table: ``git archive <commit> | tar -x -C DIR``); rows with more
-than ``--max-vias`` via points are skipped (the old search took seconds).
+``--tree DIR`` compares another checkout with this one (for a before/after
+table: ``git archive <commit> | tar -x -C DIR``): both are imported into this
+process and every case is planned by the two in turn (the order alternating
+from case to case), so that both see the same machine load; the table then
+gives both CPU medians and their ratio. ``--only-tree`` times that checkout
+alone. Rows with more than ``--max-vias`` via points are skipped in the
+other tree (the old search took seconds).
 """
 
 import argparse
+import importlib
 import os
 import platform
 import sys
@@ -56,6 +62,38 @@ def time_plans(plan, vias, repeats, moving=False, fixed_times=False, crowded=Fal
     return np.array(wall), np.array(cpu)
 
 
+def time_pair(plans, vias, repeats, moving=False, fixed_times=False, crowded=False):
+    """Return CPU times in seconds ``(2, repeats)`` of two plan()s, interleaved per case."""
+    rng = np.random.default_rng(2026 + vias)
+    cases = list(_cases(rng, vias, repeats, moving, crowded))
+    for plan in plans:
+        for start, goal, duration, points, kwargs in cases[:2]:  # warm caches
+            plan(start, goal, duration, points, **kwargs)
+    cpu = np.zeros((2, repeats))
+    for index, (start, goal, duration, points, kwargs) in enumerate(cases):
+        if fixed_times:
+            kwargs = dict(kwargs, via_times=np.linspace(0, duration, vias + 2)[1:-1])
+        for which in ((0, 1) if index % 2 else (1, 0)):
+            begin = time.process_time()
+            plans[which](start, goal, duration, points, **kwargs)
+            cpu[which, index] = time.process_time() - begin
+    return cpu
+
+
+def load_plan(tree):
+    """Import ``minjerk_ros.trajectory.plan`` from checkout ``tree`` (modules then forgotten)."""
+    def forget():
+        for name in [m for m in sys.modules if m.split('.')[0] == 'minjerk_ros']:
+            del sys.modules[name]
+    forget()
+    sys.path.insert(0, os.path.abspath(tree))
+    try:
+        return importlib.import_module('minjerk_ros.trajectory').plan
+    finally:
+        sys.path.pop(0)
+        forget()
+
+
 def evaluation_rate(plan, vias, repeats=50):
     """Return samples per second of position + velocity on 10 000 times."""
     traj = plan([0.0, 0.0], [0.3, 0.1], 2.0, np.random.default_rng(1).uniform(0, 0.3, (vias, 2)))
@@ -81,32 +119,58 @@ ROWS = [  # label, via points, moving start, fixed times, crowded, repeats divis
 
 def main(argv=None):
     """Run the benchmark and print the table."""
+    here = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..')
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--repeats', type=int, default=400,
                         help='plan() calls per row (default 400; fewer for many via points)')
-    parser.add_argument('--tree', default=os.path.join(os.path.dirname(
-        os.path.abspath(__file__)), '..'), help='checkout to import minjerk_ros from')
+    parser.add_argument('--tree', default=None,
+                        help='another checkout to compare with this one, case by case')
+    parser.add_argument('--only-tree', default=None, help='time this checkout alone')
     parser.add_argument('--max-vias', type=int, default=1000,
-                        help='skip rows with more via points than this')
+                        help='skip rows with more via points than this in the other tree')
     args = parser.parse_args(argv)
-    sys.path.insert(0, os.path.abspath(args.tree))
-    from minjerk_ros.trajectory import plan
-    print(f'python {platform.python_version()}, numpy {np.__version__}, '
-          f'{os.cpu_count()} cores, {platform.processor() or platform.machine()}, '
-          f'load average {os.getloadavg()[0]:.1f}, tree {os.path.abspath(args.tree)}')
+    header = (f'python {platform.python_version()}, numpy {np.__version__}, '
+              f'{os.cpu_count()} cores, {platform.processor() or platform.machine()}, '
+              f'load average {os.getloadavg()[0]:.1f}')
+    if args.tree is None:
+        tree = args.only_tree or here
+        plan = load_plan(tree)
+        print(f'{header}, tree {os.path.abspath(tree)}')
+        print()
+        print('| via points | plan() median | plan() p95 | CPU median | evaluation (pos+vel) |')
+        print('|---|---:|---:|---:|---:|')
+        for label, vias, moving, fixed, crowded, divisor in ROWS:
+            if vias > args.max_vias:
+                continue
+            repeats = max(5, args.repeats // divisor)
+            wall, cpu = time_plans(plan, vias, repeats, moving, fixed, crowded)
+            wall, cpu = wall * 1e3, cpu * 1e3
+            rate = evaluation_rate(plan, vias) if not (moving or fixed or crowded) else None
+            rate_text = f'{rate / 1e6:.1f} M samples/s' if rate else ''
+            print(f'| {label} | {np.median(wall):,.2f} ms | {np.percentile(wall, 95):,.2f} ms '
+                  f'| {np.median(cpu):,.2f} ms | {rate_text} |', flush=True)
+        return
+    plans = (load_plan(args.tree), load_plan(here))
+    print(f'{header}; before = {os.path.abspath(args.tree)}, now = {os.path.abspath(here)}, '
+          f'interleaved case by case')
     print()
-    print('| via points | plan() median | plan() p95 | CPU median | evaluation (pos+vel) |')
+    print('| via points | before: CPU median | now: CPU median | now / before '
+          '| now: CPU p95 |')
     print('|---|---:|---:|---:|---:|')
     for label, vias, moving, fixed, crowded, divisor in ROWS:
-        if vias > args.max_vias:
-            continue
         repeats = max(5, args.repeats // divisor)
-        wall, cpu = time_plans(plan, vias, repeats, moving, fixed, crowded)
-        wall, cpu = wall * 1e3, cpu * 1e3
-        rate = evaluation_rate(plan, vias) if not (moving or fixed or crowded) else None
-        rate_text = f'{rate / 1e6:.1f} M samples/s' if rate else ''
-        print(f'| {label} | {np.median(wall):,.2f} ms | {np.percentile(wall, 95):,.2f} ms '
-              f'| {np.median(cpu):,.2f} ms | {rate_text} |', flush=True)
+        if vias > args.max_vias:
+            cpu = time_plans(plans[1], vias, repeats, moving, fixed, crowded)[1][None] * 1e3
+            before = '—'
+            ratio = ''
+        else:
+            cpu = time_pair(plans, vias, repeats, moving, fixed, crowded) * 1e3
+            before = f'{np.median(cpu[0]):,.2f} ms'
+            ratio = f'{np.median(cpu[-1]) / np.median(cpu[0]):.2f}'
+        print(f'| {label} | {before} | {np.median(cpu[-1]):,.2f} ms | {ratio} '
+              f'| {np.percentile(cpu[-1], 95):,.2f} ms |', flush=True)
+    print()
+    print(f'load average after: {os.getloadavg()[0]:.1f}')
 
 
 if __name__ == '__main__':

@@ -119,6 +119,10 @@ for _row, _col, _power, _value in [
         (2, 0, 0, 1.0), (2, 3, 3, -1.0 / 24.0), (3, 3, 3, 1.0 / 120.0)]:
     _RIGHT[_power, _row, _col] = _value
 
+# The derivative with respect to h of both tables' coefficients (rows of
+# _LEFT then of _RIGHT, (8, 4) per segment) is (0, 1, 2h, 3h^2) @ RELATION_RATES.
+RELATION_RATES = np.concatenate([_LEFT, _RIGHT], axis=1).reshape(4, 32)
+
 
 def knot_derivatives(steps, deltas, v0, a0, dense=False):
     """
@@ -202,6 +206,11 @@ def _dense_matrix(steps):
     matrix = np.zeros((batch, size * size))
     matrix[:, flat] = (steps[:, segment] ** power) * value
     return matrix.reshape(batch, size, size)
+
+
+def dense_inverse(steps):
+    """Return the inverses of the dense systems of rows of segment lengths ``steps``."""
+    return np.linalg.inv(_dense_matrix(steps))
 
 
 def dense_derivatives(steps, deltas, v0, a0):

@@ -18,9 +18,9 @@ from functools import lru_cache
 from itertools import combinations
 
 from minjerk_ros.errors import PlanningError
-from minjerk_ros.fixed_times import cost_hessian, costs_from_derivatives, \
-    dense_derivatives, DENSE_VIA_LIMIT, gradient_from_derivatives, knot_derivatives, \
-    screen_costs, state_sensitivities
+from minjerk_ros.fixed_times import cost_hessian, costs_from_derivatives, dense_inverse, \
+    DENSE_VIA_LIMIT, gradient_from_derivatives, knot_derivatives, RELATION_RATES, screen_costs, \
+    state_sensitivities
 from minjerk_ros.tau1 import tau1_polynomial, tau1_roots
 import numpy as np
 
@@ -222,10 +222,13 @@ def _screen(candidates, deltas, v0, a0):
     Return costs (inf where not finite) and via-point velocities of candidate timings.
 
     By the cheaper velocity-acceleration solve (fixed_times.screen_costs)
-    where every segment is at least SCREEN_SEGMENT long, else by the dense
-    solve of the knot derivatives.
+    where every segment is at least SCREEN_SEGMENT long and there are few
+    via points (the grid's hundreds of candidates), else by the dense or
+    knot-by-knot solve of the knot derivatives.
     """
     long = candidates.min(axis=1) >= SCREEN_SEGMENT
+    if len(deltas) - 1 not in _GRID_DIVISIONS:
+        long[:] = False   # a few candidates: the screen's Python loops cost more
     if long.all():
         cost, velocity = screen_costs(candidates, deltas, v0, a0)
     else:
@@ -282,49 +285,80 @@ def _newton(z, deltas, v0, a0, abandon=False):
     certified every start costlier than it at its current point stops too.
     Returns gaps, costs, d cost / d tau and the certificate of every start.
     """
+    # (The bookkeeping of the few starts is in Python lists: numpy calls on
+    # arrays of three elements cost more than the arithmetic.)
     count = len(z)
     gaps, states, cost, gradient, inverse = _evaluate(z, deltas, v0, a0)
+    residual = stationarity(gaps, cost, gradient).tolist()
+    costs = cost.tolist()
     step = np.zeros_like(z)
-    certified = np.zeros(count, dtype=bool)
-    factor = np.ones(count)
-    active = np.arange(count)
-    fresh = np.ones(count, dtype=bool)   # at a new point: its step is not known yet
+    step_size = [0.0] * count
+    certified = [False] * count
+    factor = [1.0] * count
+    fresh = [True] * count   # at a new point: its step is not known yet
+    active = list(range(count))
     for _ in range(NEWTON_ITERATIONS):
-        residual = stationarity(gaps[active], cost[active], gradient[active])
-        done = residual <= HAMILTONIAN_TOLERANCE
-        certified[active[done]] = True
-        done |= _joined_cheaper(z, cost, active) | (factor[active] < 1e-6)
-        if abandon and certified.any():
-            done |= cost[active] > cost[certified].min()
+        done = {i for i in active if residual[i] <= HAMILTONIAN_TOLERANCE}
+        for i in done:
+            certified[i] = True
+        done.update(i for i in active if factor[i] < 1e-6)
+        if count > 1:
+            done.update(_joined_cheaper(z, costs, active))
+        if abandon and any(certified):
+            least = min(c for c, ok in zip(costs, certified) if ok)
+            done.update(i for i in active if costs[i] > least)
         # The Hessian (the costly part) only where a step will be taken.
-        need = active[~done & fresh[active]]
-        if need.size:
-            step[need] = _newton_step(z[need], gaps[need], states[need], gradient[need],
-                                      deltas, None if inverse is None else inverse[need])
-            fresh[need] = False
-        small = ~done & (np.abs(step[active]).max(axis=1) <= _STEP_TOLERANCE)
-        certified[active[small]] = True
-        done |= small
-        residual = residual[~done]
-        active = active[~done]
-        if not active.size:
+        need = [i for i in active if i not in done and fresh[i]]
+        if need:
+            rows = _rows(need, count)
+            step[rows] = _newton_step(z[rows], gaps[rows], states[rows], gradient[rows],
+                                      deltas, None if inverse is None else inverse[rows])
+            for i, size in zip(need, np.abs(step[rows]).max(axis=1).tolist()):
+                step_size[i] = size
+                fresh[i] = False
+        for i in active:
+            if i not in done and step_size[i] <= _STEP_TOLERANCE:
+                certified[i] = True
+                done.add(i)
+        active = [i for i in active if i not in done]
+        if not active:
             break
-        trial = z[active] - factor[active, None] * step[active]
+        rows = _rows(active, count)
+        trial = z[rows] - np.array([factor[i] for i in active])[:, None] * step[rows]
         t_gaps, t_states, t_cost, t_gradient, t_inverse = _evaluate(trial, deltas, v0, a0)
+        t_residual = stationarity(t_gaps, t_cost, t_gradient).tolist()
+        t_costs = t_cost.tolist()
+        inside = (t_gaps.min(axis=1) >= MIN_GAP).tolist()
         # Lower cost; or, within the cost's round-off, closer to stationary.
-        better = (t_gaps.min(axis=1) >= MIN_GAP) & (
-            (t_cost < cost[active]) | ((t_cost <= cost[active] * (1.0 + 1e-12)) & (
-                stationarity(t_gaps, t_cost, t_gradient) < residual)))
-        moved = active[better]
-        z[moved], gaps[moved], cost[moved] = trial[better], t_gaps[better], t_cost[better]
-        states[moved], gradient[moved] = t_states[better], t_gradient[better]
-        if inverse is not None:
-            inverse[moved] = t_inverse[better]
-        fresh[moved] = True
-        factor[moved] = 1.0
-        factor[active[~better]] *= 0.25
-    certified |= stationarity(gaps, cost, gradient) <= HAMILTONIAN_TOLERANCE
+        better = [inside[k] and (t_costs[k] < costs[i] or (
+            t_costs[k] <= costs[i] * (1.0 + 1e-12) and t_residual[k] < residual[i]))
+            for k, i in enumerate(active)]
+        moved = [i for i, ok in zip(active, better) if ok]
+        if moved:
+            if len(moved) == count:   # every start moved: take the trial arrays
+                z, gaps, cost, states, gradient, inverse = \
+                    trial, t_gaps, t_cost, t_states, t_gradient, t_inverse
+            else:
+                kept = [k for k, ok in enumerate(better) if ok]
+                rows = _rows(moved, count)
+                z[rows], gaps[rows], cost[rows] = trial[kept], t_gaps[kept], t_cost[kept]
+                states[rows], gradient[rows] = t_states[kept], t_gradient[kept]
+                if inverse is not None:
+                    inverse[rows] = t_inverse[kept]
+        for k, i in enumerate(active):
+            if better[k]:
+                costs[i], residual[i] = t_costs[k], t_residual[k]
+                fresh[i] = True
+                factor[i] = 1.0
+            else:
+                factor[i] *= 0.25
+    certified = np.array(certified) | (np.array(residual) <= HAMILTONIAN_TOLERANCE)
     return gaps, cost, gradient, certified
+
+
+def _rows(indices, count):
+    """Index rows ``indices`` (a list): a slice when it is every row (no copy)."""
+    return slice(None) if len(indices) == count else indices
 
 
 def _evaluate(z, deltas, v0, a0):
@@ -336,11 +370,34 @@ def _evaluate(z, deltas, v0, a0):
     """
     gaps = _softmax(z)
     if gaps.shape[1] - 1 <= DENSE_VIA_LIMIT:
-        states, inverse = dense_derivatives(gaps, deltas, v0, a0)
+        inverse = dense_inverse(gaps)
+        states = _dense_states(gaps, deltas, v0, a0, inverse)
     else:
         states, inverse = knot_derivatives(gaps, deltas, v0, a0), None
     return gaps, states, costs_from_derivatives(gaps, states), \
         gradient_from_derivatives(gaps, states), inverse
+
+
+def _dense_states(gaps, deltas, v0, a0, inverse):
+    """Return fixed_times.dense_derivatives' states from the inverse, with fewer operations."""
+    batch, segments = gaps.shape
+    dim = deltas.shape[1]
+    rhs = np.zeros((batch, segments, 4, dim))
+    rhs[:, :, 3] = deltas / gaps[:, :, None]
+    moving = v0.any() or a0.any()
+    if moving:   # the start's known velocity and acceleration (fixed_times._dense)
+        first = gaps[:, :1]
+        rhs[:, 0, 1] = a0
+        rhs[:, 0, 2] = v0 + first * a0
+        rhs[:, 0, 3] -= v0 + 0.5 * first * a0
+    unknowns = inverse @ rhs.reshape(batch, 4 * segments, dim)
+    states = np.empty((batch, segments + 1, 4, dim))
+    flat = states.reshape(batch, -1, dim)
+    flat[:, 0], flat[:, 1] = v0, a0
+    flat[:, 2:-4] = unknowns[:, :-2]
+    flat[:, -4:-2] = 0.0
+    flat[:, -2:] = unknowns[:, -2:]
+    return states
 
 
 _STEP_TOLERANCE = 1e-10
@@ -354,7 +411,9 @@ def _newton_step(z, gaps, states, gradient, deltas, inverse=None):
     knot states (fixed_times.cost_hessian), carried to z = log gaps through
     the softmax by the chain rule.
     """
-    sensitivities = state_sensitivities(gaps, deltas, states, inverse=inverse)
+    if inverse is not None:   # few via points: fewer, larger operations
+        return _dense_step(z, gaps, gradient, _dense_hessian(gaps, deltas, states, inverse))
+    sensitivities = state_sensitivities(gaps, deltas, states)
     hessian_tau = cost_hessian(gaps, states, sensitivities)
     # d tau_i / d z_a = sum over k <= i of A[k, a], A = diag(h) - h h^T: the
     # Jacobian is C A with C the partial-sum operator, so both the gradient
@@ -386,11 +445,89 @@ def _newton_step(z, gaps, states, gradient, deltas, inverse=None):
     return step
 
 
-def _joined_cheaper(z, cost, active):
-    """Tell for each active start whether a cheaper start is at the same point."""
+def _dense_step(z, gaps, gradient, hessian_tau):
+    """
+    Return _newton_step's step from d^2 cost / d tau^2, by small matrix products.
+
+    The same chain rule (J = C A, C the partial sums, A = diag(h) - h h^T)
+    as products with C and A: J^T H J = A^T (C^T H C) A, and the second
+    derivatives of the softmax add diag(u) - u h^T - h u^T with u the
+    gradient in z; only the columns of z_1 .. z_n (the gauge keeps z_0).
+    """
+    count, width = gaps.shape
+    partial = _partial_sums(width)                                # C, (n, n + 1)
+    weighted = (gradient @ partial) * gaps                        # h * C^T g
+    log_gradient = weighted - weighted.sum(axis=1, keepdims=True) * gaps
+    eye = _EYES[width]
+    jacobian = (eye * gaps[:, None, :] - gaps[:, :, None] * gaps[:, None, :])[:, :, 1:]   # A
+    u, h = log_gradient[:, 1:], gaps[:, 1:]
+    outer = u[:, :, None] * h[:, None, :]
+    curvature = (np.swapaxes(jacobian, 1, 2) @ (partial.T @ hessian_tau @ partial) @ jacobian
+                 + _EYES[width - 1] * u[:, None, :] - outer - np.swapaxes(outer, 1, 2))
+    step = np.zeros_like(z)
+    step[:, 1:] = _descent_step(curvature, u)
+    return step
+
+
+@lru_cache(maxsize=32)
+def _partial_sums(width):
+    """C ``(width - 1, width)``: tau_i = sum over k <= i of h_k."""
+    partial = np.tril(np.ones((width - 1, width)))
+    partial.flags.writeable = False
+    return partial
+
+
+_EYES = [np.eye(width) for width in range(DENSE_VIA_LIMIT + 3)]
+
+
+def _dense_hessian(gaps, deltas, states, inverse):
+    """
+    Return d^2 cost / d tau^2 ``(batch, n, n)`` from the dense system's inverse.
+
+    fixed_times.state_sensitivities and cost_hessian with fewer operations
+    (the search's few via points, where the number of numpy calls is the
+    cost): d(M x)/dh_k is nonzero only in segment k's four rows, so the
+    sensitivities are the inverse's four columns of segment k times them,
+    for all k in one product, and only the snap of every knot and the
+    velocity of every via point are taken from them.
+    """
+    batch, segments = gaps.shape
+    size = 4 * segments
+    h = gaps[:, :, None]
+    rates = np.concatenate([np.zeros_like(h), np.ones_like(h), 2.0 * h, 3.0 * h * h], axis=2)
+    derivative = (rates @ RELATION_RATES).reshape(batch, segments, 8, 4)   # d/dh of _LEFT, _RIGHT
+    own = -(derivative[:, :, :4] @ states[:, :-1] + derivative[:, :, 4:] @ states[:, 1:])
+    own[:, :, 3] -= deltas[None] / (h * h)
+    snap_index, velocity_index = _unknown_indices(segments)
+    columns = inverse.reshape(batch, size, segments, 4).transpose(0, 2, 1, 3)
+    d_snap = columns[:, :, snap_index] @ own                  # [b, k, knot, dim]
+    d_velocity = columns[:, :, velocity_index] @ own          # [b, k, via, dim]
+    snap = states[:, :, 3]
+    fifth = (snap[:, 1:] - snap[:, :-1]) / h                              # (b, m, dim)
+    d_fifth = (d_snap[:, :, 1:] - d_snap[:, :, :-1]) / h[:, None]         # (b, k, m, dim)
+    index = np.arange(segments)
+    d_fifth[:, index, index] -= fifth / h
+    jump = fifth[:, 1:] - fifth[:, :-1]                                  # (b, i, dim)
+    d_jump = d_fifth[:, :, 1:] - d_fifth[:, :, :-1]                      # (b, k, i, dim)
+    by_gap = 2.0 * (d_jump * states[:, None, 1:-1, 0] + jump[:, None] * d_velocity).sum(axis=3)
+    hessian = by_gap[:, :-1] - by_gap[:, 1:]                             # (b, j, i)
+    return 0.5 * (hessian + np.swapaxes(hessian, 1, 2))
+
+
+@lru_cache(maxsize=32)
+def _unknown_indices(segments):
+    """Where the dense system's unknowns hold each knot's snap and each via point's velocity."""
+    snap = [4 * k + 1 for k in range(segments)] + [4 * segments - 1]
+    velocity = [4 * k - 2 for k in range(1, segments)]
+    return np.array(snap), np.array(velocity)
+
+
+def _joined_cheaper(z, costs, active):
+    """Return the active starts at the same point as a cheaper start (``costs`` a list)."""
     logs = z - z[:, :1]
-    gaps = np.abs(logs[active, None, :] - logs[None, :, :]).max(axis=-1)
-    return ((gaps < 1e-4) & (cost[None, :] < cost[active, None])).any(axis=1)
+    apart = (np.abs(logs[:, None, :] - logs[None, :, :]).max(axis=-1) >= 1e-4).tolist()
+    return [i for i in active
+            if any(costs[j] < costs[i] and not apart[i][j] for j in range(len(costs)))]
 
 
 def _descent_step(hessian, grad):
