@@ -53,6 +53,7 @@ _MAX_STEP = 2.0    # Newton steps change no gap by more than a factor e^2
 # the dense solve of the knot derivatives, measured on the search's own
 # candidates of ordinary, crowded and moving-start cases).
 SCREEN_SEGMENT = 1e-2
+_SPACED_MARGIN = 1e-6
 
 
 def evaluate(steps, deltas, v0, a0):
@@ -102,6 +103,7 @@ def _search(points, deltas, v0, a0):
     n = len(points) - 2
     candidates = _candidates(deltas, v0)
     cost, velocity = _screen(candidates, deltas, v0, a0)
+    spaced = min(cost[_CHORD_POWERS.index(0.0)], cost[_CHORD_POWERS.index(1.0)])
     # Crowded via points have narrow valleys that no grid resolves: a via
     # point delta from its neighbour is passed about delta / speed later.
     # Re-time the best candidates' short segments by the speed their own
@@ -112,7 +114,11 @@ def _search(points, deltas, v0, a0):
     speed[:, 0] = np.linalg.norm(v0)
     speed[:, 1:-1] = np.linalg.norm(velocity[chosen], axis=-1)
     reseeded = _retimed(candidates[chosen], deltas, speed)
-    more, _ = evaluate(reseeded, deltas, v0, a0)
+    if n <= DENSE_VIA_LIMIT:
+        more = costs_from_derivatives(reseeded, _dense_states(reseeded, deltas, v0, a0,
+                                                              dense_inverse(reseeded)))
+    else:
+        more, _ = evaluate(reseeded, deltas, v0, a0)
     candidates = np.concatenate([candidates, reseeded])
     logs = np.concatenate([logs, np.log(reseeded)])
     cost = np.concatenate([cost, np.where(np.isfinite(more), more, np.inf)])
@@ -129,7 +135,11 @@ def _search(points, deltas, v0, a0):
         best = int(np.argmin(cost))
     gaps, cost, gradient = gaps[best], cost[best], gradient[best]
     # Never costlier than evenly spaced or chord-length timing, by the
-    # solver plan() itself uses for the curve.
+    # solver plan() itself uses for the curve. (Not solved again when the
+    # certified optimum is cheaper by far more than the solvers differ: the
+    # screen's costs of those two timings agree with that solver's to 1e-11.)
+    if certified[best] and np.isfinite(spaced) and cost < spaced * (1.0 - _SPACED_MARGIN):
+        return np.cumsum(gaps)[:-1]
     chords = np.linalg.norm(deltas, axis=1)
     rows = np.vstack([gaps, _normalised(np.vstack([np.ones_like(chords), chords]))])
     final = costs_from_derivatives(rows, knot_derivatives(
@@ -374,8 +384,23 @@ def _evaluate(z, deltas, v0, a0):
         states = _dense_states(gaps, deltas, v0, a0, inverse)
     else:
         states, inverse = knot_derivatives(gaps, deltas, v0, a0), None
-    return gaps, states, costs_from_derivatives(gaps, states), \
-        gradient_from_derivatives(gaps, states), inverse
+    return (gaps, states) + _cost_and_gradient(gaps, states) + (inverse,)
+
+
+def _cost_and_gradient(gaps, states):
+    """Return fixed_times.costs_from_derivatives and gradient_from_derivatives together."""
+    h = gaps[:, :, None]
+    jerk = states[:, :-1, 2]
+    snap = states[:, :, 3]
+    change = snap[:, 1:] - snap[:, :-1]
+    slope = snap[:, :-1] * h
+    curve = change * (0.5 * h)
+    density = (jerk * (jerk + slope + (2.0 / 3.0) * curve) + slope * (slope / 3.0 + 0.5 * curve)
+               + curve * curve / 5.0)
+    fifth = change / h
+    jump = fifth[:, 1:] - fifth[:, :-1]
+    return (density.sum(axis=2) * gaps).sum(axis=1), \
+        2.0 * (jump * states[:, 1:-1, 0]).sum(axis=-1)
 
 
 def _dense_states(gaps, deltas, v0, a0, inverse):
@@ -478,6 +503,10 @@ def _partial_sums(width):
 
 
 _EYES = [np.eye(width) for width in range(DENSE_VIA_LIMIT + 3)]
+# fixed_times.RELATION_RATES as [power of h, row, left knot's 4 | right knot's 4 columns],
+# times the power (d/dh of h^p = p h^(p - 1)).
+_RATES = np.concatenate(np.split(RELATION_RATES.reshape(4, 8, 4), 2, axis=1), axis=2).reshape(
+    4, 32) * np.arange(4.0)[:, None]
 
 
 def _dense_hessian(gaps, deltas, states, inverse):
@@ -494,19 +523,19 @@ def _dense_hessian(gaps, deltas, states, inverse):
     batch, segments = gaps.shape
     size = 4 * segments
     h = gaps[:, :, None]
-    rates = np.concatenate([np.zeros_like(h), np.ones_like(h), 2.0 * h, 3.0 * h * h], axis=2)
-    derivative = (rates @ RELATION_RATES).reshape(batch, segments, 8, 4)   # d/dh of _LEFT, _RIGHT
-    own = -(derivative[:, :, :4] @ states[:, :-1] + derivative[:, :, 4:] @ states[:, 1:])
+    # d/dh of segment k's coefficients on [left knot | right knot], (4, 8).
+    derivative = (_RATES[1] + h * _RATES[2] + (h * h) * _RATES[3]).reshape(batch, segments, 4, 8)
+    ends = np.concatenate([states[:, :-1], states[:, 1:]], axis=2)       # (b, k, 8, dim)
+    own = -(derivative @ ends)
     own[:, :, 3] -= deltas[None] / (h * h)
-    snap_index, velocity_index = _unknown_indices(segments)
+    index = _unknown_indices(segments)
     columns = inverse.reshape(batch, size, segments, 4).transpose(0, 2, 1, 3)
-    d_snap = columns[:, :, snap_index] @ own                  # [b, k, knot, dim]
-    d_velocity = columns[:, :, velocity_index] @ own          # [b, k, via, dim]
+    picked = columns[:, :, index] @ own                      # [b, k, knot or via, dim]
+    d_snap, d_velocity = picked[:, :, :segments + 1], picked[:, :, segments + 1:]
     snap = states[:, :, 3]
     fifth = (snap[:, 1:] - snap[:, :-1]) / h                              # (b, m, dim)
-    d_fifth = (d_snap[:, :, 1:] - d_snap[:, :, :-1]) / h[:, None]         # (b, k, m, dim)
-    index = np.arange(segments)
-    d_fifth[:, index, index] -= fifth / h
+    d_fifth = (d_snap[:, :, 1:] - d_snap[:, :, :-1]) / h[:, None] \
+        - _EYES[segments][:, :, None] * (fifth / h)[:, None]              # (b, k, m, dim)
     jump = fifth[:, 1:] - fifth[:, :-1]                                  # (b, i, dim)
     d_jump = d_fifth[:, :, 1:] - d_fifth[:, :, :-1]                      # (b, k, i, dim)
     by_gap = 2.0 * (d_jump * states[:, None, 1:-1, 0] + jump[:, None] * d_velocity).sum(axis=3)
@@ -516,10 +545,10 @@ def _dense_hessian(gaps, deltas, states, inverse):
 
 @lru_cache(maxsize=32)
 def _unknown_indices(segments):
-    """Where the dense system's unknowns hold each knot's snap and each via point's velocity."""
+    """Where the dense system's unknowns hold each knot's snap, then each via point's velocity."""
     snap = [4 * k + 1 for k in range(segments)] + [4 * segments - 1]
     velocity = [4 * k - 2 for k in range(1, segments)]
-    return np.array(snap), np.array(velocity)
+    return np.array(snap + velocity)
 
 
 def _joined_cheaper(z, costs, active):
@@ -545,19 +574,25 @@ def _descent_step(hessian, grad):
         np.linalg.cholesky(scaled)   # positive definite: plain Newton, all rows at once
         step = _solve(scaled, grad * norm) * norm
     except np.linalg.LinAlgError:
-        step = np.zeros_like(grad)
-        eye = np.eye(grad.shape[1])
-        for row in range(len(grad)):
-            for shift in _SHIFTS:
-                try:
-                    np.linalg.cholesky(scaled[row] + shift * eye)
-                except np.linalg.LinAlgError:
-                    continue
-                step[row] = _solve((scaled[row] + shift * eye)[None],
-                                   (grad[row] * norm[row])[None])[0] * norm[row]
-                break
+        step = _shifted_steps(scaled, grad, norm)
     largest = np.abs(step).max(axis=1, keepdims=True)
     return step * np.minimum(1.0, _MAX_STEP / np.maximum(largest, 1e-300))
+
+
+def _shifted_steps(scaled, grad, norm):
+    """Return _descent_step's steps row by row, each shifted until positive definite."""
+    step = np.zeros_like(grad)
+    eye = np.eye(grad.shape[1])
+    for row in range(len(grad)):
+        for shift in _SHIFTS:
+            try:
+                np.linalg.cholesky(scaled[row] + shift * eye)
+            except np.linalg.LinAlgError:
+                continue
+            step[row] = _solve((scaled[row] + shift * eye)[None],
+                               (grad[row] * norm[row])[None])[0] * norm[row]
+            break
+    return step
 
 
 _SHIFTS = (0.0,) + tuple(10.0 ** np.arange(-10.0, 7.0, 2.0))
