@@ -16,6 +16,7 @@ Normalised time and lengths throughout (docs/math.md).
 
 from functools import lru_cache
 from itertools import combinations
+from math import isfinite
 
 from minjerk_ros.errors import PlanningError
 from minjerk_ros.fixed_times import cost_hessian, costs_from_derivatives, dense_inverse, \
@@ -205,8 +206,8 @@ def _retimed(gaps, deltas, speed):
     """
     chords = np.linalg.norm(deltas, axis=1)
     fastest = np.maximum(speed[:, :-1], speed[:, 1:])
-    with np.errstate(divide='ignore'):
-        travel = np.where(fastest > 0.0, chords / fastest, np.inf)
+    moving = fastest > 0.0
+    travel = np.where(moving, chords / np.where(moving, fastest, 1.0), np.inf)
     short = np.minimum(gaps, travel)
     # Keep the total: the shortened gaps' time goes to the others in proportion.
     spare = 1.0 - short.sum(axis=1, keepdims=True)
@@ -255,15 +256,20 @@ def _screen(candidates, deltas, v0, a0):
 
 def _distinct_best(logs, cost, count):
     """Return indices of up to ``count`` low-cost rows of log gaps ``logs``, apart in log space."""
+    columns = np.ascontiguousarray(logs.T)
     remaining = cost.copy()
     chosen = []
     while len(chosen) < count:
         best = int(np.argmin(remaining))
-        if not np.isfinite(remaining[best]):
+        if not isfinite(remaining[best]):
             break
         chosen.append(best)
-        near = np.abs(logs - logs[best]).max(axis=1) <= 0.5
-        remaining[near] = np.inf
+        # Farther than 0.5 in some log gap (column by column: cheaper than a
+        # reduction over the short axis).
+        far = np.abs(columns[0] - columns[0, best]) > 0.5
+        for column in columns[1:]:
+            far |= np.abs(column - column[best]) > 0.5
+        remaining[~far] = np.inf
     return chosen
 
 

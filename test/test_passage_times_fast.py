@@ -1,0 +1,198 @@
+"""
+The passage-time search's fast paths against the general ones, on awkward cases.
+
+For two and three via points the search screens its starting grid by the
+velocity-acceleration solve (``fixed_times.screen_costs``), computes the
+Hessian from the dense system's inverse (``passage_times._dense_hessian``)
+and carries it to log gaps by small matrix products (``_dense_step``), and
+does not solve even and chord-length timing again when the optimum is far
+cheaper than their screened costs. Each is compared here with the general
+code (the knot-by-knot solve, ``fixed_times.state_sensitivities`` and
+``cost_hessian``, the partial-sum chain rule) or with the independent solver
+of ``reference_solver``, on crowded, beside-the-start, back-and-forth and
+moving-start geometry.
+"""
+
+from hypothesis import assume, given, HealthCheck, settings, strategies as st
+from minjerk_ros import fixed_times, passage_times
+from minjerk_ros.trajectory import plan, PlanningError
+import numpy as np
+import pytest
+from reference_solver import fixed_cost
+
+pytestmark = pytest.mark.filterwarnings('error')
+
+
+@st.composite
+def awkward_problems(draw, vias=(2, 3)):
+    """Normalised search problems: (deltas, v0, a0), via points crowding or not."""
+    dim = draw(st.integers(1, 3))
+    n = draw(st.sampled_from(vias))
+    coordinate = st.floats(-0.5, 0.5, allow_nan=False)
+    points = np.array(draw(st.lists(st.lists(coordinate, min_size=dim, max_size=dim),
+                                    min_size=n + 2, max_size=n + 2)))
+    kind = draw(st.sampled_from(['ordinary', 'pair', 'beside start', 'beside goal',
+                                 'back and forth']))
+    distance = 10.0 ** draw(st.floats(-5.0, -2.0))
+    direction = np.array(draw(st.lists(st.floats(-1.0, 1.0), min_size=dim, max_size=dim)))
+    assume(np.linalg.norm(direction) > 0.1)
+    offset = distance * direction / np.linalg.norm(direction)
+    if kind == 'pair':
+        i = draw(st.integers(1, n - 1))
+        points[i + 1] = points[i] + offset
+    elif kind == 'beside start':
+        points[1] = points[0] + offset
+    elif kind == 'beside goal':
+        points[n] = points[n + 1] + offset
+    elif kind == 'back and forth':
+        for i in range(2, n + 1):
+            points[i] = points[i - 2] + offset
+    apart = np.linalg.norm(points[:, None] - points[None, :], axis=-1)
+    np.fill_diagonal(apart, np.inf)
+    apart[0, -1] = apart[-1, 0] = np.inf
+    assume(apart.min() >= 0.5 * distance)
+    deltas = np.diff(points, axis=0)
+    v0 = np.zeros(dim)
+    a0 = np.zeros(dim)
+    if draw(st.booleans()):
+        v0 = np.array(draw(st.lists(st.floats(-1.0, 1.0), min_size=dim, max_size=dim)))
+        a0 = np.array(draw(st.lists(st.floats(-3.0, 3.0), min_size=dim, max_size=dim)))
+    return points, deltas, v0, a0
+
+
+SETTINGS = settings(max_examples=60, deadline=None,
+                    suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+
+
+@SETTINGS
+@given(awkward_problems())
+def test_screen_costs_match_the_knot_by_knot_solve_and_the_reference(problem):
+    points, deltas, v0, a0 = problem
+    candidates = passage_times._candidates(deltas, v0)
+    long = candidates[candidates.min(axis=1) >= passage_times.SCREEN_SEGMENT]
+    assume(len(long))
+    cost, velocity = fixed_times.screen_costs(long, deltas, v0, a0)
+    states = fixed_times.knot_derivatives(long, deltas, v0, a0)   # the staircase
+    general = fixed_times.costs_from_derivatives(long, states)
+    np.testing.assert_allclose(cost, general, rtol=1e-10, atol=0)
+    scale = np.abs(states[:, :, 0]).max(axis=(1, 2))[:, None, None]
+    assert (np.abs(velocity - states[:, 1:-1, 0]) <= 1e-9 * scale).all()
+    # And an independent assembly (reference_solver), for a few rows.
+    for row in range(0, len(long), max(1, len(long) // 4)):
+        assert cost[row] == pytest.approx(fixed_cost(points, long[row], v0, a0), rel=1e-9)
+
+
+@SETTINGS
+@given(awkward_problems(vias=(2, 3, 5, 12)), st.integers(0, 2 ** 32 - 1))
+def test_dense_hessian_and_step_match_the_general_path(problem, seed):
+    _, deltas, v0, a0 = problem
+    rng = np.random.default_rng(seed)
+    candidates = passage_times._candidates(deltas, v0)
+    rows = candidates[rng.choice(len(candidates), size=min(3, len(candidates)), replace=False)]
+    z = np.log(rows) + rng.normal(scale=0.3, size=rows.shape)
+    gaps, states, cost, gradient, inverse = passage_times._evaluate(z, deltas, v0, a0)
+    assume(gaps.min() >= passage_times.MIN_GAP)
+    # States, cost and gradient against fixed_times' dense solve (the same
+    # inverse) and, where no segment is extremely short (the dense solve's
+    # accuracy there is what the search resolves, not the curve's), the
+    # knot-by-knot solve.
+    dense, _ = fixed_times.dense_derivatives(gaps, deltas, v0, a0)
+    scale = np.abs(dense).max(axis=(1, 2, 3))[:, None, None, None]
+    assert (np.abs(states - dense) <= 1e-14 * scale).all()
+    np.testing.assert_array_equal(cost, fixed_times.costs_from_derivatives(gaps, states))
+    np.testing.assert_array_equal(gradient, fixed_times.gradient_from_derivatives(gaps, states))
+    ordinary = gaps.min(axis=1) >= 1e-3
+    general = fixed_times.knot_derivatives(gaps[ordinary], deltas, v0, a0)
+    np.testing.assert_allclose(cost[ordinary],
+                               fixed_times.costs_from_derivatives(gaps[ordinary], general),
+                               rtol=1e-9, atol=0)
+    hessian = passage_times._dense_hessian(gaps, deltas, states, inverse)
+    reference = fixed_times.cost_hessian(
+        gaps, states, fixed_times.state_sensitivities(gaps, deltas, states, inverse=inverse))
+    scale = np.abs(reference).max(axis=(1, 2))[:, None, None]
+    assert (np.abs(hessian - reference) <= 1e-11 * scale).all()
+    # The step by small products against the partial-sum chain rule, fed the
+    # same Hessian (the general path's own Hessian differs by round-off,
+    # which an ill-conditioned valley magnifies in the step).
+    fast = passage_times._dense_step(z, gaps, gradient, hessian)
+    slow = _general_step(z, gaps, gradient, hessian)
+    scale = np.abs(slow).max(axis=1)[:, None]
+    assert (np.abs(fast - slow) <= 1e-6 * scale + 1e-300).all()
+
+
+def _general_step(z, gaps, gradient, hessian_tau):
+    """passage_times._newton_step's chain rule for many via points, on a given Hessian."""
+    width = gaps.shape[1]
+    count = len(gaps)
+    after = np.concatenate([np.cumsum(gradient[:, ::-1], axis=1)[:, ::-1],
+                            np.zeros((count, 1))], axis=1)
+    weighted = after * gaps
+    mean = weighted.sum(axis=1)
+    log_gradient = weighted - mean[:, None] * gaps
+    summed = np.zeros((count, width, width))
+    summed[:, :-1, :-1] = np.cumsum(np.cumsum(hessian_tau[:, ::-1, ::-1], axis=1),
+                                    axis=2)[:, ::-1, ::-1]
+    row = (summed * gaps[:, None, :]).sum(axis=2)
+    column = (summed * gaps[:, :, None]).sum(axis=1)
+    middle = (row * gaps).sum(axis=1)
+    curvature = gaps[:, :, None] * gaps[:, None, :] * (
+        summed - row[:, :, None] - column[:, None, :] + middle[:, None, None])
+    diagonal = np.arange(width)
+    curvature[:, diagonal, diagonal] += weighted - mean[:, None] * gaps
+    outer = weighted[:, :, None] * gaps[:, None, :]
+    curvature += (2.0 * mean[:, None, None] * gaps[:, :, None] * gaps[:, None, :]
+                  - outer - np.swapaxes(outer, 1, 2))
+    step = np.zeros_like(z)
+    step[:, 1:] = passage_times._descent_step(curvature[:, 1:, 1:], log_gradient[:, 1:])
+    return step
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+@given(awkward_problems(), st.floats(0.5, 3.0))
+def test_the_plan_is_never_costlier_than_even_or_chord_timing(problem, duration):
+    # The search returns its optimum without solving even and chord-length
+    # timing again when it is far cheaper than their screened costs: check
+    # against the fixed-time plans of those timings.
+    points, _, v0, a0 = problem
+    kwargs = {'start_velocity': v0 / duration, 'start_acceleration': a0 / duration ** 2}
+    try:
+        free = plan(points[0], points[-1], duration, points[1:-1], **kwargs).cost()
+    except PlanningError as error:
+        assert 'below 1e-06 of the duration' in str(error)
+        return
+    chords = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    for weights in (np.ones(len(chords)), chords):
+        times = np.cumsum(weights / weights.sum())[:-1] * duration
+        try:
+            spaced = plan(points[0], points[-1], duration, points[1:-1], via_times=times,
+                          **kwargs).cost()
+        except PlanningError:
+            continue   # a segment below the representable limit
+        assert free <= spaced * (1.0 + 1e-12)
+
+
+def _distinct_best_reference(candidates, cost, count):
+    """Select as first written: the argmin, then drop everything within 0.5."""
+    logs = np.log(candidates)
+    remaining = cost.copy()
+    chosen = []
+    while len(chosen) < count:
+        best = int(np.argmin(remaining))
+        if not np.isfinite(remaining[best]):
+            break
+        chosen.append(best)
+        remaining[np.abs(logs - logs[best]).max(axis=1) <= 0.5] = np.inf
+    return chosen
+
+
+@pytest.mark.parametrize('seed', range(20))
+def test_distinct_best_matches_the_first_selection(seed):
+    rng = np.random.default_rng(seed)
+    width = int(rng.integers(3, 6))
+    candidates = rng.dirichlet(np.ones(width), size=int(rng.integers(5, 300)))
+    cost = np.round(rng.uniform(0, 3, len(candidates)), 1)   # ties
+    cost[rng.random(len(cost)) < 0.1] = np.inf
+    for count in (1, 3, 4, 10):
+        assert passage_times._distinct_best(np.log(candidates), cost, count) == \
+            _distinct_best_reference(candidates, cost, count)
