@@ -8,7 +8,8 @@ several via points the cost is minimised over the segment lengths in
 logarithmic coordinates, where a gap of 1e-6 is as reachable as one of 0.3
 and the stiff valleys of crowded via points are as round as the others:
 candidates (a grid over the simplex, also weighted by the chord lengths, for
-up to three via points; evenly spaced and chord-length timings for more)
+up to three via points, screened by the cheaper velocity-acceleration solve
+where no segment is short; evenly spaced and chord-length timings for more)
 are refined by Newton's method on the analytic gradient, and the least-cost
 result must satisfy the Hamiltonian condition to HAMILTONIAN_TOLERANCE.
 Normalised time and lengths throughout (docs/math.md).
@@ -115,19 +116,32 @@ def _search(points, deltas, v0, a0):
     speed[:, 0] = np.linalg.norm(v0)
     speed[:, 1:-1] = np.linalg.norm(velocity[chosen], axis=-1)
     reseeded = _retimed(candidates[chosen], deltas, speed)
+    screened = len(candidates)
+    evaluated = None
     if n <= DENSE_VIA_LIMIT:
-        more = costs_from_derivatives(reseeded, _dense_states(reseeded, deltas, v0, a0,
-                                                              dense_inverse(reseeded)))
+        # The reseeded timings and the best screened ones in one batch: the
+        # Newton search usually starts from these, evaluated already.
+        batch = np.concatenate([logs[chosen], np.log(reseeded)])
+        evaluated = _evaluate(batch, deltas, v0, a0)
+        more = evaluated[2][len(chosen):]
     else:
         more, _ = evaluate(reseeded, deltas, v0, a0)
     candidates = np.concatenate([candidates, reseeded])
     logs = np.concatenate([logs, np.log(reseeded)])
     cost = np.concatenate([cost, np.where(np.isfinite(more), more, np.inf)])
-    starts = candidates[_distinct_best(logs, cost, _BASINS.get(n, _MANY_BASINS))]
-    if not len(starts):
+    picked = _distinct_best(logs, cost, _BASINS.get(n, _MANY_BASINS))
+    if not picked:
         raise PlanningError('no finite-cost passage times exist for this movement '
                             '(the request is beyond floating-point range)')
-    gaps, cost, gradient, certified = _newton(np.log(starts), deltas, v0, a0,
+    initial = None
+    if evaluated is not None:
+        rows = [len(chosen) + i - screened if i >= screened else
+                chosen.index(i) if i in chosen else None for i in picked]
+        if None not in rows:
+            initial = (batch[rows],) + tuple(None if a is None else a[rows] for a in evaluated)
+    if initial is None:
+        initial = (logs[picked],)
+    gaps, cost, gradient, certified = _newton(*initial, deltas=deltas, v0=v0, a0=a0,
                                               abandon=n >= _ABANDON_FROM)
     # The least-cost certified start, unless an uncertified one is cheaper
     # by more than round-off (then the search has not finished).
@@ -278,7 +292,7 @@ def _softmax(z):
     return w / w.sum(axis=-1, keepdims=True)
 
 
-def _newton(z, deltas, v0, a0, abandon=False):
+def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
     """
     Refine log-gap vectors ``z`` (rows, gaps = softmax(z)) to local minima of the cost.
 
@@ -299,12 +313,13 @@ def _newton(z, deltas, v0, a0, abandon=False):
     its cost can no longer decrease; with ``abandon`` (four or more via
     points, where the result is a local optimum anyway), once a start is
     certified every start costlier than it at its current point stops too.
-    Returns gaps, costs, d cost / d tau and the certificate of every start.
+    ``evaluated``: _evaluate(z), if known. Returns gaps, costs, d cost / d tau
+    and the certificate of every start.
     """
     # (The bookkeeping of the few starts is in Python lists: numpy calls on
     # arrays of three elements cost more than the arithmetic.)
     count = len(z)
-    gaps, states, cost, gradient, inverse = _evaluate(z, deltas, v0, a0)
+    gaps, states, cost, gradient, inverse = evaluated or _evaluate(z, deltas, v0, a0)
     residual = stationarity(gaps, cost, gradient).tolist()
     costs = cost.tolist()
     step = np.zeros_like(z)
