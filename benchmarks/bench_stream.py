@@ -22,10 +22,13 @@ records arrival times, over two windows of ``--seconds`` (10) each:
 Per stream: achieved rate, inter-arrival jitter ``|dt - 1/rate|`` (p50,
 p99, max), the largest gap in periods; per rate and window, the node's
 figures against the baseline's (rate ratio, p99 jitter ratio, largest-gap
-ratio). It prints Markdown tables (for BENCHMARKS.md) with the machine and
-its load average. A measurement, not a test: nothing fails on a slow
-machine. DDS is isolated like the tests: a random ROS_DOMAIN_ID unless one is
-set, discovery limited to this machine.
+ratio), and the CPU used by the node's two processes (requests and the
+publishing process). ``--priority N`` runs the node with ``stream_priority``
+N (0: the publishing process on the normal scheduler). It prints Markdown
+tables (for BENCHMARKS.md) with the machine and its load average. A
+measurement, not a test: nothing fails on a slow machine. DDS is isolated
+like the tests: a random ROS_DOMAIN_ID unless one is set, discovery limited
+to this machine.
 """
 
 import argparse
@@ -52,13 +55,27 @@ def _isolate_dds():
     os.environ.pop('ROS_LOCALHOST_ONLY', None)
 
 
+def _children(pid):
+    """Return the ids of the child processes of ``pid`` (Linux /proc)."""
+    found = []
+    for task in Path(f'/proc/{pid}/task').glob('*/children'):
+        try:
+            found += [int(c) for c in task.read_text().split()]
+        except OSError:
+            pass
+    return found
+
+
 def _cpu_seconds(pid):
-    """Return user + system CPU seconds of process ``pid`` (Linux /proc)."""
-    try:
-        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    except OSError:
-        return float('nan')
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    """Return user + system CPU seconds of process ``pid`` and its children (Linux /proc)."""
+    total = 0.0
+    for one in [pid] + _children(pid):
+        try:
+            fields = Path(f'/proc/{one}/stat').read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            return float('nan')
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    return total
 
 
 def load_average():
@@ -197,23 +214,13 @@ def _end(process):
     process.log.close()
 
 
-# The node's real main(), with its GIL switch interval and yield window replaced
-# (for --switch-interval / --yield-window: what the chosen values are measured against).
-_NODE_WITH = ('import sys, minjerk_ros.node as node; '
-              'node.SWITCH_INTERVAL, node.YIELD_WINDOW = float(sys.argv[1]), float(sys.argv[2]); '
-              'del sys.argv[1:3]; raise SystemExit(node.main())')
-
-
-def node_command(rate, switch_interval=None, yield_window=None):
-    """Return the command that starts the node at ``rate`` (optionally other settings)."""
+def node_command(rate, priority=None):
+    """Return the command that starts the node at ``rate`` (``priority``: stream_priority)."""
     ros_args = ['--ros-args', '-p', f'rate_hz:={rate!r}', '-p', 'stop_duration:=0.0',
                 '-p', 'max_velocity:=0.0', '-p', 'max_acceleration:=0.0']
-    if switch_interval is None and yield_window is None:
-        return [sys.executable, '-m', 'minjerk_ros.node', *ros_args]
-    from minjerk_ros import node
-    return [sys.executable, '-c', _NODE_WITH,
-            repr(node.SWITCH_INTERVAL if switch_interval is None else switch_interval),
-            repr(node.YIELD_WINDOW if yield_window is None else yield_window), *ros_args]
+    if priority is not None:
+        ros_args += ['-p', f'stream_priority:={priority:d}']
+    return [sys.executable, '-m', 'minjerk_ros.node', *ros_args]
 
 
 def run_rate(sub, rate, seconds, in_flight, command):
@@ -349,10 +356,9 @@ def main(argv=None):
                         help='each measured window (idle, burst) per rate (default 10)')
     parser.add_argument('--in-flight', type=int, default=8,
                         help='requests outstanding at once in the burst (default 8)')
-    parser.add_argument('--switch-interval', type=float, default=None,
-                        help='run the node with this GIL switch interval, s (default: its own)')
-    parser.add_argument('--yield-window', type=float, default=None,
-                        help='run the node with this yield window, periods (0 = no yield)')
+    parser.add_argument('--priority', type=int, default=None,
+                        help="the node's stream_priority (default: its own, 50; 0 = the "
+                             'normal scheduler)')
     parser.add_argument('--burst', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     _isolate_dds()
@@ -364,7 +370,7 @@ def main(argv=None):
     print(f'machine: {machine()}', flush=True)
     print(f'ROS_DOMAIN_ID={os.environ["ROS_DOMAIN_ID"]}, windows of {args.seconds:g} s, '
           f'{args.in_flight} requests in flight in the burst; node: '
-          f'{" ".join(node_command(0.0, args.switch_interval, args.yield_window)[1:3])}',
+          f'{" ".join(node_command(0.0, args.priority)[1:])}',
           flush=True)
     rclpy.init()
     sub = Subscriber()
@@ -374,7 +380,7 @@ def main(argv=None):
         for rate in args.rates:
             loads.append(f'{rate:g} Hz: {load_average()}')
             print(f'... {rate:g} Hz (load average {load_average()})', flush=True)
-            command = node_command(rate, args.switch_interval, args.yield_window)
+            command = node_command(rate, args.priority)
             results = run_rate(sub, rate, args.seconds, args.in_flight, command)
             for window in ('idle', 'burst'):
                 arrivals = results[window]

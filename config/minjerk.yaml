@@ -16,3 +16,4 @@
     stop_duration: 0.2          # s, length of the minimum-jerk stop on ~/stop; 0 = stop at once
     max_velocity: 1.0           # m/s, refuse movements whose peak |v| exceeds it; 0 = no limit
     max_acceleration: 6.0       # m/s^2, refuse movements whose peak |a| exceeds it; 0 = no limit
+    stream_priority: 50         # SCHED_FIFO priority of the publishing process; 0 = normal (read-only)

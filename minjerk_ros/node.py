@@ -4,54 +4,53 @@ The minjerk node: minimum-jerk reference velocity on request, at a fixed rate.
 Parameters describe the next movement; every accepted change is solved at
 once (trajectory.plan), an invalid or unsolvable one is refused with a reason
 and the previous plan stays. ``~/start`` runs the plan, ``~/stop`` brings the
-reference to rest, and a publishing thread sends the reference velocity
+reference to rest, and a publishing process sends the reference velocity
 (Twist or TwistStamped) and pose at ``rate_hz``, on a fixed grid of the node
 clock. The movement logic (rest / moving / stopping, start instants, the
 grid) is ``reference.Reference``; this module is the ROS adapter.
 
-Threading model
----------------
+Threading and processes
+-----------------------
 * The request thread is whatever spins this node (``main()``: a
   SingleThreadedExecutor in the main thread; tests: their own executor). It
   runs every callback: the parameter services (pre-set: canonical types;
   on-set: ``_validate_parameters`` checks and plans, stores nothing;
   post-set: ``_commit_parameters`` stores what was accepted), ``~/start``,
   ``~/stop``, ``/clock`` (rclpy's TimeSource) and the ``~/path`` timer.
-* The stream thread (``_stream_loop``, started by ``__init__``, ended by
-  ``stop_stream()`` / ``destroy_node()``) is a plain Python thread, no
-  executor: it waits for the next grid instant on the node clock (an Event
-  with a timeout; with ``use_sim_time`` woken by a clock jump callback on
-  every ``/clock``), takes the sample from ``Reference.sample`` and publishes
-  it with this node's publishers. It never plans and never waits for a
-  request: requests hand over immutable states, which ``Reference`` swaps in
-  as one reference under a lock held for a few bytecodes; the stream reads
-  ``self._values``, a dict replaced whole on every commit.
-* The GIL: the node lowers the process's ``sys.setswitchinterval`` to
-  ``SWITCH_INTERVAL`` (if it is longer), so the
-  stream thread gets the interpreter within about that long after waking
-  while a request runs Python code (the default is 5 ms: 5 periods at 1 kHz),
-  and calls ``yield_to_stream()`` before each request callback, so a request
-  never starts just before a sample is due.
+* The stream is a process of its own (``stream.py``, started by
+  ``__init__``, ended by ``stop_stream()`` / ``publish_zero()`` /
+  ``destroy_node()``): a hidden node ``_<name>_stream`` that publishes
+  ``reference_velocity`` and ``reference_pose`` on the names resolved here,
+  on the grid of the same clock, with SCHED_FIFO at ``stream_priority``
+  when the system allows it. It never plans and never waits for a request:
+  it has an interpreter of its own, so no request holding this process's
+  GIL can delay a sample (BENCHMARKS.md, "Stream timing", has the
+  measurements that rejected a thread in this process). ``Reference``
+  (the same state machine on both sides) hands every new immutable state to
+  it before the state's first instant; the child refuses a state whose
+  first instant it has already sampled, and ``Reference`` plans again.
+* Two helper threads of ``stream.StreamProcess`` read the child's replies
+  and report ended movements (``Reference.settle``).
 """
 
-import gc
 import re
 import signal
 import sys
 import threading
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from geometry_msgs.msg import PoseStamped
 from minjerk_ros import motion, params, request_plans
 from minjerk_ros.messages import hold_message, plan_message
-from minjerk_ros.reference import fmt as _fmt, Movement, NS, plan_summary, Reference, Rest
+from minjerk_ros.reference import fmt as _fmt, Movement, NS, plan_summary, Reference
 from minjerk_ros.replies import ResendOnTimeout
+from minjerk_ros.stream import StreamProcess
 from nav_msgs.msg import Path
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, \
+    SetParametersResult
 import rclpy
-from rclpy.clock import Clock, ClockType, JumpThreshold
-from rclpy.duration import Duration
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException, ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -64,15 +63,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 NODE_NAME = 'minjerk'
 PATH_SAMPLES_MAX = 101  # poses in ~/path, evenly spaced in time
 PATH_PERIOD = 0.05  # s, how soon ~/path follows an accepted plan, at the latest
-SWITCH_INTERVAL = 0.0002  # s, the GIL switch interval main() sets (BENCHMARKS.md)
-YIELD_WINDOW = 0.3  # periods: main() starts no request callback this close before a sample
-SIM_CLOCK_POLL = 0.1  # s, longest wait of the stream thread for a /clock jump
 # s, longest wait at shutdown for subscribers to acknowledge the final zero. Fast DDS
 # readers acknowledge on the writer's next heartbeat (every 3 s by default), so a
 # longer wait only delays the exit: without one the zero still reached every
 # subscriber in the tests (it is written by publish()); this covers a retransmission.
 ACK_TIMEOUT = 0.1
-_ZERO3 = np.zeros(3)
 _ARRAY_TYPES = (
     Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY, Parameter.Type.INTEGER_ARRAY,
     Parameter.Type.DOUBLE_ARRAY, Parameter.Type.STRING_ARRAY)
@@ -83,6 +78,7 @@ _CANONICAL_TYPE = {
     'seconds': Parameter.Type.DOUBLE,
     'bool': Parameter.Type.BOOL,
     'frame': Parameter.Type.STRING,
+    'priority': Parameter.Type.INTEGER,
 }
 
 
@@ -98,7 +94,10 @@ def _descriptor(name, spec, read_only=None):
         # Types are checked by the node itself, so that a refusal always names the
         # parameter, integers are accepted for doubles and [] for empty arrays.
         dynamic_typing=True)
-    if spec.limits is not None:
+    if spec.kind == 'priority':
+        low, high = spec.limits
+        descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+    elif spec.limits is not None:
         low, high = spec.limits
         descriptor.floating_point_range = [
             FloatingPointRange(from_value=low, to_value=high, step=0.0)]
@@ -148,7 +147,7 @@ class MinJerkNode(Node):
         self._path_msg = Path()
         self._path_poses = []
         self._staged = {}  # thread id -> what _validate_parameters accepted, to commit
-        self._stream_thread = None
+        self._stream = None
         try:
             self._setup()
         except Exception:
@@ -195,12 +194,9 @@ class MinJerkNode(Node):
         self.add_post_set_parameters_callback(self._commit_parameters)
 
         self._stamped = values['stamped']
-        self._velocity_msg = TwistStamped() if self._stamped else Twist()
-        self._pose_msg = PoseStamped()
-        self._pose_msg.pose.orientation.w = 1.0
-        self._velocity_pub = self.create_publisher(
-            TwistStamped if self._stamped else Twist, 'reference_velocity', 10)
-        self._pose_pub = self.create_publisher(PoseStamped, 'reference_pose', 10)
+        # Published by the stream process, on the names resolved here (remaps apply).
+        self._velocity_topic = self.resolve_topic_name('reference_velocity')
+        self._pose_topic = self.resolve_topic_name('reference_pose')
         self._path_pub = self.create_publisher(
             Path, '~/path', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         # ~/plan: the movement that runs, stamped with its start on the node clock;
@@ -214,7 +210,7 @@ class MinJerkNode(Node):
             self.create_service(Trigger, '~/stop', self._on_stop)]
         # ~/path takes about a millisecond to serialise: sent from its own timer on
         # the steady clock (so also while a simulated clock is paused), at most
-        # every PATH_PERIOD, never by the stream thread.
+        # every PATH_PERIOD, never by the stream.
         self._path_timer = self.create_timer(
             PATH_PERIOD, self._flush_path, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._publish_path(self._pending, self._now_ns())
@@ -224,26 +220,32 @@ class MinJerkNode(Node):
         # Replies that time out in rmw (a client matched late) are sent again (replies.py).
         self._replies = ResendOnTimeout(self)
 
-        # The stream thread (see the module docstring).
-        self._announced = self._reference.state
-        self._stream_stop = threading.Event()
-        self._wake = threading.Event()
-        self._taken = threading.Event()  # set by the stream thread at every sample
-        self._jump_handle = self.get_clock().create_jump_callback(
-            JumpThreshold(min_forward=Duration(nanoseconds=1),
-                          min_backward=Duration(nanoseconds=-1), on_clock_change=True),
-            post_callback=lambda jump: self._wake.set())
-        # The stream thread must get the interpreter soon after it wakes (module
-        # docstring): lower the process's GIL switch interval if it is longer.
-        if sys.getswitchinterval() > SWITCH_INTERVAL:
-            sys.setswitchinterval(SWITCH_INTERVAL)
-        self._stream_thread = threading.Thread(
-            target=self._stream_loop, name='minjerk_stream', daemon=True)
-        self._stream_thread.start()
+        # The stream: a process of its own, fed the Reference's states (stream.py).
+        self._stream = StreamProcess({
+            'name': self.get_name(), 'namespace': self.get_namespace(),
+            'logger': self.get_logger().name,
+            'velocity_topic': self._velocity_topic, 'pose_topic': self._pose_topic,
+            'stamped': self._stamped, 'period_ns': self._period_ns,
+            'position': list(values['initial_position']),
+            'use_sim_time': self.get_parameter('use_sim_time').value,
+            'priority': values['stream_priority'],
+            'values': {'publish_when_idle': values['publish_when_idle'],
+                       'frame_id': values['frame_id']},
+        }, self._reference.settle)
+        self._reference.attach(self._stream)
+        # A context shut down without destroy_node() ends the publishing process too.
+        self.context.on_shutdown(self.stop_stream)
+        if self._stream.scheduling:
+            how = self._stream.scheduling
+            if values['stream_priority'] > 0:
+                self.get_logger().warning(f'the publishing process runs with {how}')
+        else:
+            how = f'SCHED_FIFO priority {values["stream_priority"]}'
         kind = 'TwistStamped' if self._stamped else 'Twist'
         self.get_logger().info(
-            f'publishing {self._velocity_pub.topic_name} ({kind}) and '
-            f'{self._pose_pub.topic_name} at {values["rate_hz"]!r} Hz, '
+            f'publishing {self._velocity_topic} ({kind}) and '
+            f'{self._pose_topic} at {values["rate_hz"]!r} Hz from process '
+            f'{self._stream.pid} ({how.split(":")[0]}), '
             f'services {", ".join(srv.service_name for srv in self._trigger_services)}, '
             f'plan on {self._path_pub.topic_name}; reference at rest at '
             f'{_fmt(values["initial_position"])} m; next movement to '
@@ -306,6 +308,9 @@ class MinJerkNode(Node):
 
     def _commit_parameters(self, parameters):
         """Post-set callback: rclpy has stored the values; take what was validated."""
+        for parameter in parameters:
+            if parameter.name == 'use_sim_time' and self._stream is not None:
+                self._stream.set_sim_time(parameter.value)
         staged = self._staged.pop(threading.get_ident(), None)
         if staged is None or staged[0] != tuple(p.name for p in parameters):
             return  # not ours (declarations, foreign parameters)
@@ -315,6 +320,7 @@ class MinJerkNode(Node):
             with self._path_lock:
                 self._path_cache = (None, None, None)
         self._values = values
+        self._stream.set_values(values)
         self._pending = trajectory
         self._preview_pub.publish(plan_message(trajectory, values['frame_id'], 0))
         if reframed and not replan and self._path_last is not None:
@@ -434,135 +440,28 @@ class MinJerkNode(Node):
         self.get_logger().info(response.message)
         return response
 
-    # --- the stream thread -------------------------------------------------------
+    # --- the stream process -----------------------------------------------------
 
-    def _stream_loop(self):
-        """Publish the sample of every grid instant until stop_stream() (own thread)."""
-        clock = self.get_clock()
-        reference = self._reference
-        wake = self._wake
-        stop = self._stream_stop
-        try:
-            while not stop.is_set():
-                wake.clear()
-                now_ns = clock.now().nanoseconds
-                sim = clock.ros_time_is_active
-                if sim and now_ns == 0:  # no /clock yet: no grid, nothing to publish
-                    wake.wait(SIM_CLOCK_POLL)
-                    continue
-                sample = reference.sample(now_ns)
-                if sample is not None:
-                    self._emit(sample, sim)
-                    continue
-                if sim:
-                    wake.wait(SIM_CLOCK_POLL)  # set by the jump callback of every /clock
-                else:
-                    wake.wait(max(0, reference.next_due_ns() - now_ns) / NS)
-        except Exception as error:  # the context was shut down under us, or a defect
-            if self.context.ok() and not stop.is_set():
-                self.get_logger().fatal(f'publishing thread failed: {error!r}')
-                raise
-
-    def _emit(self, sample, sim):
-        """Publish one sample (stream thread)."""
-        self._taken.set()
-        state = sample.state
-        if isinstance(state, Rest) and sample.ended is None:
-            first = state is not self._announced and state.after is not None
-            self._announced = state
-            if not (first or self._values['publish_when_idle']):
-                return
-        self._publish(sample.t_ns, sample.velocity, sample.position)
-        if sample.ended is None:
-            return
-        self._announced = state
-        trajectory = sample.ended.trajectory
-        end_ns = sample.ended.start_ns + int(round(trajectory.duration * NS))
-        previous_ns = sample.t_ns - sample.skipped_ns - self._period_ns
-        if sample.skipped_ns > 0 and end_ns < sample.t_ns - self._period_ns:
-            what = 'the clock jumped forward' if sim else 'the stream resumed late'
-            self.get_logger().warning(
-                f'{what} by {(sample.t_ns - previous_ns) / NS!r} s (from '
-                f'{previous_ns / NS!r} s to {sample.t_ns / NS!r} s), past the end of the '
-                f'movement at {end_ns / NS!r} s: it ends at the goal '
-                f'{_fmt(trajectory.goal)} m')
-        else:
-            self.get_logger().info(f'movement ended at rest at {_fmt(trajectory.goal)} m')
-
-    def _publish(self, t_ns, velocity, position):
-        msg = self._velocity_msg
-        pose = self._pose_msg
-        frame_id = self._values['frame_id']
-        stamp = _stamp(t_ns)
-        if self._stamped:
-            msg.header.stamp = stamp
-            msg.header.frame_id = frame_id
-            linear = msg.twist.linear
-        else:
-            linear = msg.linear
-        linear.x, linear.y, linear.z = velocity
-        point = pose.pose.position
-        point.x, point.y, point.z = position
-        pose.header.stamp = stamp
-        pose.header.frame_id = frame_id
-        self._velocity_pub.publish(msg)
-        self._pose_pub.publish(pose)
-
-    def yield_to_stream(self, window=YIELD_WINDOW):
-        """
-        Wait (without the GIL) for the next sample if it is due within ``window`` periods.
-
-        main() calls this before every request callback: a request thread that
-        holds the interpreter when the OS preempts it makes the stream wait for
-        it (BENCHMARKS.md); one that sleeps across the due instant cannot.
-        """
-        due = self._reference.next_due_ns()
-        if due is None or self.get_clock().ros_time_is_active:
-            return
-        ahead = due - self._now_ns()
-        if ahead < window * self._period_ns:
-            self._taken.clear()
-            if self._reference.next_due_ns() == due:
-                self._taken.wait(max(0, ahead + 2 * self._period_ns) / NS)
-
-    def stop_stream(self, timeout=2.0):
-        """End the stream thread (idempotent); True once it has ended."""
-        thread = self._stream_thread
-        if thread is None:
-            return True
-        self._stream_stop.set()
-        self._wake.set()
-        if thread is not threading.current_thread():
-            thread.join(timeout)
-        return not thread.is_alive()
+    def stop_stream(self, final_zero=False, acked_timeout=0.0):
+        """End the stream process (idempotent), after one zero velocity if ``final_zero``."""
+        stream = self._stream
+        if stream is not None:
+            stream.close(final_zero, acked_timeout)
 
     def publish_zero(self, acked_timeout=0.0):
         """
-        Publish one zero velocity (shutdown); no-op after shutdown.
+        End the stream with one zero velocity (shutdown).
 
         With ``acked_timeout`` > 0 (seconds), wait up to that long until every
         subscriber has acknowledged it: at shutdown the process would otherwise
         exit before the zero leaves.
         """
-        if not self.context.ok():
-            return
-        if self._stamped:
-            msg = TwistStamped()
-            msg.header.stamp = self.get_clock().now().to_msg()
-            msg.header.frame_id = self._values['frame_id']
-        else:
-            msg = Twist()
-        self._velocity_pub.publish(msg)
-        if acked_timeout > 0.0:
-            self._velocity_pub.wait_for_all_acked(Duration(seconds=acked_timeout))
+        self.stop_stream(final_zero=True, acked_timeout=acked_timeout)
 
     def destroy_node(self):
-        """Stop the stream thread, then destroy the node."""
-        if self._stream_thread is not None:
-            self.stop_stream()
+        """End the stream process, then destroy the node."""
+        self.stop_stream()
         return super().destroy_node()
-
-    # --- limits ---------------------------------------------------------------
 
     def _plan_within_limits(self, values, start, velocity=None, acceleration=None):
         """Plan ``values`` from a state within the limits (request_plans; tests wrap it)."""
@@ -638,8 +537,17 @@ class MinJerkNode(Node):
     @property
     def running_motion(self):
         """Return the running movement (``.trajectory``, ``.start_ns``), or None at rest."""
-        state = self._reference.state
-        return state if isinstance(state, Movement) else None
+        return self._reference.running()
+
+    @property
+    def stream_pid(self):
+        """Return the process id of the publishing process."""
+        return self._stream.pid
+
+    @property
+    def stream_scheduling(self):
+        """Return '' if the publishing process has SCHED_FIFO at stream_priority, else why not."""
+        return self._stream.scheduling
 
     @property
     def last_sample_ns(self):
@@ -676,14 +584,9 @@ def main(args=None):
         finally:
             rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.UNSET)
         node = MinJerkNode()
-        # Everything allocated so far lives as long as the node: keep it out of
-        # the garbage collector's full passes, so that a collection during the
-        # stream only walks what was allocated since.
-        gc.freeze()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not requested and rclpy.ok():
-            node.yield_to_stream(YIELD_WINDOW)
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -699,7 +602,6 @@ def main(args=None):
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
-            node.stop_stream()
             node.publish_zero(acked_timeout=ACK_TIMEOUT)
             node.destroy_node()
         rclpy.try_shutdown()

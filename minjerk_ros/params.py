@@ -66,6 +66,11 @@ SPECS = {
         'seconds', 0.0, False, 'm/s^2', (0.0, 100000.0),
         'Limit on the reference acceleration |a| in m/s^2: a movement whose exact peak '
         'exceeds it is refused; 0 = no limit (config/minjerk.yaml sets 6.0).'),
+    'stream_priority': Spec(
+        'priority', 50, True, '', (0, 99),
+        'SCHED_FIFO priority (1 to 99) of the process that publishes reference_velocity '
+        'and reference_pose; 0 = the normal scheduler. Where the system refuses it (no '
+        'rtprio limit or CAP_SYS_NICE) the node warns and streams at normal priority.'),
 }
 
 # Shortest duration a movement may be given (duration 0 asks for the shortest
@@ -141,7 +146,8 @@ def _numbers(name, value):
     return floats, ''
 
 
-_WHAT = {'seconds': 'a number', 'bool': 'true or false', 'frame': 'a frame id (string)'}
+_WHAT = {'seconds': 'a number', 'bool': 'true or false', 'frame': 'a frame id (string)',
+         'priority': 'an integer'}
 
 
 def check_value(name, value):
@@ -175,6 +181,13 @@ def check_value(name, value):
                           + (', or 0.0 for the shortest duration within max_velocity and '
                              'max_acceleration' if name == 'duration' else ''))
         return number, ''
+    if spec.kind == 'priority':
+        low, high = spec.limits
+        if not (isinstance(value, int) and not isinstance(value, bool) and
+                low <= value <= high):
+            return None, (f'{name}={value!r}: must be an integer from {low!r} to {high!r} '
+                          f'(0 = the normal scheduler)')
+        return value, ''
     if spec.kind == 'bool':
         if not isinstance(value, bool):
             return None, f'{name}: expected true or false, got {value!r}'

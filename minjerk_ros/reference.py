@@ -35,6 +35,16 @@ been taken by the time planning ends, the plan is made again from a later
 instant (``MAX_ATTEMPTS`` in all). The handover is one reference swap under
 a lock held for a few bytecodes by either side, so a sample never waits for
 planning.
+
+A stream in another process (``attach``; the node's stream.StreamProcess)
+has its own Reference that takes the samples; this one plans. Each new
+state is handed over (``install``) before its first instant, which is
+chosen that much later (``HANDOVER_MARGIN`` times the slowest of the
+recent handovers, on the same clock: none while a simulated clock is
+paused); the stream refuses a state whose first instant it has already
+sampled, and the state is planned again for a later instant, as for an
+overrun plan. ``last_sample_ns`` is then the stream's, and the stream
+reports each movement's end (``settle``).
 """
 
 from collections import namedtuple
@@ -47,6 +57,8 @@ import numpy as np
 NS = 1_000_000_000
 MAX_ATTEMPTS = 5  # plans made for one re-plan before it is refused
 MARGIN = 1.5  # predicted planning time = MARGIN * the last one measured
+HANDOVER_MARGIN = 2.0  # predicted handover = this * the slowest of the recent ones
+HANDOVER_HISTORY = 8  # handovers remembered for the prediction
 
 Rest = namedtuple('Rest', 'position dim after start_ns before')
 Movement = namedtuple('Movement', 'trajectory start_ns kind before')
@@ -107,10 +119,21 @@ class Reference:
         self._plan = plan
         self._lock = threading.Lock()
         self._state = Rest(_tuple3(position), len(position), None, None, None)
-        self._last_ns = None  # grid instant of the last sample taken
+        self._own_last_ns = None  # grid instant of the last sample taken
+        self._stream = None  # a StreamProcess that samples instead (attach)
         self._estimate_ns = 0  # predicted planning time of a re-plan, clock ns
+        self._handovers_ns = []  # recent handovers to the stream, clock ns
 
     # --- reading ------------------------------------------------------------
+
+    @property
+    def _last_ns(self):
+        stream = self._stream
+        return self._own_last_ns if stream is None else stream.last_sample_ns()
+
+    @_last_ns.setter
+    def _last_ns(self, value):
+        self._own_last_ns = value
 
     @property
     def state(self):
@@ -198,7 +221,7 @@ class Reference:
         """
         Take the sample due at ``now_ns``; return a Sample, or None if none is due.
 
-        Called by the publishing thread only. A sample at or after a movement's
+        Called by the publishing loop only. A sample at or after a movement's
         end is the goal at rest, and ends it (the state becomes its Rest).
         """
         period = self.period_ns
@@ -228,6 +251,43 @@ class Reference:
         """Return the grid instant of the next sample (None before the first)."""
         last = self._last_ns
         return None if last is None else last + self.period_ns
+
+    # --- a stream in another process ------------------------------------------
+
+    def attach(self, stream):
+        """
+        Let ``stream`` (stream.StreamProcess) take the samples: it gets every new state.
+
+        Then ``last_sample_ns`` is the stream's, a state is in force once the
+        stream has accepted it, and the stream reports ends (``settle``).
+        """
+        self._stream = stream
+
+    def install(self, new, instant):
+        """Swap in ``new`` (the stream's side); False if ``instant``'s sample was taken."""
+        with self._lock:
+            last = self._last_ns
+            if instant is not None and last is not None and last >= instant:
+                return False
+            self._state = new
+            return True
+
+    def running(self):
+        """Return the Movement in force, None at rest or once its end sample is taken."""
+        state = self._state
+        if not isinstance(state, Movement):
+            return None
+        last = self._last_ns
+        if last is not None and (last - state.start_ns) * 1e-9 >= state.trajectory.duration:
+            return None
+        return state
+
+    def settle(self, start_ns):
+        """Settle the movement that started at ``start_ns``: the stream reported its end."""
+        with self._lock:
+            state = self._state
+            if isinstance(state, Movement) and state.start_ns == start_ns:
+                self._state = self.rest_of(state)
 
     # --- requests -----------------------------------------------------------
 
@@ -308,7 +368,10 @@ class Reference:
             state = self._state
             began = self._clock_ns()
             moving = predict and not self.ends_by(state, began)
-            predicted = self.due_after(began + (self._estimate_ns if moving else 0))
+            # A stream in another process needs the state before its first instant.
+            handover = int(HANDOVER_MARGIN * max(self._handovers_ns, default=0))
+            predicted = self.due_after(
+                began + (self._estimate_ns if moving else 0) + handover)
             built, from_moving = make(state, predicted)
             finished = self._clock_ns()
             if from_moving and predict:
@@ -326,14 +389,24 @@ class Reference:
                         continue  # planning overran the instant: again from a later one
                     t0 = predicted
                 else:
-                    t0 = self.due_after(max(finished, predicted))
+                    t0 = self.due_after(max(finished + handover, predicted))
                 before = self._pruned(current, last)
                 if isinstance(built, Rest):
                     new = built._replace(start_ns=t0, before=before)
                 else:
                     new = Movement(built, t0, kind if from_moving else 'moving', before)
+                if self._stream is not None:
+                    sent = self._clock_ns()
+                    accepted = self._stream.install(new, t0)
+                    self._handovers_ns = (self._handovers_ns + [self._clock_ns() - sent])[
+                        -HANDOVER_HISTORY:]
+                    if not accepted:
+                        continue  # the stream took that instant meanwhile: again
                 self._state = new
                 return Outcome(new, from_moving, attempt)
+        handed = '' if self._stream is None else (
+            f' and handing it to the publishing process took '
+            f'{self._handovers_ns[-1] * 1e-6!r} ms' if self._handovers_ns else '')
         raise PlanningOverrun(
-            f'planning took {max(0, finished - began) * 1e-6!r} ms, longer than predicted '
-            f'{MAX_ATTEMPTS} times in a row; the reference goes on unchanged')
+            f'planning took {max(0, finished - began) * 1e-6!r} ms{handed}, longer than '
+            f'predicted {MAX_ATTEMPTS} times in a row; the reference goes on unchanged')

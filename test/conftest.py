@@ -172,7 +172,7 @@ class NodeHarness:
         self.poses = []
         self.paths = []
         stamped = self.node.get_parameter('stamped').value
-        self.client.create_subscription(
+        velocity_subscription = self.client.create_subscription(
             TwistStamped if stamped else Twist, 'reference_velocity',
             lambda msg: self.velocities.append((time.monotonic(), msg)), 100)
         self.client.create_subscription(
@@ -191,6 +191,9 @@ class NodeHarness:
         assert self.start_client.wait_for_service(timeout_sec=5.0)
         assert self.stop_client.wait_for_service(timeout_sec=5.0)
         assert self.parameters.wait_for_services(timeout_sec=5.0)
+        # The stream comes from the node's publishing process, discovered on its own.
+        assert wait_until(lambda: velocity_subscription.get_publisher_count() > 0,
+                          timeout=10.0), 'reference_velocity not discovered'
         assert wait_until(lambda: self.velocities or not self.node.get_parameter(
             'publish_when_idle').value, timeout=5.0), 'no reference_velocity received'
         self.round_trips = []

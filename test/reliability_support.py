@@ -50,8 +50,8 @@ class SimClock:
         self.period_ns = int(round(NS / rate_hz))
         self.publisher = harness.client.create_publisher(Clock, '/clock', 10)
         self.now_ns = None
-        # Discovery of the node's /clock subscription before the first message.
-        assert wait_until(lambda: self.publisher.get_subscription_count() > 0, timeout=5.0)
+        # Discovery of the /clock subscriptions (node and stream) before the first message.
+        assert wait_until(lambda: self.publisher.get_subscription_count() > 1, timeout=5.0)
 
     def set_time(self, t_ns, timeout=5.0):
         """
@@ -66,12 +66,18 @@ class SimClock:
         node = self.h.node
         clock = node.get_clock()
         deadline = time.monotonic() + timeout
-        while clock.now().nanoseconds != t_ns:
-            assert time.monotonic() < deadline, f'node clock did not reach {t_ns} ns'
+
+        def reached():
+            return clock.now().nanoseconds == t_ns and node.last_sample_ns == t_ns
+
+        # Both the node and its publishing process subscribe to /clock (best effort):
+        # publish again until both have it.
+        while not reached():
+            assert time.monotonic() < deadline, \
+                f'node clock or stream did not reach {t_ns} ns (clock ' \
+                f'{clock.now().nanoseconds}, last sample {node.last_sample_ns})'
             self.publisher.publish(msg)
-            wait_until(lambda: clock.now().nanoseconds == t_ns, timeout=0.2, step=0.0005)
-        assert wait_until(lambda: node.last_sample_ns == t_ns, timeout=timeout, step=0.0005), \
-            f'the stream did not take the sample at {t_ns} ns (last {node.last_sample_ns})'
+            wait_until(reached, timeout=0.2, step=0.0005)
         self.now_ns = t_ns
 
     def sample(self, t_ns, since, timeout=5.0):

@@ -2,28 +2,19 @@
 A burst of 1000 service calls and parameter changes while the node publishes at 500 Hz.
 
 The node is the colcon-installed ``minjerk_node`` in its own process (its
-real ``main()``: requests on the main thread, the stream on its own thread),
-with ``stamped: true`` so every sample carries its grid instant. Beside it,
-started the same way, a bare publisher (benchmarks/baseline_publisher.py
-``--stamped``: an rclpy timer and nothing else) at the same rate. Gaps are
-measured on header stamps: the publishers' own timing, what a controller
-subscribed beside them gets; arrival gaps at this process (which also sends
-the burst) are printed, not asserted.
+real ``main()``: requests on the main thread, the stream in its publishing
+process, stream.py), with ``stamped: true`` so every sample carries its
+grid instant. Beside it, started the same way, a bare publisher
+(benchmarks/baseline_publisher.py ``--stamped``: an rclpy timer and nothing
+else) at the same rate. Gaps are measured on header stamps: the publishers'
+own timing, what a controller subscribed beside them gets; arrival gaps at
+this process (which also sends the burst) are printed, not asserted.
 
 What is asserted: every call answered, the stream in order on its grid,
-and no stall of the node's stream longer than STALL_SECONDS beyond the
-bare publisher's largest gap in the same window (a liveness check: a
-request that blocked the stream - a lock, planning on the stream's path -
-stops it for as long as the burst lasts, seconds, and fails this).
-
-What is NOT asserted, because the design does not hold it on a loaded
-2-core machine: issue 9's bound (no gap of 3 periods, or at most 1.5 times
-the bare publisher's). The node's stream is a thread sharing the GIL with
-the request thread; with a second copy of the suite running beside it, its
-largest gap reached 166 periods (332 ms) against the bare publisher's 47.8
-in one run of six (BENCHMARKS.md, "Stream timing"; a stream in its own
-process is the open step). The figures are printed every run, with
-whether the bound held.
+and issue 9's bound: no gap in the node's stream longer than GAP_PERIODS
+periods, or, when the machine stalled every process (the bare publisher's
+largest gap in the same window over GAP_PERIODS / BARE_RATIO periods),
+no longer than BARE_RATIO times the bare publisher's.
 """
 
 import signal
@@ -46,8 +37,8 @@ RATE = 500.0
 PERIOD = 1.0 / RATE
 CALLS = 1000
 IN_FLIGHT = 8  # requests outstanding at once
-GAP_PERIODS = 3.0  # issue 9's bound: printed against, not asserted (see the docstring)
-STALL_SECONDS = 1.0  # liveness: the node's largest gap at most the bare publisher's + this
+GAP_PERIODS = 3.0  # issue 9's bound on the node's largest gap, in periods
+BARE_RATIO = 1.5  # ... or this times the bare publisher's in the same run
 BARE = REPO / 'benchmarks' / 'baseline_publisher.py'
 
 GOALS = ([0.0, 0.3], [0.3, 0.0], [0.2, 0.25], [0.05, 0.3])
@@ -197,11 +188,10 @@ def _run_burst(proc, bare):
           f'{len(bare)} samples ({(len(bare) - 1) / window:.1f} Hz), largest gap '
           f'{bare_largest:.2f} periods')
     assert window >= burst_seconds - 0.5
-    held = largest < max(GAP_PERIODS, 1.5 * bare_largest)
-    print(f'[minjerk] burst: issue 9 bound ({GAP_PERIODS:g} periods, or 1.5 x the bare '
-          f'publisher): {"held" if held else "NOT held"}')
-    assert largest <= bare_largest + STALL_SECONDS * RATE, \
-        f'largest gap {largest:.2f} periods, bare publisher {bare_largest:.2f} in the same run'
+    bound = max(GAP_PERIODS, BARE_RATIO * bare_largest)
+    assert largest <= bound, \
+        f'largest gap {largest:.2f} periods, over {bound:.2f} (the bare publisher ' \
+        f'{bare_largest:.2f} in the same run); node log: {proc.stderr()[-2000:]}'
 
     # Still responsive: one last movement from wherever the burst left the reference,
     # to a known goal, ends there at rest.

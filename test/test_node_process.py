@@ -58,7 +58,7 @@ class NodeProcess:
         self.client = rclpy.create_node('minjerk_process_test', context=context)
         self.velocities = []
         self.paths = []
-        self.client.create_subscription(
+        self.velocity_subscription = self.client.create_subscription(
             TwistStamped if stamped else Twist, 'reference_velocity',
             lambda msg: self.velocities.append((time.monotonic(), msg)), 1000)
         self.client.create_subscription(
@@ -71,6 +71,10 @@ class NodeProcess:
         self._spinner = spin_thread(self.executor)
         assert self.start.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT), self.stderr()
         assert self.parameters.wait_for_services(timeout_sec=DISCOVERY_TIMEOUT)
+        # The stream comes from the node's publishing process: discovered on its own.
+        if not any('reference_velocity:=' in arg for arg in ros_args):
+            assert wait_until(lambda: self.velocity_subscription.get_publisher_count() > 0,
+                              DISCOVERY_TIMEOUT), self.stderr()
         if 'publish_when_idle:=false' in ros_args:
             assert wait_until(lambda: self.paths, DISCOVERY_TIMEOUT), self.stderr()
         else:

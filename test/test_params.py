@@ -22,6 +22,8 @@ import pytest
     ('stop_duration', 0.0, 0.0),
     ('frame_id', 'base_link', 'base_link'),
     ('publish_when_idle', False, False),
+    ('stream_priority', 0, 0),
+    ('stream_priority', 99, 99),
 ])
 def test_valid_values_become_canonical(name, value, expected):
     assert params.check_value(name, value) == (expected, '')
@@ -44,6 +46,12 @@ def test_valid_values_become_canonical(name, value, expected):
     ('frame_id', '', 'frame_id=.*non-empty'),
     ('frame_id', 'my frame', 'frame_id=.*without spaces'),
     ('publish_when_idle', 1, 'publish_when_idle: expected true or false'),
+    ('stream_priority', 100, r'^stream_priority=100: must be an integer from 0 to 99 '
+                             r'\(0 = the normal scheduler\)$'),
+    ('stream_priority', -1, 'stream_priority=-1: must be an integer from 0 to 99'),
+    ('stream_priority', 50.0, 'stream_priority=50.0: must be an integer'),
+    ('stream_priority', True, 'stream_priority=True: must be an integer'),
+    ('stream_priority', None, 'stream_priority: cannot be unset .*an integer'),
     # Not set (a delete request): named as such, never as a missing decimal point.
     ('goal', None, r'goal: cannot be unset or deleted; give a list of numbers'),
     ('via_points', None, r'via_points: cannot be unset .*\[\]'),

@@ -87,10 +87,13 @@ def test_starts_at_random_moments_keep_the_stream_smooth(harness):
             if result.successful:  # a random via point may coincide: keep the last plan
                 values.update(spec)
 
+        before_state = h.node._reference.state
         set_movement(first)
         trajectory = plan(state['rest'], values['goal'], values['duration'], _via(values))
+        mid_state = h.node._reference.state
         response = h.trigger('start')
-        assert response.success, response.message
+        assert response.success, (response.message, state, values, before_state, mid_state,
+                                  h.node._reference.state, h.node.pending_trajectory.start)
         # A movement starts at the next sample: with the clock paused, one period on.
         start_ns = clock.now_ns + clock.period_ns
         assert h.node.running_motion.start_ns == start_ns

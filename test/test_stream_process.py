@@ -1,0 +1,153 @@
+"""
+The node's publishing process (stream.py): its scheduling, its clock, its end.
+
+What the node process and the publishing process each are, is read off
+``/proc`` and the scheduler (``os.sched_getscheduler``), not off the node's
+own account.
+"""
+
+import ast
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from conftest import REPO, wait_until
+from minjerk_ros.stream import use_fifo
+import pytest
+from reliability_support import NS, stamp_ns
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def _threads(pid):
+    return [int(task.name) for task in Path(f'/proc/{pid}/task').iterdir()]
+
+
+def _children(pid):
+    found = []
+    for task in Path(f'/proc/{pid}/task').glob('*/children'):
+        found += [int(c) for c in task.read_text().split()]
+    return found
+
+
+def _gone(pid):
+    """Return True once ``pid`` has exited (no process, or a zombie not yet reaped)."""
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except OSError:
+        return True
+    return state in ('Z', 'X')
+
+
+# Run in a new interpreter: drop CAP_SYS_NICE (capset) and the rtprio limit, as an
+# ordinary user's process has neither, then ask for SCHED_FIFO.
+_UNPRIVILEGED = """
+import ctypes, resource
+resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))
+class Header(ctypes.Structure):
+    _fields_ = [('version', ctypes.c_uint32), ('pid', ctypes.c_int)]
+class Data(ctypes.Structure):
+    _fields_ = [('effective', ctypes.c_uint32), ('permitted', ctypes.c_uint32),
+                ('inheritable', ctypes.c_uint32)]
+libc = ctypes.CDLL(None, use_errno=True)
+header, data = Header(0x20080522, 0), (Data * 2)()
+assert libc.capget(ctypes.byref(header), data) == 0, ctypes.get_errno()
+CAP_SYS_NICE = 23
+data[0].effective &= ~(1 << CAP_SYS_NICE)
+data[0].permitted &= ~(1 << CAP_SYS_NICE)
+assert libc.capset(ctypes.byref(header), data) == 0, ctypes.get_errno()
+"""
+
+
+def _use_fifo_in_a_child(priority, unprivileged):
+    """Run use_fifo(priority) in a new interpreter; return (reason, policy, priority)."""
+    code = ((_UNPRIVILEGED if unprivileged else '') +
+            'import os; from minjerk_ros.stream import use_fifo\n'
+            f'reason = use_fifo({priority})\n'
+            'print(repr((reason, os.sched_getscheduler(0), '
+            'os.sched_getparam(0).sched_priority)))\n')
+    result = subprocess.run(
+        [sys.executable, '-c', code], capture_output=True, text=True, timeout=60,
+        cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert result.returncode == 0, result.stderr
+    return ast.literal_eval(result.stdout.strip())
+
+
+def test_use_fifo_gives_the_priority_or_says_why_not():
+    assert use_fifo(0) == 'the normal scheduler (stream_priority 0)'
+    reason, policy, priority = _use_fifo_in_a_child(12, unprivileged=True)
+    assert policy == os.SCHED_OTHER and priority == 0
+    assert 'SCHED_FIFO priority 12 was refused (PermissionError' in reason, reason
+    assert 'rtprio' in reason and 'stream_priority to 0' in reason
+    reason, policy, priority = _use_fifo_in_a_child(12, unprivileged=False)
+    assert (reason, policy, priority) == ('', os.SCHED_FIFO, 12)
+
+
+@pytest.mark.parametrize('priority', [50, 0])
+def test_every_thread_of_the_publishing_process_has_the_priority(harness, priority):
+    h = harness(stream_priority=priority)
+    pid = h.node.stream_pid
+    assert pid in _children(os.getpid()) and pid != os.getpid()
+    scheduling = h.node.stream_scheduling
+    expected = (os.SCHED_FIFO, priority) if priority and not scheduling else (os.SCHED_OTHER, 0)
+    if priority and scheduling:  # this machine refuses SCHED_FIFO: the reason is given
+        assert 'was refused' in scheduling
+    for tid in _threads(pid):
+        assert (os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority) == expected
+    # The node's own process (requests, planning) keeps the normal scheduler.
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+    # And the stream is that process's: no sample is stamped while it is stopped.
+    period = NS // 100
+    os.kill(pid, signal.SIGSTOP)
+    stopped = time.time_ns()
+    try:
+        time.sleep(0.3)
+    finally:
+        resumed = time.time_ns()
+        os.kill(pid, signal.SIGCONT)
+    assert wait_until(lambda: h.poses and stamp_ns(h.poses[-1]) >= resumed, timeout=10.0)
+    stamps = [stamp_ns(pose) for pose in list(h.poses)]
+    assert not [t for t in stamps if stopped + 2 * period <= t < resumed - period]
+
+
+def test_use_sim_time_switched_on_and_off_at_run_time(harness):
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    h = harness(stamped=True)
+    publisher = h.client.create_publisher(Clock, '/clock', 10)
+    (result,) = h.set_params(use_sim_time=True)
+    assert result.successful, result.reason
+    # Both processes subscribe to /clock once use_sim_time is on.
+    assert wait_until(lambda: publisher.get_subscription_count() >= 2, timeout=10.0)
+    sim_ns = 123 * NS + 456
+
+    def sim_sample():
+        publisher.publish(Clock(clock=_time_msg(sim_ns)))
+        return any(stamp_ns(msg) == sim_ns for _, msg in list(h.velocities))
+
+    assert wait_until(sim_sample, timeout=10.0, step=0.05), 'no sample on the /clock time'
+    assert h.node.get_clock().now().nanoseconds == sim_ns
+    h.node.set_parameters([Parameter('use_sim_time', value=False)])
+    switched = time.time_ns()
+    assert wait_until(lambda: stamp_ns(h.velocities[-1][1]) >= switched, timeout=10.0)
+
+
+def _time_msg(t_ns):
+    from builtin_interfaces.msg import Time
+    return Time(sec=t_ns // NS, nanosec=t_ns % NS)
+
+
+def test_the_publishing_process_ends_with_the_node_process(node_process):
+    proc = node_process('-p', 'publish_when_idle:=true')
+    (child,) = _children(proc.process.pid)
+    assert not _gone(child)
+    proc.process.kill()  # SIGKILL: the node cannot tell its publishing process anything
+    proc.process.wait(timeout=10.0)
+    assert wait_until(lambda: _gone(child), timeout=15.0), 'the publishing process lives on'
+    count = len(proc.velocities)
+    time.sleep(0.5)
+    assert len(proc.velocities) <= count + 2, 'reference_velocity still published'
