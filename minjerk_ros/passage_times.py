@@ -270,7 +270,7 @@ def _screen(candidates, deltas, v0, a0):
 
 def _distinct_best(logs, cost, count):
     """Return indices of up to ``count`` low-cost rows of log gaps ``logs``, apart in log space."""
-    columns = np.ascontiguousarray(logs.T)
+    columns = np.ascontiguousarray(logs.T) if logs.shape[1] <= 4 else None
     remaining = cost.copy()
     chosen = []
     while len(chosen) < count:
@@ -278,12 +278,16 @@ def _distinct_best(logs, cost, count):
         if not isfinite(remaining[best]):
             break
         chosen.append(best)
-        # Farther than 0.5 in some log gap (column by column: cheaper than a
-        # reduction over the short axis).
-        far = np.abs(columns[0] - columns[0, best]) > 0.5
-        for column in columns[1:]:
-            far |= np.abs(column - column[best]) > 0.5
-        remaining[~far] = np.inf
+        # Within 0.5 in every log gap: gone. (For few gaps column by column,
+        # cheaper than a reduction over the short axis.)
+        if columns is None:
+            near = np.abs(logs - logs[best]).max(axis=1) <= 0.5
+        else:
+            far = np.abs(columns[0] - columns[0, best]) > 0.5
+            for column in columns[1:]:
+                far |= np.abs(column - column[best]) > 0.5
+            near = ~far
+        remaining[near] = np.inf
     return chosen
 
 
