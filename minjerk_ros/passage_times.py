@@ -75,8 +75,11 @@ def optimal_passage_times(points, deltas, v0, a0):
     n = len(points) - 2
     if n == 1:
         taus = _one_via(points, deltas, v0, a0)
-    else:
-        taus = _search(points, deltas, v0, a0)
+        tau = float(taus[0])   # (Python floats: the common case, kept cheap)
+        if min(tau, 1.0 - tau) < MIN_GAP * (1.0 - 1e-9):
+            _refuse_boundary(np.array([tau, 1.0 - tau]))
+        return taus
+    taus = _search(points, deltas, v0, a0)
     gaps = np.diff(np.concatenate([[0.0], taus, [1.0]]))
     if gaps.min() < MIN_GAP * (1.0 - 1e-9):
         _refuse_boundary(gaps)
