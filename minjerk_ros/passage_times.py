@@ -108,7 +108,7 @@ def _search(points, deltas, v0, a0):
     n = len(points) - 2
     candidates = _candidates(deltas, v0)
     cost, velocity = _screen(candidates, deltas, v0, a0)
-    spaced = min(cost[_CHORD_POWERS.index(0.0)], cost[_CHORD_POWERS.index(1.0)])
+    spaced = min(float(cost[_CHORD_POWERS.index(0.0)]), float(cost[_CHORD_POWERS.index(1.0)]))
     # Crowded via points have narrow valleys that no grid resolves: a via
     # point delta from its neighbour is passed about delta / speed later.
     # Re-time the best candidates' short segments by the speed their own
@@ -116,8 +116,8 @@ def _search(points, deltas, v0, a0):
     logs = np.log(candidates)
     chosen = _distinct_best(logs, cost, _RESEEDED)
     speed = np.zeros((len(chosen), n + 2))
-    speed[:, 0] = np.linalg.norm(v0)
-    speed[:, 1:-1] = np.linalg.norm(velocity[chosen], axis=-1)
+    speed[:, 0] = _lengths(v0)
+    speed[:, 1:-1] = _lengths(velocity[chosen])
     reseeded = _retimed(candidates[chosen], deltas, speed)
     screened = len(candidates)
     evaluated = None
@@ -156,9 +156,9 @@ def _search(points, deltas, v0, a0):
     # solver plan() itself uses for the curve. (Not solved again when the
     # certified optimum is cheaper by far more than the solvers differ: the
     # screen's costs of those two timings agree with that solver's to 1e-11.)
-    if certified[best] and np.isfinite(spaced) and cost < spaced * (1.0 - _SPACED_MARGIN):
+    if certified[best] and isfinite(spaced) and cost < spaced * (1.0 - _SPACED_MARGIN):
         return np.cumsum(gaps)[:-1]
-    chords = np.linalg.norm(deltas, axis=1)
+    chords = _lengths(deltas)
     rows = np.vstack([gaps, _normalised(np.vstack([np.ones_like(chords), chords]))])
     final = costs_from_derivatives(rows, knot_derivatives(
         rows, deltas, v0, a0, dense=rows.min() >= 1e-3))
@@ -187,7 +187,7 @@ def _refuse_boundary(gaps):
 def _candidates(deltas, v0):
     """Rows of segment lengths (each summing to 1) to start the search from."""
     n = len(deltas) - 1
-    chords = np.linalg.norm(deltas, axis=1)
+    chords = _lengths(deltas)
     weights = np.stack([chords ** p for p in _CHORD_POWERS])
     # A moving start: the first via point where the start velocity carries
     # the movement (if it points that way).
@@ -210,6 +210,11 @@ def _candidates(deltas, v0):
     return _normalised(rows)
 
 
+def _lengths(vectors):
+    """Euclidean lengths along the last axis (np.linalg.norm's arithmetic, fewer calls)."""
+    return np.sqrt((vectors * vectors).sum(axis=-1))
+
+
 def _normalised(rows):
     rows = np.maximum(rows / rows.sum(axis=1, keepdims=True), 2.0 * MIN_GAP)
     return rows / rows.sum(axis=1, keepdims=True)
@@ -221,7 +226,7 @@ def _retimed(gaps, deltas, speed):
 
     ``speed`` ``(rows, n + 2)`` at the knots of each row's own solution.
     """
-    chords = np.linalg.norm(deltas, axis=1)
+    chords = _lengths(deltas)
     fastest = np.maximum(speed[:, :-1], speed[:, 1:])
     moving = fastest > 0.0
     travel = np.where(moving, chords / np.where(moving, fastest, 1.0), np.inf)
@@ -362,7 +367,9 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
         if not active:
             break
         rows = _rows(active, count)
-        trial = z[rows] - np.array([factor[i] for i in active])[:, None] * step[rows]
+        shrink = [factor[i] for i in active]
+        trial = z[rows] - (step[rows] if shrink.count(1.0) == len(shrink) else
+                           np.array(shrink)[:, None] * step[rows])
         t_gaps, t_states, t_cost, t_gradient, t_inverse = _evaluate(trial, deltas, v0, a0)
         t_residual = stationarity(t_gaps, t_cost, t_gradient).tolist()
         t_costs = t_cost.tolist()
@@ -582,6 +589,11 @@ def _unknown_indices(segments):
 def _joined_cheaper(z, costs, active):
     """Return the active starts at the same point as a cheaper start (``costs`` a list)."""
     logs = z - z[:, :1]
+    if logs.shape[1] <= DENSE_VIA_LIMIT + 1:   # few gaps: in Python floats
+        rows = logs.tolist()
+        return [i for i in active if any(
+            costs[j] < costs[i] and max(abs(a - b) for a, b in zip(rows[i], rows[j])) < 1e-4
+            for j in range(len(costs)))]
     apart = (np.abs(logs[:, None, :] - logs[None, :, :]).max(axis=-1) >= 1e-4).tolist()
     return [i for i in active
             if any(costs[j] < costs[i] and not apart[i][j] for j in range(len(costs)))]
