@@ -19,9 +19,9 @@ running one. Properties, for every chain:
 * the last movement ends at its goal at rest (zero velocity, pose = goal).
 """
 
-from hypothesis import given, Phase, settings, strategies as st
+from hypothesis import example, given, Phase, settings, strategies as st
 from minjerk_ros.timegrid import on_nanosecond_grid
-from minjerk_ros.trajectory import plan as _plan
+from minjerk_ros.trajectory import COINCIDENCE_TOLERANCE, plan as _plan
 import numpy as np
 import pytest
 from reliability_support import linear, NS, pad3, position, sim_harness, stamp_ns
@@ -73,6 +73,10 @@ def test_starts_at_random_moments_keep_the_stream_smooth(harness):
     # test_refused_restart_leaves_the_running_movement_alone.
     @given(first=movement, chain=st.lists(
         st.tuples(movement, st.floats(0.02, 0.97)), min_size=1, max_size=4))
+    # A loop back to its start passes its via point at half its duration (tau1 = 0.5,
+    # on the grid): the preemption at 0.5 would start from the via point itself.
+    @example(first={'goal': [0.0, 0.0], 'via_points': [0.2, 0.1], 'duration': 0.5},
+             chain=[({'goal': [0.0, 0.0], 'via_points': [0.2, 0.1], 'duration': 0.5}, 0.5)])
     def run(first, chain):
         state['examples'] += 1
         samples = []  # (stamp_ns, velocity)
@@ -87,13 +91,10 @@ def test_starts_at_random_moments_keep_the_stream_smooth(harness):
             if result.successful:  # a random via point may coincide: keep the last plan
                 values.update(spec)
 
-        before_state = h.node._reference.state
         set_movement(first)
         trajectory = plan(state['rest'], values['goal'], values['duration'], _via(values))
-        mid_state = h.node._reference.state
         response = h.trigger('start')
-        assert response.success, (response.message, state, values, before_state, mid_state,
-                                  h.node._reference.state, h.node.pending_trajectory.start)
+        assert response.success, response.message
         # A movement starts at the next sample: with the clock paused, one period on.
         start_ns = clock.now_ns + clock.period_ns
         assert h.node.running_motion.start_ns == start_ns
@@ -101,6 +102,13 @@ def test_starts_at_random_moments_keep_the_stream_smooth(harness):
             trajectories.append(trajectory)
             steps = int(round(trajectory.duration * RATE))
             stop_at = steps + 1 if spec is None else int(when * steps)
+            if spec is not None:
+                # A re-plan from a via point passed exactly at its instant is rightly
+                # refused (it coincides with the new start): preempt one sample later.
+                passing = trajectory.position(stop_at * DT)
+                if any(np.sum((passing - via) ** 2) <= COINCIDENCE_TOLERANCE ** 2
+                       for via in trajectory.via_points):
+                    stop_at += 1
             for _ in range(stop_at):
                 msg = clock.tick()
                 t = (clock.now_ns - start_ns) * 1e-9
