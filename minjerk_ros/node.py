@@ -30,7 +30,9 @@ Threading and processes
   it before the state's first instant; the child refuses a state whose
   first instant it has already sampled, and ``Reference`` plans again.
 * Two helper threads of ``stream.StreamProcess`` read the child's replies
-  and report ended movements (``Reference.settle``).
+  and report ended movements (``Reference.settle``). If the child ends
+  unasked, the reader calls ``_on_stream_gone``: requests are refused from
+  then on and ``main()`` exits with status 1.
 """
 
 import re
@@ -44,7 +46,7 @@ from minjerk_ros import motion, params, request_plans
 from minjerk_ros.messages import hold_message, plan_message
 from minjerk_ros.reference import fmt as _fmt, Movement, NS, plan_summary, Reference
 from minjerk_ros.replies import ResendOnTimeout
-from minjerk_ros.stream import StreamProcess
+from minjerk_ros.stream import StreamGone, StreamProcess
 from nav_msgs.msg import Path
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, \
@@ -148,6 +150,7 @@ class MinJerkNode(Node):
         self._path_poses = []
         self._staged = {}  # thread id -> what _validate_parameters accepted, to commit
         self._stream = None
+        self._stream_lost = False  # the exit status once the stream ended unasked
         try:
             self._setup()
         except Exception:
@@ -231,7 +234,7 @@ class MinJerkNode(Node):
             'priority': values['stream_priority'],
             'values': {'publish_when_idle': values['publish_when_idle'],
                        'frame_id': values['frame_id']},
-        }, self._reference.settle)
+        }, self._reference.settle, self._on_stream_gone)
         self._reference.attach(self._stream)
         # A context shut down without destroy_node() ends the publishing process too.
         self.context.on_shutdown(self.stop_stream)
@@ -368,7 +371,19 @@ class MinJerkNode(Node):
         clock = self.get_clock()
         return clock.ros_time_is_active and clock.now().nanoseconds == 0
 
+    def _refuse_without_stream(self, response, what):
+        """Refuse a request once the publishing process has gone; True if refused."""
+        if self.stream_alive:
+            return False
+        response.success = False
+        response.message = (f'not {what}: the publishing process has ended (exit status '
+                            f'{self._stream_lost!r}); restart the node')
+        self.get_logger().error(response.message)
+        return True
+
     def _on_start(self, request, response):
+        if self._refuse_without_stream(response, 'started'):
+            return response
         if self._no_clock_yet():
             response.success = False
             response.message = ('not started: use_sim_time is true and no /clock message '
@@ -385,7 +400,7 @@ class MinJerkNode(Node):
         try:
             outcome = self._reference.start(
                 len(goal), planner, start=values['start'] or None, ready=self._pending)
-        except ValueError as error:  # PlanningError is a ValueError
+        except (ValueError, StreamGone) as error:  # PlanningError is a ValueError
             response.success = False
             response.message = f'not started: {error}'
             self.get_logger().warning(response.message)
@@ -403,6 +418,8 @@ class MinJerkNode(Node):
         return response
 
     def _on_stop(self, request, response):
+        if self._refuse_without_stream(response, 'stopped'):
+            return response
         values = self._values
         limits = request_plans.limits_of(values)
         reasons = []  # why the stop cannot respect the limits ('' when it does)
@@ -416,7 +433,7 @@ class MinJerkNode(Node):
         try:
             outcome = self._reference.stop(values['stop_duration'],
                                            stopper if limits.active else None)
-        except ValueError as error:  # PlanningOverrun: planning the stop kept overrunning
+        except (ValueError, StreamGone) as error:  # PlanningOverrun: kept overrunning
             response.success = False
             response.message = f'not stopped: {error}'
             self.get_logger().error(response.message)
@@ -441,6 +458,19 @@ class MinJerkNode(Node):
         return response
 
     # --- the stream process -----------------------------------------------------
+
+    def _on_stream_gone(self, status):
+        # (stream.StreamProcess's reader thread.) No stream means no reference: say so
+        # loudly; main() ends the node, a controller sees the topic stop.
+        self._stream_lost = status
+        self.get_logger().fatal(
+            f'the publishing process (pid {self._stream.pid}) ended unexpectedly, exit status '
+            f'{status!r}: reference_velocity is no longer published; the node shuts down')
+
+    @property
+    def stream_alive(self):
+        """Return False once the publishing process has ended without being asked to."""
+        return self._stream_lost is False
 
     def stop_stream(self, final_zero=False, acked_timeout=0.0):
         """End the stream process (idempotent), after one zero velocity if ``final_zero``."""
@@ -586,8 +616,10 @@ def main(args=None):
         node = MinJerkNode()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not requested and rclpy.ok():
+        while not requested and rclpy.ok() and node.stream_alive:
             executor.spin_once(timeout_sec=0.1)
+        if not node.stream_alive:
+            status = 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as error:

@@ -54,12 +54,16 @@ import threading
 import weakref
 
 READY_TIMEOUT = 30.0  # s for the child to start
-REPLY_TIMEOUT = 5.0  # s for the child to answer an install
+REPLY_TIMEOUT = 10.0  # s for the child to answer an install; then it is ended (install)
 CLOSE_TIMEOUT = 5.0  # s for the child to exit when asked
 SIM_CLOCK_POLL = 0.1  # s, longest wait of the stream for a /clock jump
 SWITCH_INTERVAL = 0.0002  # s, the child's GIL switch interval (its command thread is short)
 _LAST = struct.Struct('q')
 NS = 1_000_000_000
+
+
+class StreamGone(RuntimeError):
+    """The publishing process has ended or does not answer: nothing was handed over."""
 
 
 def _warm(state):
@@ -95,9 +99,10 @@ def use_fifo(priority):
 class StreamProcess:
     """The node's handle on the publishing process."""
 
-    def __init__(self, config, on_ended):
+    def __init__(self, config, on_ended, on_gone=None):
         from multiprocessing.connection import Connection
         self._on_ended = on_ended
+        self._on_gone = on_gone
         # The child's last sample instant: 8 bytes of memory shared through a memfd
         # (no name to leak if either process is killed).
         memory = os.memfd_create('minjerk_stream_last')
@@ -156,6 +161,12 @@ class StreamProcess:
         except (EOFError, OSError):
             self._replies.put(('gone',))
             self._ends.put(None)
+            if not self._closing and self._on_gone is not None:
+                try:
+                    status = self._process.wait(timeout=CLOSE_TIMEOUT)
+                except subprocess.TimeoutExpired:
+                    status = None
+                self._on_gone(status)
 
     def _settle(self):
         # Not in the reader: on_ended takes the Reference's lock, which an install
@@ -180,13 +191,21 @@ class StreamProcess:
     def install(self, state, instant):
         """Hand ``state`` over; False if the sample at ``instant`` was already taken."""
         _warm(state)
-        self._send(('install', state, instant))
         try:
+            self._send(('install', state, instant))
             reply = self._replies.get(timeout=REPLY_TIMEOUT)
+        except OSError:  # the socket is closed: the child has gone
+            reply = ('gone',)
         except queue.Empty:
-            raise RuntimeError('the publishing process did not answer') from None
+            # Whether it took the state is unknown: end it rather than let the node's
+            # copy and the stream differ (the node then shuts down: on_gone).
+            self._process.kill()
+            raise StreamGone(f'the publishing process did not answer within '
+                             f'{REPLY_TIMEOUT!r} s and was ended') from None
         if reply[0] != 'installed':
-            raise RuntimeError('the publishing process has ended')
+            self._replies.put(reply)  # for every later install too
+            raise StreamGone(f'the publishing process has ended (exit status '
+                             f'{self._process.poll()!r})')
         return reply[1]
 
     def set_values(self, values):

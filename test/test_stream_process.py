@@ -151,3 +151,27 @@ def test_the_publishing_process_ends_with_the_node_process(node_process):
     count = len(proc.velocities)
     time.sleep(0.5)
     assert len(proc.velocities) <= count + 2, 'reference_velocity still published'
+
+
+def test_a_node_whose_publishing_process_died_says_so_and_exits(node_process):
+    proc = node_process('-p', 'publish_when_idle:=true')
+    (child,) = _children(proc.process.pid)
+    os.kill(child, signal.SIGKILL)
+    status = proc.process.wait(timeout=20.0)
+    stderr = proc.stderr()
+    assert status == 1, stderr
+    assert (f'the publishing process (pid {child}) ended unexpectedly, exit status -9: '
+            f'reference_velocity is no longer published; the node shuts down') in stderr
+    assert 'Traceback' not in stderr, stderr
+
+
+def test_requests_after_the_publishing_process_died_are_refused_with_the_reason(harness):
+    h = harness()
+    pid = h.node.stream_pid
+    os.kill(pid, signal.SIGKILL)
+    assert wait_until(lambda: not h.node.stream_alive, timeout=20.0)
+    for which, done in (('start', 'started'), ('stop', 'stopped')):
+        response = h.trigger(which)
+        assert not response.success
+        assert response.message == (f'not {done}: the publishing process has ended '
+                                    f'(exit status -9); restart the node'), response.message
