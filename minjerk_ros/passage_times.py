@@ -108,7 +108,10 @@ def _search(points, deltas, v0, a0):
     n = len(points) - 2
     candidates = _candidates(deltas, v0)
     cost, velocity = _screen(candidates, deltas, v0, a0)
-    spaced = min(float(cost[_CHORD_POWERS.index(0.0)]), float(cost[_CHORD_POWERS.index(1.0)]))
+    # Even and chord-length timing as screened (inf: not trusted to 1e-11,
+    # a segment shorter than 1e-3; then they are solved again at the end).
+    spaced_rows = [_CHORD_POWERS.index(0.0), _CHORD_POWERS.index(1.0)]
+    spaced = np.inf if candidates[spaced_rows].min() < 1e-3 else float(cost[spaced_rows].min())
     # Crowded via points have narrow valleys that no grid resolves: a via
     # point delta from its neighbour is passed about delta / speed later.
     # Re-time the best candidates' short segments by the speed their own
@@ -154,8 +157,9 @@ def _search(points, deltas, v0, a0):
     gaps, cost, gradient = gaps[best], cost[best], gradient[best]
     # Never costlier than evenly spaced or chord-length timing, by the
     # solver plan() itself uses for the curve. (Not solved again when the
-    # certified optimum is cheaper by far more than the solvers differ: the
-    # screen's costs of those two timings agree with that solver's to 1e-11.)
+    # certified optimum is cheaper than their screened costs by far more
+    # than the solvers differ: with no segment shorter than 1e-3 they agree
+    # to 1e-11.)
     if certified[best] and isfinite(spaced) and cost < spaced * (1.0 - _SPACED_MARGIN):
         return np.cumsum(gaps)[:-1]
     chords = _lengths(deltas)

@@ -60,6 +60,13 @@ def awkward_problems(draw, vias=(2, 3)):
     return points, deltas, v0, a0
 
 
+def _candidates(deltas, v0):
+    """Return the search's candidates as plan() computes them (in np.errstate(all='ignore'))."""
+    with np.errstate(all='ignore'):   # (a subnormal start velocity overflows the ballistic row)
+        candidates = passage_times._candidates(deltas, v0)
+    return candidates[np.isfinite(candidates).all(axis=1)]
+
+
 SETTINGS = settings(max_examples=60, deadline=None,
                     suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
 
@@ -68,7 +75,7 @@ SETTINGS = settings(max_examples=60, deadline=None,
 @given(awkward_problems())
 def test_screen_costs_match_the_knot_by_knot_solve_and_the_reference(problem):
     points, deltas, v0, a0 = problem
-    candidates = passage_times._candidates(deltas, v0)
+    candidates = _candidates(deltas, v0)
     long = candidates[candidates.min(axis=1) >= passage_times.SCREEN_SEGMENT]
     assume(len(long))
     cost, velocity = fixed_times.screen_costs(long, deltas, v0, a0)
@@ -87,7 +94,7 @@ def test_screen_costs_match_the_knot_by_knot_solve_and_the_reference(problem):
 def test_dense_hessian_and_step_match_the_general_path(problem, seed):
     _, deltas, v0, a0 = problem
     rng = np.random.default_rng(seed)
-    candidates = passage_times._candidates(deltas, v0)
+    candidates = _candidates(deltas, v0)
     rows = candidates[rng.choice(len(candidates), size=min(3, len(candidates)), replace=False)]
     z = np.log(rows) + rng.normal(scale=0.3, size=rows.shape)
     gaps, states, cost, gradient, inverse = passage_times._evaluate(z, deltas, v0, a0)
