@@ -82,8 +82,13 @@ def test_use_fifo_gives_the_priority_or_says_why_not():
     assert policy == os.SCHED_OTHER and priority == 0
     assert 'SCHED_FIFO priority 12 was refused (PermissionError' in reason, reason
     assert 'rtprio' in reason and 'stream_priority to 0' in reason
+    # With this process's privileges: granted, or refused with the same explanation.
     reason, policy, priority = _use_fifo_in_a_child(12, unprivileged=False)
-    assert (reason, policy, priority) == ('', os.SCHED_FIFO, 12)
+    if reason:
+        assert 'SCHED_FIFO priority 12 was refused' in reason
+        assert (policy, priority) == (os.SCHED_OTHER, 0)
+    else:
+        assert (policy, priority) == (os.SCHED_FIFO, 12)
 
 
 @pytest.mark.parametrize('priority', [50, 0])
