@@ -303,11 +303,6 @@ def _distinct_best(logs, cost, count):
     return chosen
 
 
-def _softmax(z):
-    w = np.exp(z - z.max(axis=-1, keepdims=True))
-    return w / w.sum(axis=-1, keepdims=True)
-
-
 def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
     """
     Refine log-gap vectors ``z`` (rows, gaps = softmax(z)) to local minima of the cost.
@@ -417,13 +412,15 @@ def _evaluate(z, deltas, v0, a0):
     For few via points also the inverse of the dense system (reused for the
     Hessian's sensitivities), else None.
     """
-    gaps = _softmax(z)
+    weights = np.exp(z - z.max(axis=-1, keepdims=True))   # gaps = softmax(z)
+    gaps = weights / weights.sum(axis=-1, keepdims=True)
     if gaps.shape[1] - 1 <= DENSE_VIA_LIMIT:
         inverse = dense_inverse(gaps)
         states = _dense_states(gaps, deltas, v0, a0, inverse)
     else:
         states, inverse = knot_derivatives(gaps, deltas, v0, a0), None
-    return (gaps, states) + _cost_and_gradient(gaps, states) + (inverse,)
+    cost, gradient = _cost_and_gradient(gaps, states)
+    return gaps, states, cost, gradient, inverse
 
 
 def _cost_and_gradient(gaps, states):
@@ -620,6 +617,8 @@ def _descent_step(hessian, grad):
     except np.linalg.LinAlgError:
         step = _shifted_steps(scaled, grad, norm)
     largest = np.abs(step).max(axis=1, keepdims=True)
+    if not (largest > _MAX_STEP).any():
+        return step   # (the factor below is 1 in every row)
     return step * np.minimum(1.0, _MAX_STEP / np.maximum(largest, 1e-300))
 
 
