@@ -101,10 +101,21 @@ class Trajectory:
         # derivative (zero for m > 5 - order): the falling factorials by one
         # exact product (a single term each), then divided by h order times
         # (one division at a time: no h**order to overflow).
-        local = (_SHIFT @ position.reshape(6, -1)).reshape(6, 6, segments + 1, dim)
-        with np.errstate(over='ignore'):
+        with np.errstate(over='ignore', invalid='ignore'):
+            local = (_SHIFT @ position.reshape(6, -1)).reshape(6, 6, segments + 1, dim)
             for order in range(1, 6):
                 local[order:, :, :-1] /= steps[None, None, :, None]
+            if not np.isfinite(local).all():
+                # Near the largest doubles the factorial product can overflow before
+                # the divisions by h bring it back: there, divide first.
+                for order in range(1, 6):
+                    for m in range(6 - order):
+                        value = position[m + order, :-1]
+                        for _ in range(order):
+                            value = value / steps[:, None]
+                        value = value * _FALLING[order, m + order]
+                        slot = local[order, m, :-1]
+                        slot[~np.isfinite(slot)] = value[~np.isfinite(slot)]
         self._local = local
         self._rest = tuple(tuple(values) for values in local[:, 0, -1].tolist())
         # rows[order][seg][axis] = the six coefficients as Python floats.

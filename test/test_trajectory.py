@@ -4,7 +4,7 @@ from fractions import Fraction
 import subprocess
 import sys
 
-from hypothesis import assume, given, HealthCheck, settings, strategies as st
+from hypothesis import assume, example, given, HealthCheck, settings, strategies as st
 from minjerk_ros.trajectory import plan, PlanningError, tau1_polynomial
 import numpy as np
 from numpy.polynomial import Polynomial
@@ -460,6 +460,10 @@ def test_tau1_polynomial_roots_are_the_stationary_passage_times(movement):
 @given(st.integers(1, 3).flatmap(lambda dim: st.tuples(
     *[st.lists(st.floats(-1e300, 1e300), min_size=dim, max_size=dim) for _ in range(5)])),
     st.floats(1e-6, 1e300), st.integers(0, 3))
+# Found by this test: jerk and snap coefficients near the largest doubles before the
+# divisions by the segment length (curve.py divides first there).
+@example(points=([0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 5.472299808918483e+144],
+                 [0.0, 0.0]), duration=7.399412064093455e+80, vias=0)
 def test_extreme_magnitudes_plan_or_raise_planning_error(points, duration, vias):
     # Whatever the magnitudes: a finite trajectory or a PlanningError (never a
     # numpy error or warning, never an inf or nan in the result).
