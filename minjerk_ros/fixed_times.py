@@ -142,6 +142,8 @@ def knot_derivatives(steps, deltas, v0, a0, dense=False):
     """
     batch, segments = steps.shape
     dim = deltas.shape[1]
+    if dense and batch == 1 and segments - 1 <= DENSE_VIA_LIMIT:
+        return _dense_single(steps, deltas, v0, a0)
     relations = np.zeros((batch, segments, 4, dim))
     relations[:, :, 3] = deltas[None] / steps[:, :, None]
     start = np.broadcast_to(np.stack([v0, a0])[None], (batch, 2, dim))
@@ -196,6 +198,32 @@ def _dense(steps, relations, start, inverse=None):
     flat_states[:, 2:-4] = unknowns[:, :-2]
     flat_states[:, -2:] = unknowns[:, -2:]
     states[:, -1, :2] = 0.0
+    return states
+
+
+def _dense_single(steps, deltas, v0, a0):
+    """
+    ``_dense`` for one row of ``steps`` (plan()'s case), with fewer numpy calls.
+
+    The same right-hand sides, the same LAPACK solve and the same states bit
+    for bit (test_trajectory.py compares the two).
+    """
+    segments = steps.shape[1]
+    dim = deltas.shape[1]
+    rhs = np.zeros((segments, 4, dim))
+    rhs[:, 3] = deltas / steps[0, :, None]
+    first = steps[0, 0]
+    rhs[0, 1] += a0
+    rhs[0, 2] += v0 + first * a0
+    rhs[0, 3] -= v0 + 0.5 * first * a0
+    unknowns = np.linalg.solve(_dense_matrix(steps)[0], rhs.reshape(4 * segments, dim))
+    states = np.empty((1, segments + 1, 4, dim))
+    flat_states = states.reshape(-1, dim)
+    flat_states[0] = v0
+    flat_states[1] = a0
+    flat_states[2:-4] = unknowns[:-2]
+    flat_states[-4:-2] = 0.0
+    flat_states[-2:] = unknowns[-2:]
     return states
 
 

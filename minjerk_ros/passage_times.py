@@ -88,7 +88,8 @@ def optimal_passage_times(points, deltas, v0, a0):
 
 def _one_via(points, deltas, v0, a0):
     coefficients = tau1_polynomial(points[0], points[2], points[1], v0, a0)
-    if not (np.isfinite(coefficients).all() and coefficients.any()):
+    values = coefficients.tolist()   # (Python floats: cheaper for these 11 values)
+    if not (all(map(isfinite, values)) and any(values)):
         # (every product under- or overflowed: magnitudes 1e150 apart)
         raise PlanningError('the movement cannot be represented in floating point: its '
                             'via point, goal and start state differ by too many orders of '

@@ -17,6 +17,7 @@ Derivations are in ``docs/math.md``.
 """
 
 from functools import lru_cache
+from math import frexp, isfinite, ldexp
 
 from minjerk_ros.curve import Trajectory
 from minjerk_ros.errors import PlanningError
@@ -99,41 +100,52 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
         if n:
             _check_distinct(points)
         offsets = points - start
-        deltas = points[1:] - points[:-1]
         # (0 * inf would be nan: a start at rest stays at rest for any duration.)
         v0 = velocity0 * duration if velocity0.any() else velocity0
         a0 = acceleration0 * duration ** 2 if acceleration0.any() else acceleration0
-        scale = np.abs(np.concatenate([offsets.ravel(), v0, a0])).max()
-        if not np.isfinite(scale):
+        scale = float(np.abs(np.concatenate([offsets.ravel(), v0, a0])).max())
+        if not isfinite(scale):
             raise PlanningError(
                 f'start_velocity and start_acceleration are too large for duration '
                 f'{float(duration)!r} s to be represented in floating point')
-        scale = np.ldexp(1.0, np.frexp(scale)[1]) if scale > 0.0 else 1.0
-        offsets, deltas, v0, a0 = offsets / scale, deltas / scale, v0 / scale, a0 / scale
-        if via_times is not None:
-            times = _via_times(via_times, n, duration)
-            knots = np.concatenate([[0.0], times, [duration]])
-        elif n == 0:
+        scale = ldexp(1.0, frexp(scale)[1]) if scale > 0.0 else 1.0
+        offsets, v0, a0 = offsets / scale, v0 / scale, a0 / scale
+        if n == 0:
+            if via_times is not None:
+                _via_times(via_times, n, duration)   # (only an empty one is accepted)
             knots = np.array([0.0, duration])
+            steps = np.ones(1)   # (duration / duration, exactly)
         else:
-            taus = optimal_passage_times(offsets, deltas, v0, a0)
-            knots = np.concatenate([[0.0], taus * duration, [duration]])
-        steps = (knots[1:] - knots[:-1]) / duration
-        if n and via_times is not None and steps.min() < _MIN_STEP:
-            _refuse_short_segment(via_times, steps, duration)
-        if n == 0 or (n == 1 and steps.min() >= _SHORTCUT_SEGMENT):
-            if n == 0:
-                velocities = np.stack([v0, np.zeros(dim)])
-                accelerations = np.stack([a0, np.zeros(dim)])
+            deltas = (points[1:] - points[:-1]) / scale
+            if via_times is not None:
+                times = _via_times(via_times, n, duration)
+                knots = np.concatenate([[0.0], times, [duration]])
             else:
-                velocities, accelerations = one_via_states(steps, offsets, v0, a0)
+                taus = optimal_passage_times(offsets, deltas, v0, a0)
+                knots = np.concatenate([[0.0], taus * duration, [duration]])
+            if n == 1:   # (the same arithmetic in Python floats: cheaper)
+                duration_s, time = float(duration), float(knots[1])
+                steps = np.array([time / duration_s, (duration_s - time) / duration_s])
+                shortest = min(steps.tolist())
+            else:
+                steps = (knots[1:] - knots[:-1]) / duration
+                shortest = float(steps.min())
+            if via_times is not None and shortest < _MIN_STEP:
+                _refuse_short_segment(via_times, steps, duration)
+        if n == 0:
+            velocities = np.stack([v0, np.zeros(dim)])
+            accelerations = np.stack([a0, np.zeros(dim)])
+            coefficients = segment_coefficients(offsets, velocities, accelerations, steps)
+            cost = exact_cost(coefficients, steps)
+        elif n == 1 and shortest >= _SHORTCUT_SEGMENT:
+            velocities, accelerations = one_via_states(steps, offsets, v0, a0)
             coefficients = segment_coefficients(offsets, velocities, accelerations, steps)
             cost = exact_cost(coefficients, steps)
         else:
             # (LAPACK's dense solve where no segment is short: cheaper for few
             # via points, and as accurate there.)
             states = knot_derivatives(steps[None], deltas, v0, a0,
-                                      dense=steps.min() >= _DENSE_SEGMENT)
+                                      dense=shortest >= _DENSE_SEGMENT)
             coefficients = coefficients_from_derivatives(offsets, states[0], steps)
             cost = float(costs_from_derivatives(steps[None], states)[0])
         physical_cost = cost * (scale / duration ** 2.5) ** 2
