@@ -120,6 +120,9 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
             if via_times is not None:
                 times = _via_times(via_times, n, duration)
                 knots = np.concatenate([[0.0], times, [duration]])
+            elif n == 1:
+                tau = float(optimal_passage_times(offsets, deltas, v0, a0)[0])
+                knots = np.array([0.0, tau * float(duration), duration])
             else:
                 taus = optimal_passage_times(offsets, deltas, v0, a0)
                 knots = np.concatenate([[0.0], taus * duration, [duration]])
