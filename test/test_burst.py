@@ -10,6 +10,17 @@ else) at the same rate. Gaps are measured on header stamps: the publishers'
 own timing, what a controller subscribed beside them gets; arrival gaps at
 this process (which also sends the burst) are printed, not asserted.
 
+Each stream is recorded by a test/stamp_recorder.py of its own, a process
+with SCHED_FIFO, as a real-time controller runs, not by this process: a
+reliable subscriber starved of CPU (this process, busy with the burst on a
+loaded machine) makes every DDS writer matched to it wait in publish(), and
+so does another publisher to the same subscriber while the OS preempts it
+in the middle of a write (the node's velocity publish measured up to 18 ms
+and once 334 ms, its pose, with no subscriber, below 0.6 ms; BENCHMARKS.md,
+"The 500 Hz burst"). Either would measure this process or the bare
+publisher rather than the node. This process keeps only its ~/path
+subscription.
+
 What is asserted: every call answered, the stream in order on its grid,
 and issue 9's bound: no gap in the node's stream longer than GAP_PERIODS
 periods, or, when the machine stalled every process (the bare publisher's
@@ -17,6 +28,7 @@ largest gap in the same window over GAP_PERIODS / BARE_RATIO periods),
 no longer than BARE_RATIO times the bare publisher's.
 """
 
+import re
 import signal
 import subprocess
 import sys
@@ -24,11 +36,10 @@ import threading
 import time
 
 from conftest import call_future, REPO, wait_until
-from geometry_msgs.msg import TwistStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from reliability_support import linear, NS, stamp_ns
+from reliability_support import NS
 from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.timeout(180)
@@ -40,6 +51,8 @@ IN_FLIGHT = 8  # requests outstanding at once
 GAP_PERIODS = 3.0  # issue 9's bound on the node's largest gap, in periods
 BARE_RATIO = 1.5  # ... or this times the bare publisher's in the same run
 BARE = REPO / 'benchmarks' / 'baseline_publisher.py'
+RECORDER = REPO / 'test' / 'stamp_recorder.py'
+RECORDER_PRIORITY = 50  # as the node's stream (stream_priority's default)
 
 GOALS = ([0.0, 0.3], [0.3, 0.0], [0.2, 0.25], [0.05, 0.3])
 
@@ -97,7 +110,68 @@ def _atomic_ok(response):
     return response.result.successful, response.result.reason
 
 
-def test_burst_of_calls_while_publishing_at_500_hz(node_process, installed):
+class Recording:
+    """A stamp recorder's file, read as it grows: stamps and linear velocities."""
+
+    def __init__(self, path):
+        self.path = path
+        self.scheduling = None
+        self.stamps, self.velocities = [], []
+        self._offset = 0
+
+    def read(self):
+        """Take in the lines written since the last read; return self."""
+        if not self.path.exists():
+            return self
+        with open(self.path) as stream:
+            stream.seek(self._offset)
+            text = stream.read()
+        complete = text[:text.rfind('\n') + 1]
+        self._offset += len(complete)
+        for line in complete.splitlines():
+            if line.startswith('scheduling '):
+                self.scheduling = line[len('scheduling '):]
+                continue
+            _, stamp, x, y, z = line.split()
+            self.stamps.append(int(stamp))
+            self.velocities.append((float(x), float(y), float(z)))
+        return self
+
+
+class Recordings:
+    """The node's and the bare publisher's recordings."""
+
+    def __init__(self, node, bare):
+        self.node_file, self.bare_file = node, bare
+
+    def read(self):
+        """Read both; return self."""
+        self.node_file.read()
+        self.bare_file.read()
+        return self
+
+    @property
+    def node(self):
+        """Return the node's stamps."""
+        return self.node_file.stamps
+
+    @property
+    def velocities(self):
+        """Return the node's linear velocities."""
+        return self.node_file.velocities
+
+    @property
+    def bare(self):
+        """Return the bare publisher's stamps."""
+        return self.bare_file.stamps
+
+    @property
+    def scheduling(self):
+        """Return why a recorder is not on SCHED_FIFO ('' if both are)."""
+        return self.node_file.scheduling or self.bare_file.scheduling
+
+
+def test_burst_of_calls_while_publishing_at_500_hz(node_process, installed, tmp_path):
     # No speed limits: the burst's short durations are about timing, not refusals.
     proc = node_process('-p', 'stamped:=true', '-p', f'rate_hz:={RATE}',
                         '-p', 'stop_duration:=0.1', '-p', 'max_velocity:=0.0',
@@ -106,27 +180,33 @@ def test_burst_of_calls_while_publishing_at_500_hz(node_process, installed):
         [sys.executable, str(BARE), '--rate', repr(RATE), '--stamped', '--ros-args',
          '-r', 'reference_velocity:=bare_velocity'],
         env=installed.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    recorders = [subprocess.Popen(
+        [sys.executable, str(RECORDER), str(tmp_path / f'{topic}.txt'), str(RECORDER_PRIORITY),
+         topic], env=installed.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for topic in ('reference_velocity', 'bare_velocity')]
     try:
-        _run_burst(proc, bare)
+        _run_burst(proc, bare, Recordings(Recording(tmp_path / 'reference_velocity.txt'),
+                                          Recording(tmp_path / 'bare_velocity.txt')))
     finally:
-        if bare.poll() is None:
-            bare.send_signal(signal.SIGINT)
-            try:
-                bare.wait(timeout=10.0)
-            except subprocess.TimeoutExpired:
-                bare.kill()
-                bare.wait(timeout=10.0)
+        for process in [bare] + recorders:
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+                try:
+                    process.wait(timeout=10.0)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait(timeout=10.0)
 
 
-def _run_burst(proc, bare):
-    bare_stamps = []
-    proc.client.create_subscription(
-        TwistStamped, 'bare_velocity', lambda msg: bare_stamps.append(stamp_ns(msg)), 1000)
+def _run_burst(proc, bare, recording):
+    # This process no longer subscribes to the stream (see the module docstring).
+    proc.client.destroy_subscription(proc.velocity_subscription)
     stop = proc.client.create_client(Trigger, 'minjerk/stop')
     assert stop.wait_for_service(timeout_sec=20.0)
-    assert wait_until(lambda: len(bare_stamps) > 50, 20.0), 'no stream from the bare publisher'
-    first = len(proc.velocities)
-    first_bare = len(bare_stamps)
+    assert wait_until(lambda: len(recording.read().bare) > 50 and len(recording.node) > 50,
+                      20.0, step=0.05), 'no stream recorded from the node or the bare publisher'
+    first = len(recording.node)
+    first_bare = len(recording.bare)
     began = time.monotonic()
     pending = []
     answered = {}
@@ -165,17 +245,15 @@ def _run_burst(proc, bare):
 
     # The stream during the burst: wait (bounded) until the samples stamped after
     # its end have arrived; a fixed sleep missed some on a loaded machine.
-    assert wait_until(lambda: stamp_ns(proc.velocities[-1][1]) >= ended_ns and
-                      bare_stamps[-1] >= ended_ns, timeout=20.0), 'the stream stopped'
-    received = proc.velocities[first:]
-    stamps = np.array([stamp_ns(msg) for _, msg in received], dtype=np.int64)
-    arrivals = np.array([arrival for arrival, _ in received])
+    assert wait_until(lambda: recording.read().node[-1] >= ended_ns and
+                      recording.bare[-1] >= ended_ns, timeout=20.0, step=0.05), \
+        'the stream stopped'
+    stamps = np.array(recording.node[first:], dtype=np.int64)
     assert np.all(np.diff(stamps) > 0), 'samples out of order or repeated'
     stamp_gaps = np.diff(stamps) / NS
-    arrival_gaps = np.diff(arrivals)
     window = (stamps[-1] - stamps[0]) / NS
     # The bare publisher's samples over the same stretch of time (same clock).
-    bare = np.array(bare_stamps[first_bare:], dtype=np.int64)
+    bare = np.array(recording.bare[first_bare:], dtype=np.int64)
     bare = bare[(bare >= stamps[0]) & (bare <= stamps[-1])]
     assert len(bare) > 0.2 * RATE * window, 'the bare publisher stopped'
     bare_gaps = np.diff(np.concatenate(([stamps[0]], bare, [stamps[-1]]))) / NS
@@ -183,10 +261,10 @@ def _run_burst(proc, bare):
     print(f'\n[minjerk] burst: {CALLS} calls ({answered}) in {burst_seconds:.2f} s, '
           f'round trip p50 {np.median(trips) * 1e3:.1f} ms, max {np.max(trips) * 1e3:.1f} ms; '
           f'node: {len(stamps)} samples over {window:.2f} s ({(len(stamps) - 1) / window:.1f} Hz)'
-          f', largest gap {largest:.2f} periods (arrivals {arrival_gaps.max() / PERIOD:.2f}), '
+          f', largest gap {largest:.2f} periods, '
           f'gaps > 1.5 periods: {int(np.sum(stamp_gaps > 1.5 * PERIOD))}; bare publisher: '
           f'{len(bare)} samples ({(len(bare) - 1) / window:.1f} Hz), largest gap '
-          f'{bare_largest:.2f} periods')
+          f'{bare_largest:.2f} periods; recorder: {recording.scheduling or "SCHED_FIFO"}')
     assert window >= burst_seconds - 0.5
     bound = max(GAP_PERIODS, BARE_RATIO * bare_largest)
     assert largest <= bound, \
@@ -200,14 +278,15 @@ def _run_burst(proc, bare):
     assert result.successful, result.reason
     response = call_future(proc.start.call_async(Trigger.Request()))
     assert response.success, response.message
-    count = len(proc.velocities)
-    assert wait_until(lambda: len(proc.paths) and
-                      proc.paths[-1].poses[-1].pose.position.y == pytest.approx(0.3), 5.0)
-    duration = (stamp_ns(proc.paths[-1].poses[-1]) - stamp_ns(proc.paths[-1])) / NS
-    assert wait_until(lambda: len(proc.velocities) > count + RATE * (duration + 0.2),
-                      timeout=duration + 10.0)
-    assert np.all(linear(proc.velocities[-1][1]) == 0.0)
-    assert any(np.any(linear(msg) != 0.0) for _, msg in proc.velocities[count:])
+    count = len(recording.read().node)
+    # The movement's start on the node clock and its duration, from the reply.
+    sec, nanosec = re.search(r'~/plan stamp (\d+)\.(\d{9}) s', response.message).groups()
+    duration = float(re.search(r'duration=(\S+) s', response.message).group(1))
+    end_ns = int(sec) * NS + int(nanosec) + int(round(duration * NS))
+    assert wait_until(lambda: recording.read().node[-1] >= end_ns + int(0.2 * NS),
+                      timeout=10.0 + (end_ns - time.time_ns()) / NS, step=0.05)
+    assert recording.velocities[-1] == (0.0, 0.0, 0.0)
+    assert any(v != (0.0, 0.0, 0.0) for v in recording.velocities[count:])
     status, stderr = proc.finish(signal.SIGINT)
     assert status == 0, stderr
     assert 'Traceback' not in stderr, stderr

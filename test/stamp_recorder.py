@@ -1,0 +1,66 @@
+"""
+Record the header stamps (and linear velocities) of TwistStamped topics, as a controller would.
+
+Run as its own process by test_burst.py::
+
+    python stamp_recorder.py OUT PRIORITY TOPIC [TOPIC ...]
+
+It asks for SCHED_FIFO at PRIORITY first (minjerk_ros.stream.use_fifo; 0 =
+the normal scheduler), as a real-time controller runs, so that its reliable
+subscriptions never hold the publishers back: a reliable subscriber that is
+starved of CPU makes every DDS writer matched to it wait, and so does another
+publisher to the same subscriber preempted in the middle of a write: record
+each stream in a recorder of its own (BENCHMARKS.md, "The 500 Hz burst").
+Every message is appended to OUT at once as one line,
+``<topic index> <stamp ns> <x> <y> <z>``; the first line is
+``scheduling <reason or ''>``. SIGINT or SIGTERM ends it.
+"""
+
+import signal
+import sys
+
+
+def main(argv):
+    """Record until SIGINT/SIGTERM; return the exit status."""
+    out, priority, topics = argv[0], int(argv[1]), argv[2:]
+    from minjerk_ros.stream import use_fifo
+    scheduling = use_fifo(priority)  # before any thread starts: all inherit it
+
+    from geometry_msgs.msg import TwistStamped
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+
+    rclpy.init(args=[])
+    node = rclpy.create_node('stamp_recorder')
+    stream = open(out, 'w', buffering=1)
+    stream.write(f'scheduling {scheduling!r}\n')
+
+    def recorder(index):
+        def record(msg):
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            v = msg.twist.linear
+            stream.write(f'{index} {stamp} {v.x!r} {v.y!r} {v.z!r}\n')
+        return record
+
+    for index, topic in enumerate(topics):
+        node.create_subscription(TwistStamped, topic, recorder(index), QoSProfile(depth=1000))
+    done = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: done.append(True))
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not done:
+            executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        stream.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main(sys.argv[1:]))
