@@ -17,7 +17,7 @@ Derivations are in ``docs/math.md``.
 """
 
 from functools import lru_cache
-from math import frexp, isfinite, ldexp
+from math import frexp, inf, isfinite, ldexp
 
 from minjerk_ros.curve import Trajectory
 from minjerk_ros.errors import PlanningError
@@ -108,7 +108,13 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
             raise PlanningError(
                 f'start_velocity and start_acceleration are too large for duration '
                 f'{float(duration)!r} s to be represented in floating point')
-        scale = ldexp(1.0, frexp(scale)[1]) if scale > 0.0 else 1.0
+        if scale > 0.0:
+            # (2**1024 is past the largest double: inf, as np.ldexp gives, whose
+            # non-finite results the checks below refuse.)
+            exponent = frexp(scale)[1]
+            scale = ldexp(1.0, exponent) if exponent < 1024 else inf
+        else:
+            scale = 1.0
         offsets, v0, a0 = offsets / scale, v0 / scale, a0 / scale
         if n == 0:
             if via_times is not None:

@@ -394,6 +394,10 @@ NAN, INF = float('nan'), float('inf')
     ({'start_velocity': [0.1]}, r'start_velocity must have 2 components'),
     ({'start_acceleration': [0.0, NAN]}, r'start_acceleration\[1\] is nan'),
     ({'duration': 1e-80}, r'cannot be represented'),
+    # Extents whose power-of-two scale is past the largest double (2**1024).
+    ({'goal': [1e308, 0.3], 'via_points': []}, r'cannot be represented'),
+    ({'goal': [0.0, 0.3], 'via_points': [[1.7e308, -1.7e308]]}, r'cannot be represented'),
+    ({'goal': [0.0, 0.3], 'start_velocity': [1e308, 0.0]}, r'cannot be represented'),
 ])
 def test_bad_input_raises_planning_error(kwargs, match):
     arguments = {'start': [0.0, 0.0], 'goal': [0.0, 0.3], 'duration': 1.0,
