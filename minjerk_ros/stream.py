@@ -210,12 +210,18 @@ class StreamProcess:
 
     def set_values(self, values):
         """Send the parameters the stream reads: publish_when_idle, frame_id."""
-        self._send(('values', {'publish_when_idle': values['publish_when_idle'],
-                               'frame_id': values['frame_id']}))
+        self._notify(('values', {'publish_when_idle': values['publish_when_idle'],
+                                 'frame_id': values['frame_id']}))
 
     def set_sim_time(self, on):
         """Switch the stream's clock to /clock (True) or the system clock (False)."""
-        self._send(('sim_time', bool(on)))
+        self._notify(('sim_time', bool(on)))
+
+    def _notify(self, message):
+        try:
+            self._send(message)
+        except OSError:  # the child has gone: the reader has reported it (on_gone)
+            pass
 
     @property
     def alive(self):

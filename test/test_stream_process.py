@@ -180,3 +180,6 @@ def test_requests_after_the_publishing_process_died_are_refused_with_the_reason(
         assert not response.success
         assert response.message == (f'not {done}: the publishing process has ended '
                                     f'(exit status -9); restart the node'), response.message
+    # A parameter change still succeeds (nothing to tell the stream any more).
+    (result,) = h.set_params(frame_id='base_link')
+    assert result.successful, result.reason
