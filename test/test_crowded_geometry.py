@@ -8,6 +8,7 @@ scipy over the passage times; the refusals below the representable limit are
 checked for their reason.
 """
 
+from crowding import crowded_points
 from hypothesis import assume, given, HealthCheck, settings, strategies as st
 from minjerk_ros.trajectory import MIN_SEGMENT, plan, PlanningError
 import numpy as np
@@ -151,28 +152,7 @@ def crowded_movements(draw):
     """
     dim = draw(st.integers(1, 3))
     n = draw(st.integers(2, 3))
-    coordinate = st.floats(-0.5, 0.5, allow_nan=False)
-    points = np.array(draw(st.lists(st.lists(coordinate, min_size=dim, max_size=dim),
-                                    min_size=n + 2, max_size=n + 2)))
-    kind = draw(st.sampled_from(['pair', 'beside start', 'beside goal', 'back and forth']))
-    distance = 10.0 ** draw(st.floats(-5.0, -2.0))
-    direction = np.array(draw(st.lists(st.floats(-1.0, 1.0), min_size=dim, max_size=dim)))
-    assume(np.linalg.norm(direction) > 0.1)
-    offset = distance * direction / np.linalg.norm(direction)
-    if kind == 'pair':
-        i = draw(st.integers(1, n - 1))
-        points[i + 1] = points[i] + offset
-    elif kind == 'beside start':
-        points[1] = points[0] + offset
-    elif kind == 'beside goal':
-        points[n] = points[n + 1] + offset
-    else:  # there and back: via points alternate between two places
-        for i in range(2, n + 1):
-            points[i] = points[i - 2] + offset
-    gaps = np.linalg.norm(points[:, None] - points[None, :], axis=-1)
-    np.fill_diagonal(gaps, np.inf)
-    gaps[0, -1] = gaps[-1, 0] = np.inf
-    assume(gaps.min() >= 0.5 * distance)
+    points, distance, gaps = crowded_points(draw, dim, n)
     # Everything that is not meant to crowd stays apart.
     crowded = gaps < 2.5 * distance
     assume((gaps[~crowded] >= 0.05).all())

@@ -13,6 +13,7 @@ of ``reference_solver``, on crowded, beside-the-start, back-and-forth and
 moving-start geometry.
 """
 
+from crowding import crowded_points, KINDS
 from hypothesis import assume, given, HealthCheck, settings, strategies as st
 from minjerk_ros import fixed_times, passage_times
 from minjerk_ros.trajectory import plan, PlanningError
@@ -28,29 +29,7 @@ def awkward_problems(draw, vias=(2, 3)):
     """Normalised search problems: (deltas, v0, a0), via points crowding or not."""
     dim = draw(st.integers(1, 3))
     n = draw(st.sampled_from(vias))
-    coordinate = st.floats(-0.5, 0.5, allow_nan=False)
-    points = np.array(draw(st.lists(st.lists(coordinate, min_size=dim, max_size=dim),
-                                    min_size=n + 2, max_size=n + 2)))
-    kind = draw(st.sampled_from(['ordinary', 'pair', 'beside start', 'beside goal',
-                                 'back and forth']))
-    distance = 10.0 ** draw(st.floats(-5.0, -2.0))
-    direction = np.array(draw(st.lists(st.floats(-1.0, 1.0), min_size=dim, max_size=dim)))
-    assume(np.linalg.norm(direction) > 0.1)
-    offset = distance * direction / np.linalg.norm(direction)
-    if kind == 'pair':
-        i = draw(st.integers(1, n - 1))
-        points[i + 1] = points[i] + offset
-    elif kind == 'beside start':
-        points[1] = points[0] + offset
-    elif kind == 'beside goal':
-        points[n] = points[n + 1] + offset
-    elif kind == 'back and forth':
-        for i in range(2, n + 1):
-            points[i] = points[i - 2] + offset
-    apart = np.linalg.norm(points[:, None] - points[None, :], axis=-1)
-    np.fill_diagonal(apart, np.inf)
-    apart[0, -1] = apart[-1, 0] = np.inf
-    assume(apart.min() >= 0.5 * distance)
+    points, _, _ = crowded_points(draw, dim, n, ('ordinary',) + KINDS)
     deltas = np.diff(points, axis=0)
     v0 = np.zeros(dim)
     a0 = np.zeros(dim)
