@@ -17,3 +17,4 @@
     max_velocity: 1.0           # m/s, refuse movements whose peak |v| exceeds it; 0 = no limit
     max_acceleration: 6.0       # m/s^2, refuse movements whose peak |a| exceeds it; 0 = no limit
     stream_priority: 50         # SCHED_FIFO priority of the publishing process; 0 = normal (read-only)
+    stream_cpu_affinity: []     # CPUs the publishing process may run on, e.g. [3]; [] = any (read-only)

@@ -81,6 +81,7 @@ _CANONICAL_TYPE = {
     'bool': Parameter.Type.BOOL,
     'frame': Parameter.Type.STRING,
     'priority': Parameter.Type.INTEGER,
+    'cpus': Parameter.Type.INTEGER_ARRAY,
 }
 
 
@@ -107,7 +108,7 @@ def _descriptor(name, spec, read_only=None):
 
 
 def _canonical(parameter):
-    """Convert ints to doubles and any empty array to double[] for our parameters."""
+    """Convert ints to doubles and any empty array to its array type, for our parameters."""
     spec = params.SPECS.get(parameter.name)
     if spec is None:
         return parameter
@@ -116,6 +117,9 @@ def _canonical(parameter):
             parameter.type_ == Parameter.Type.INTEGER_ARRAY or
             (parameter.type_ in _ARRAY_TYPES and len(parameter.value) == 0)):
         return Parameter(parameter.name, wanted, [float(v) for v in parameter.value])
+    if wanted == Parameter.Type.INTEGER_ARRAY and (
+            parameter.type_ in _ARRAY_TYPES and len(parameter.value) == 0):
+        return Parameter(parameter.name, wanted, [])
     if wanted == Parameter.Type.DOUBLE and parameter.type_ == Parameter.Type.INTEGER:
         return Parameter(parameter.name, wanted, float(parameter.value))
     return parameter
@@ -226,15 +230,15 @@ class MinJerkNode(Node):
         # The stream: a process of its own, fed the Reference's states (stream.py).
         self._stream = StreamProcess({
             'name': self.get_name(), 'namespace': self.get_namespace(),
-            'logger': self.get_logger().name,
             'velocity_topic': self._velocity_topic, 'pose_topic': self._pose_topic,
             'stamped': self._stamped, 'period_ns': self._period_ns,
             'position': list(values['initial_position']),
             'use_sim_time': self.get_parameter('use_sim_time').value,
             'priority': values['stream_priority'],
+            'cpus': values['stream_cpu_affinity'],
             'values': {'publish_when_idle': values['publish_when_idle'],
                        'frame_id': values['frame_id']},
-        }, self._reference.settle, self._on_stream_gone)
+        }, self._reference.settle, self._on_stream_gone, self._on_stream_log)
         self._reference.attach(self._stream)
         # A context shut down without destroy_node() ends the publishing process too.
         self.context.on_shutdown(self.stop_stream)
@@ -244,11 +248,17 @@ class MinJerkNode(Node):
                 self.get_logger().warning(f'the publishing process runs with {how}')
         else:
             how = f'SCHED_FIFO priority {values["stream_priority"]}'
+        where = ''
+        if self._stream.placement:
+            self.get_logger().warning(
+                f'the publishing process runs on {self._stream.placement}')
+        elif values['stream_cpu_affinity']:
+            where = f' on CPUs {list(values["stream_cpu_affinity"])}'
         kind = 'TwistStamped' if self._stamped else 'Twist'
         self.get_logger().info(
             f'publishing {self._velocity_topic} ({kind}) and '
             f'{self._pose_topic} at {values["rate_hz"]!r} Hz from process '
-            f'{self._stream.pid} ({how.split(":")[0]}), '
+            f'{self._stream.pid} ({how.split(":")[0]}{where}), '
             f'services {", ".join(srv.service_name for srv in self._trigger_services)}, '
             f'plan on {self._path_pub.topic_name}; reference at rest at '
             f'{_fmt(values["initial_position"])} m; next movement to '
@@ -459,6 +469,10 @@ class MinJerkNode(Node):
 
     # --- the stream process -----------------------------------------------------
 
+    def _on_stream_log(self, severity, text):
+        # (stream.StreamProcess's thread for movement ends.) What the stream has to say.
+        getattr(self.get_logger(), severity)(text)
+
     def _on_stream_gone(self, status):
         # (stream.StreamProcess's reader thread.) No stream means no reference: say so
         # loudly; main() ends the node, a controller sees the topic stop.
@@ -578,6 +592,11 @@ class MinJerkNode(Node):
     def stream_scheduling(self):
         """Return '' if the publishing process has SCHED_FIFO at stream_priority, else why not."""
         return self._stream.scheduling
+
+    @property
+    def stream_placement(self):
+        """Return '' if the publishing process runs on stream_cpu_affinity's CPUs, else why not."""
+        return self._stream.placement
 
     @property
     def last_sample_ns(self):

@@ -16,6 +16,7 @@ import re
 import yaml
 
 MAX_DIM = 3
+MAX_CPU = 1023  # the largest CPU index in Linux's default affinity mask (CPU_SETSIZE 1024)
 
 # kind: how the value is checked; unit: for descriptions; limits: inclusive
 # (low, high) for numbers, None otherwise.
@@ -71,6 +72,11 @@ SPECS = {
         'SCHED_FIFO priority (1 to 99) of the process that publishes reference_velocity '
         'and reference_pose; 0 = the normal scheduler. Where the system refuses it (no '
         'rtprio limit or CAP_SYS_NICE) the node warns and streams at normal priority.'),
+    'stream_cpu_affinity': Spec(
+        'cpus', (), True, '', (0, MAX_CPU),
+        'CPUs (indices from 0) the process that publishes reference_velocity and '
+        'reference_pose may run on; empty = any CPU. Where one of them is not available to '
+        'the node the node warns and streams on any CPU.'),
 }
 
 # Shortest duration a movement may be given (duration 0 asks for the shortest
@@ -147,7 +153,26 @@ def _numbers(name, value):
 
 
 _WHAT = {'seconds': 'a number', 'bool': 'true or false', 'frame': 'a frame id (string)',
-         'priority': 'an integer'}
+         'priority': 'an integer', 'cpus': 'a list of CPU indices (integer[]), e.g. [1] or []'}
+
+
+def _cpus(name, value):
+    """Return ``(sorted tuple of CPU indices, '')`` or ``(None, reason)``."""
+    low, high = SPECS[name].limits
+    wanted = f'{name}: expected a list of CPU indices (integer[]), e.g. [1] or []'
+    if isinstance(value, (str, bytes, bool)) or _is_number(value):
+        return None, f'{wanted}, got {value!r}'
+    try:
+        items = list(value)
+    except TypeError:
+        return None, f'{wanted}, got {value!r}'
+    for i, cpu in enumerate(items):
+        if not (isinstance(cpu, int) and not isinstance(cpu, bool)):
+            return None, f'{wanted}, got {cpu!r} at index {i}'
+        if not low <= cpu <= high:
+            return None, (f'{name}[{i}]={cpu!r}: a CPU index must be from {low!r} to {high!r}'
+                          f' ([] = any CPU)')
+    return tuple(sorted(set(items))), ''
 
 
 def check_value(name, value):
@@ -188,6 +213,8 @@ def check_value(name, value):
             return None, (f'{name}={value!r}: must be an integer from {low!r} to {high!r} '
                           f'(0 = the normal scheduler)')
         return value, ''
+    if spec.kind == 'cpus':
+        return _cpus(name, value)
     if spec.kind == 'bool':
         if not isinstance(value, bool):
             return None, f'{name}: expected true or false, got {value!r}'
@@ -211,11 +238,12 @@ def check_initial(name, value):
 
     ROS 2's YAML parser gives an empty list ``[]`` no type: the node sees it
     as "not set" (``None``). For list parameters that is the empty list, as
-    the README says (``via_points: []``, ``start: []``, which ``ros2 param
-    dump`` writes); for the others it is a refusal naming the empty list.
+    the README says (``via_points: []``, ``start: []``,
+    ``stream_cpu_affinity: []``, which ``ros2 param dump`` writes); for the
+    others it is a refusal naming the empty list.
     """
     if value is None:
-        if SPECS[name].kind in ('point', 'optional_point', 'points'):
+        if SPECS[name].kind in ('point', 'optional_point', 'points', 'cpus'):
             value = ()
         else:
             return None, f'{name}: got an empty list [], expected {_WHAT[SPECS[name].kind]}'

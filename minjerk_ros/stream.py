@@ -20,7 +20,10 @@ with one end of a socket pair, sends it its configuration, and then:
   ``set_sim_time(on)``: ``use_sim_time`` changed on the node;
 * ``last_sample_ns()``: the child's last grid instant, from shared memory;
 * movement ends come back as ``on_ended(start_ns)`` (the node settles its
-  own copy of the state);
+  own copy of the state), and what to log about them as ``on_log(severity,
+  text)``: the child never logs itself, since rclpy's logger inspects the
+  caller's frame and source (its first call took 30 ms of CPU, measured in
+  the sample loop: a 15-period gap at 500 Hz);
 * ``close(final_zero, ack_timeout)``: the child stops sampling, publishes
   the final zero (waiting up to ``ack_timeout`` for acknowledgements) and
   exits. If the node's process dies, the child sees the socket close and
@@ -34,11 +37,16 @@ and SIGTERM: the node ends it.
 
 Threads of the child, all short: the sample loop (``_Child.run``, the main
 thread), the command reader (``_commands``) and an executor thread for the
-``/clock`` subscription. With ``priority`` > 0 the child asks for
-``SCHED_FIFO`` at that priority before it creates any of them, so every
-thread of the process (DDS's included) has it: a thread of the process
+``/clock`` subscription. With ``priority`` > 0 the child gives every
+thread of the process (DDS's included) ``SCHED_FIFO`` at that priority once
+it has set up, at the normal scheduler (its imports and DDS set-up take
+about half a second of CPU: at real-time priority that CPU is taken from
+other real-time processes, other nodes' streams kept on it lost 130 ms);
+threads started afterwards inherit it. A thread of the process
 holding the interpreter is then never preempted by ordinary processes
 while the sample loop waits for it. All of them sleep between samples.
+With ``cpus`` (``stream_cpu_affinity``) the process is kept on those CPUs
+the same way.
 """
 
 import gc
@@ -77,18 +85,43 @@ def _warm(state):
     _warm(getattr(state, 'after', None))
 
 
+def _each_thread(apply):
+    """
+    Call ``apply(tid)`` for every thread of this process, also those started meanwhile.
+
+    A thread started during the pass inherits from the thread that starts it,
+    which may not have been reached yet: list again until no thread is new.
+    """
+    done = set()
+    while True:
+        threads = {int(tid) for tid in os.listdir('/proc/self/task')} - done
+        if not threads:
+            return
+        for tid in sorted(threads):
+            try:
+                apply(tid)
+            except ProcessLookupError:  # the thread has ended
+                pass
+        done |= threads
+
+
 def use_fifo(priority):
     """
-    Ask for SCHED_FIFO at ``priority`` for the calling thread; return '' or why not.
+    Give every thread of this process SCHED_FIFO at ``priority``; return '' or why not.
 
-    Threads it starts afterwards inherit the policy (Linux). ``priority`` 0
-    keeps the normal scheduler.
+    Threads started afterwards inherit the policy (Linux). ``priority`` 0
+    keeps the normal scheduler. Called once the process has set up (imports,
+    DDS participant), so that its start does not hold a CPU at real-time
+    priority for the half second its imports take, away from other
+    real-time processes (the streams of other nodes).
     """
     if priority <= 0:
         return 'the normal scheduler (stream_priority 0)'
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        param = os.sched_param(priority)
+        _each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, param))
     except (AttributeError, OSError) as error:  # no CAP_SYS_NICE / rtprio limit, not Linux
+        _each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0)))
         return (f'the normal scheduler: SCHED_FIFO priority {priority} was refused '
                 f'({type(error).__name__}: {error}); allow it with an rtprio limit '
                 f'(/etc/security/limits.conf, ulimit -r) or CAP_SYS_NICE, or set '
@@ -96,13 +129,41 @@ def use_fifo(priority):
     return ''
 
 
+def use_cpus(cpus):
+    """
+    Keep every thread of this process on the CPUs ``cpus``; return '' or why not.
+
+    Threads started afterwards inherit the mask (Linux). An empty ``cpus``,
+    or one that names a CPU this process may not use, leaves it where it is
+    allowed to run (any CPU).
+    """
+    if not cpus:
+        return ''
+    allowed = None
+    try:
+        allowed = os.sched_getaffinity(0)
+        missing = sorted(set(cpus) - allowed)
+        if missing:
+            return (f'any CPU: stream_cpu_affinity {sorted(cpus)} names CPU'
+                    f'{"s" if len(missing) > 1 else ""} {missing} that this process may not '
+                    f'use (it may use {sorted(allowed)}: online CPUs, its cpuset)')
+        _each_thread(lambda tid: os.sched_setaffinity(tid, cpus))
+    except (AttributeError, OSError) as error:  # not Linux, or refused
+        if allowed is not None:
+            _each_thread(lambda tid: os.sched_setaffinity(tid, allowed))
+        return (f'any CPU: stream_cpu_affinity {sorted(cpus)} was refused '
+                f'({type(error).__name__}: {error})')
+    return ''
+
+
 class StreamProcess:
     """The node's handle on the publishing process."""
 
-    def __init__(self, config, on_ended, on_gone=None):
+    def __init__(self, config, on_ended, on_gone=None, on_log=None):
         from multiprocessing.connection import Connection
         self._on_ended = on_ended
         self._on_gone = on_gone
+        self._on_log = on_log
         # The child's last sample instant: 8 bytes of memory shared through a memfd
         # (no name to leak if either process is killed).
         memory = os.memfd_create('minjerk_stream_last')
@@ -138,6 +199,8 @@ class StreamProcess:
         weakref.finalize(self, _end_process, self._process)
         #: '' if the child runs with SCHED_FIFO at the priority asked, else why not.
         self.scheduling = reply[1]
+        #: '' if the child runs on the CPUs asked (or any, none asked), else why not.
+        self.placement = reply[2]
         self._reader = threading.Thread(target=self._read, name='minjerk_stream_reader',
                                         daemon=True)
         self._settler = threading.Thread(target=self._settle, name='minjerk_stream_ends',
@@ -154,8 +217,8 @@ class StreamProcess:
         try:
             while True:
                 message = self._conn.recv()
-                if message[0] == 'ended':
-                    self._ends.put(message[1])
+                if message[0] in ('ended', 'log'):
+                    self._ends.put(message)
                 else:
                     self._replies.put(message)
         except (EOFError, OSError):
@@ -172,10 +235,13 @@ class StreamProcess:
         # Not in the reader: on_ended takes the Reference's lock, which an install
         # holds while it waits for its reply from the reader.
         while True:
-            start_ns = self._ends.get()
-            if start_ns is None:
+            message = self._ends.get()
+            if message is None:
                 return
-            self._on_ended(start_ns)
+            if message[0] == 'ended':
+                self._on_ended(message[1])
+            elif self._on_log is not None:
+                self._on_log(message[1], message[2])
 
     def last_sample_ns(self):
         """Return the grid instant of the child's last sample (ns), None before the first."""
@@ -272,14 +338,16 @@ def main(argv=None):
     shm = mmap.mmap(memory, _LAST.size)
     os.close(memory)
     config = conn.recv()
-    # First, so that every thread started from here on inherits it.
-    scheduling = use_fifo(config.get('priority', 0))
     try:
         child = _Child(config, conn, shm)
     except Exception as error:  # reported to the node, which fails to start
         conn.send(('failed', f'{type(error).__name__}: {error}'))
         return 1
-    return child.run(scheduling)
+    # Set up at the normal scheduler: now every thread, DDS's too, and every
+    # thread started later (they inherit it).
+    placement = use_cpus(config.get('cpus', ()))
+    scheduling = use_fifo(config.get('priority', 0))
+    return child.run(scheduling, placement)
 
 
 class _Child:
@@ -308,7 +376,6 @@ class _Child:
             f'_{config["name"]}_stream', namespace=config['namespace'], context=self._context,
             use_global_arguments=False, start_parameter_services=False, enable_rosout=False,
             parameter_overrides=[Parameter('use_sim_time', value=config['use_sim_time'])])
-        self._logger = rclpy.logging.get_logger(config['logger'])
         self._stamped = config['stamped']
         self._velocity_msg = TwistStamped() if self._stamped else Twist()
         self._zero_type = TwistStamped if self._stamped else Twist
@@ -368,14 +435,14 @@ class _Child:
         self._stop.set()
         self._wake.set()
 
-    def run(self, scheduling):
+    def run(self, scheduling, placement):
         """Sample and publish until told to exit; then the final zero."""
         threading.Thread(target=self._commands, daemon=True).start()
         # Keep what lives as long as the process out of the collector's full passes,
         # and let the sample loop have the interpreter soon after it wakes.
         gc.freeze()
         sys.setswitchinterval(SWITCH_INTERVAL)
-        self._send(('ready', scheduling))
+        self._send(('ready', scheduling, placement))
         clock, reference, wake, stop = self._clock, self._reference, self._wake, self._stop
         buffer = self._shm
         try:
@@ -419,12 +486,13 @@ class _Child:
         previous_ns = sample.t_ns - sample.skipped_ns - self._period_ns
         if sample.skipped_ns > 0 and end_ns < sample.t_ns - self._period_ns:
             what = 'the clock jumped forward' if sim else 'the stream resumed late'
-            self._logger.warning(
+            self._send((
+                'log', 'warning',
                 f'{what} by {(sample.t_ns - previous_ns) / NS!r} s (from '
                 f'{previous_ns / NS!r} s to {sample.t_ns / NS!r} s), past the end of the '
-                f'movement at {end_ns / NS!r} s: it ends at the goal {fmt(trajectory.goal)} m')
+                f'movement at {end_ns / NS!r} s: it ends at the goal {fmt(trajectory.goal)} m'))
         else:
-            self._logger.info(f'movement ended at rest at {fmt(trajectory.goal)} m')
+            self._send(('log', 'info', f'movement ended at rest at {fmt(trajectory.goal)} m'))
 
     def _publish(self, t_ns, velocity, position):
         msg = self._velocity_msg

@@ -5,8 +5,9 @@ Run as its own process by test_burst.py::
 
     python stamp_recorder.py OUT PRIORITY TOPIC [TOPIC ...]
 
-It asks for SCHED_FIFO at PRIORITY first (minjerk_ros.stream.use_fifo; 0 =
-the normal scheduler), as a real-time controller runs, so that its reliable
+Once set up it asks for SCHED_FIFO at PRIORITY for all its threads
+(minjerk_ros.stream.use_fifo; 0 = the normal scheduler), as a real-time
+controller runs, so that its reliable
 subscriptions never hold the publishers back: a reliable subscriber that is
 starved of CPU makes every DDS writer matched to it wait, and so does another
 publisher to the same subscriber preempted in the middle of a write: record
@@ -23,16 +24,16 @@ import sys
 def main(argv):
     """Record until SIGINT/SIGTERM; return the exit status."""
     out, priority, topics = argv[0], int(argv[1]), argv[2:]
-    from minjerk_ros.stream import use_fifo
-    scheduling = use_fifo(priority)  # before any thread starts: all inherit it
-
     from geometry_msgs.msg import TwistStamped
+    from minjerk_ros.stream import use_fifo
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.qos import QoSProfile
 
     rclpy.init(args=[])
     node = rclpy.create_node('stamp_recorder')
+    # Set up at the normal scheduler; now every thread (DDS's too) and those to come.
+    scheduling = use_fifo(priority)
     stream = open(out, 'w', buffering=1)
     stream.write(f'scheduling {scheduling!r}\n')
 

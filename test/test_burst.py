@@ -21,23 +21,36 @@ and once 334 ms, its pose, with no subscriber, below 0.6 ms; BENCHMARKS.md,
 publisher rather than the node. This process keeps only its ~/path
 subscription.
 
-What is asserted: every call answered, the stream in order on its grid,
-and no stall of the node's stream longer than STALL_SECONDS beyond the
-bare publisher's largest gap in the same window (a request that blocked the
-stream - a lock, planning on the stream's path - stops it for as long as
-the burst lasts, seconds, and fails this).
+The machine's own stalls are recorded beside them: the node's publishing
+process is kept on one CPU (``stream_cpu_affinity``, as a real-time
+deployment keeps it on a core of its own), and a test/stall_canary.py on
+that CPU (and one on each other CPU, printed), with
+SCHED_FIFO above the stream's, records every moment the CPU was taken from
+it (the hypervisor not running that virtual CPU, an interrupt, a kernel
+thread). A stall the canary saw kept the stream from running too.
 
-Issue 9's bound (no gap over GAP_PERIODS periods, or over BARE_RATIO times
-the bare publisher's) is printed every run, with whether it held, not
-asserted: it held in 9 of 10 fresh-clone suites run two at a time (commit
-c279c60); the tenth had one 332 ms gap (166 periods) in the node's stream
-where the bare publisher's largest was 210 ms. This virtual machine stalls
-single processes for about 333 ms now and then (gaps of 166-169 periods,
-seen in the bare publisher's stream as often as in the node's, also
-without any load), and a comparison of two processes' largest gaps cannot
-tell which of them such a stall hits (BENCHMARKS.md, "The 500 Hz burst").
+What is asserted: every call answered, the stream in order on its grid,
+and issue 9's bound: no gap in the node's stream longer than GAP_PERIODS
+periods beyond the stalls the canary recorded on the stream's CPU within it
+(each gap's length minus its overlap with them). It is the bound the test
+always stated, with the machine's stalls measured rather than guessed: a
+comparison with the bare publisher's largest gap failed in 1 of 10 loaded
+fresh-clone suites (commit c279c60), with a 332 ms gap in the node's
+stream where the bare publisher's largest was 210 ms (gaps of 166-169
+periods showed in either stream, also without load), and two processes'
+largest gaps cannot tell which one a stall of the machine hits. The bare
+publisher's largest gap is printed for comparison.
+
+Where the system refuses SCHED_FIFO (no rtprio limit or CAP_SYS_NICE) the
+canary cannot see what an ordinary process does to the stream, and the
+stream has no real-time priority to hold the bound with: the reason is
+printed and the node's largest gap is held to the bare publisher's plus
+STALL_SECONDS (a request that blocked the stream - a lock, planning on the
+stream's path - stops it for as long as the burst lasts, and fails this).
 """
 
+import ast
+import os
 import re
 import signal
 import subprocess
@@ -59,11 +72,16 @@ PERIOD = 1.0 / RATE
 CALLS = 1000
 IN_FLIGHT = 8  # requests outstanding at once
 GAP_PERIODS = 3.0  # issue 9's bound on the node's largest gap, in periods
-BARE_RATIO = 1.5  # ... or this times the bare publisher's in the same run
-STALL_SECONDS = 1.0  # liveness: the node's largest gap at most the bare publisher's + this
+STALL_SECONDS = 1.0  # without SCHED_FIFO: the node's largest gap at most the bare one's + this
 BARE = REPO / 'benchmarks' / 'baseline_publisher.py'
 RECORDER = REPO / 'test' / 'stamp_recorder.py'
-RECORDER_PRIORITY = 50  # as the node's stream (stream_priority's default)
+CANARY = REPO / 'test' / 'stall_canary.py'
+# SCHED_FIFO priorities, above the default 50 of every other node's stream on the machine
+# (other suites running at the same time): the stream's, its recorders' (the controller),
+# and the canaries', above everything.
+STREAM_PRIORITY = 80
+RECORDER_PRIORITY = 70
+CANARY_PRIORITY = 90
 
 GOALS = ([0.0, 0.3], [0.3, 0.0], [0.2, 0.25], [0.05, 0.3])
 
@@ -119,6 +137,37 @@ def _four_values(response):
 
 def _atomic_ok(response):
     return response.result.successful, response.result.reason
+
+
+def _stalls(path):
+    """Return a canary's scheduling ('' = as asked) and its stalls, an (n, 2) ns array."""
+    lines = path.read_text().splitlines()
+    assert lines and lines[0].startswith('scheduling '), f'{path}: {lines[:1]}'
+    stalls = [tuple(map(int, line.split())) for line in lines[1:] if line.count(' ') == 1]
+    scheduling = ast.literal_eval(lines[0][len('scheduling '):])
+    return scheduling, np.array(stalls, dtype=np.int64).reshape(-1, 2)
+
+
+def _within(stalls, begin, end):
+    """Return the stalls that overlap ``[begin, end]``, as a list of pairs."""
+    return stalls[(stalls[:, 1] > begin) & (stalls[:, 0] < end)].tolist()
+
+
+def unexplained_ns(stamps, stalls, longer_than):
+    """
+    Return each gap between ``stamps`` less its overlap with ``stalls`` (ns).
+
+    ``stalls`` are disjoint ``[begin, end]`` intervals of one CPU (a canary's).
+    Only gaps longer than ``longer_than`` ns are reduced (the others cannot
+    exceed it).
+    """
+    gaps = np.diff(stamps)
+    (long,) = np.nonzero(gaps > longer_than)
+    begin, end = stamps[long, None], stamps[long + 1, None]
+    overlap = np.clip(np.minimum(end, stalls[None, :, 1]) -
+                      np.maximum(begin, stalls[None, :, 0]), 0, None).sum(axis=1)
+    gaps[long] -= overlap
+    return gaps
 
 
 class Recording:
@@ -183,39 +232,65 @@ class Recordings:
 
 
 def test_burst_of_calls_while_publishing_at_500_hz(node_process, installed, tmp_path):
-    # No speed limits: the burst's short durations are about timing, not refusals.
-    proc = node_process('-p', 'stamped:=true', '-p', f'rate_hz:={RATE}',
-                        '-p', 'stop_duration:=0.1', '-p', 'max_velocity:=0.0',
-                        '-p', 'max_acceleration:=0.0')
-    bare = subprocess.Popen(
-        [sys.executable, str(BARE), '--rate', repr(RATE), '--stamped', '--ros-args',
-         '-r', 'reference_velocity:=bare_velocity'],
-        env=installed.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    recorders = [subprocess.Popen(
-        [sys.executable, str(RECORDER), str(tmp_path / f'{topic}.txt'), str(RECORDER_PRIORITY),
-         topic], env=installed.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        for topic in ('reference_velocity', 'bare_velocity')]
+    allowed = sorted(os.sched_getaffinity(0))
+    cpu = allowed[-1]  # the stream's
+    processes = [subprocess.Popen(
+        [sys.executable, str(CANARY), str(tmp_path / f'canary{c}.txt'), str(c),
+         str(CANARY_PRIORITY)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for c in allowed]
     try:
+        # No speed limits: the burst's short durations are about timing, not refusals.
+        proc = node_process('-p', 'stamped:=true', '-p', f'rate_hz:={RATE}',
+                            '-p', 'stop_duration:=0.1', '-p', 'max_velocity:=0.0',
+                            '-p', 'max_acceleration:=0.0',
+                            '-p', f'stream_cpu_affinity:=[{cpu}]',
+                            '-p', f'stream_priority:={STREAM_PRIORITY}')
+        bare = subprocess.Popen(
+            [sys.executable, str(BARE), '--rate', repr(RATE), '--stamped', '--ros-args',
+             '-r', 'reference_velocity:=bare_velocity'],
+            env=installed.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        processes.append(bare)
+        for topic in ('reference_velocity', 'bare_velocity'):
+            processes.append(subprocess.Popen(
+                [sys.executable, str(RECORDER), str(tmp_path / f'{topic}.txt'),
+                 str(RECORDER_PRIORITY), topic],
+                env=installed.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         _run_burst(proc, bare, Recordings(Recording(tmp_path / 'reference_velocity.txt'),
-                                          Recording(tmp_path / 'bare_velocity.txt')))
+                                          Recording(tmp_path / 'bare_velocity.txt')),
+                   {c: tmp_path / f'canary{c}.txt' for c in allowed}, cpu)
     finally:
-        for process in [bare] + recorders:
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-                try:
-                    process.wait(timeout=10.0)
-                except subprocess.TimeoutExpired:
-                    process.kill()
-                    process.wait(timeout=10.0)
+        _end_all(processes)
 
 
-def _run_burst(proc, bare, recording):
+def _end_all(processes, timeout=10.0):
+    """SIGINT every process, SIGKILL those still there after ``timeout``; all are reaped."""
+    for process in processes:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    for process in processes:
+        try:
+            process.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            process.kill()
+    left = []
+    for process in processes:
+        try:
+            process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            left.append(process.args)
+    assert not left, f'still running after SIGKILL: {left}'
+
+
+def _run_burst(proc, bare, recording, canary_files, cpu):
     # This process no longer subscribes to the stream (see the module docstring).
     proc.client.destroy_subscription(proc.velocity_subscription)
     stop = proc.client.create_client(Trigger, 'minjerk/stop')
     assert stop.wait_for_service(timeout_sec=20.0)
     assert wait_until(lambda: len(recording.read().bare) > 50 and len(recording.node) > 50,
-                      20.0, step=0.05), 'no stream recorded from the node or the bare publisher'
+                      20.0, step=0.05), \
+        f'no stream recorded: {len(recording.node)} samples from the node, ' \
+        f'{len(recording.bare)} from the bare publisher; node log: {proc.stderr()[-2000:]}'
     first = len(recording.node)
     first_bare = len(recording.bare)
     began = time.monotonic()
@@ -277,12 +352,35 @@ def _run_burst(proc, bare, recording):
           f'{len(bare)} samples ({(len(bare) - 1) / window:.1f} Hz), largest gap '
           f'{bare_largest:.2f} periods; recorder: {recording.scheduling or "SCHED_FIFO"}')
     assert window >= burst_seconds - 0.5
-    bound = max(GAP_PERIODS, BARE_RATIO * bare_largest)
-    print(f'[minjerk] burst: issue 9 bound ({bound:.2f} periods): '
-          f'{"held" if largest <= bound else "NOT held"}')
-    assert largest <= bare_largest + STALL_SECONDS * RATE, \
-        f'largest gap {largest:.2f} periods, bare publisher {bare_largest:.2f} in the same ' \
-        f'run; node log: {proc.stderr()[-2000:]}'
+    # The machine's stalls over the same stretch, on the stream's CPU and the others.
+    stalls, refused = {}, set()
+    for c, path in canary_files.items():
+        scheduling, found = _stalls(path)
+        refused |= {scheduling} - {''}
+        stalls[c] = np.array(_within(found, stamps[0], stamps[-1]),
+                             dtype=np.int64).reshape(-1, 2)
+    left = unexplained_ns(stamps, stalls[cpu], GAP_PERIODS * PERIOD * NS) / NS / PERIOD
+    worst = int(np.argmax(left))
+    print('[minjerk] burst: machine stalls (canary, > 1 ms): ' + ', '.join(
+        f'CPU {c}{" (the stream)" if c == cpu else ""} {len(found)}, largest '
+        f'{(np.diff(found).max() if len(found) else 0) / NS * 1e3:.1f} ms'
+        for c, found in stalls.items()) +
+        f'; node gap beyond them: largest {left[worst]:.2f} periods (that gap '
+        f'{stamp_gaps[worst] / PERIOD:.2f}); issue 9 bound {GAP_PERIODS} periods')
+    if refused:  # no SCHED_FIFO here: neither the canaries nor the stream can have it
+        print(f'[minjerk] burst: the canaries have no SCHED_FIFO ({refused}): the bound is '
+              f'not asserted, liveness is')
+        assert largest <= bare_largest + STALL_SECONDS * RATE, \
+            f'largest gap {largest:.2f} periods, bare publisher {bare_largest:.2f} in the ' \
+            f'same run; node log: {proc.stderr()[-2000:]}'
+    else:
+        assert 'the publishing process runs with' not in proc.stderr(), proc.stderr()
+        around = _within(stalls[cpu], stamps[worst], stamps[worst + 1])
+        assert left[worst] <= GAP_PERIODS, (
+            f"a gap of {stamp_gaps[worst] / PERIOD:.2f} periods in the node's stream at "
+            f"{stamps[worst] / NS!r} s, {left[worst]:.2f} of them beyond the machine's stalls "
+            f"on its CPU {cpu} ({around}); bare publisher's largest gap "
+            f'{bare_largest:.2f}; node log: {proc.stderr()[-2000:]}')
 
     # Still responsive: one last movement from wherever the burst left the reference,
     # to a known goal, ends there at rest.

@@ -275,16 +275,19 @@ def test_a_dump_loads_again_and_gives_the_same_node(running, tmp_path, case):
 
 
 @pytest.mark.parametrize('args', [
-    ['--params-file', 'FILE:minjerk:\n  ros__parameters:\n    via_points: []\n    start: []\n'],
-    ['-p', 'via_points:=[]', '-p', 'start:=[]'],
+    ['--params-file', 'FILE:minjerk:\n  ros__parameters:\n    via_points: []\n    start: []\n'
+     '    stream_cpu_affinity: []\n'],
+    ['-p', 'via_points:=[]', '-p', 'start:=[]', '-p', 'stream_cpu_affinity:=[]'],
 ])
 def test_empty_lists_mean_what_the_readme_says(running, tmp_path, args):
     if args[1].startswith('FILE:'):
         args[1] = _write(tmp_path, args[1][5:])
     h = running(*args)
-    for name in ('via_points', 'start'):
+    for name, kind in (('via_points', 'DOUBLE_ARRAY'), ('start', 'DOUBLE_ARRAY'),
+                       ('stream_cpu_affinity', 'INTEGER_ARRAY')):
         stored = h.node.get_parameter(name)
-        assert (stored.type_.name, list(stored.value)) == ('DOUBLE_ARRAY', [])
+        assert (stored.type_.name, list(stored.value)) == (kind, [])
+    assert h.node.stream_placement == ''
     trajectory = h.node.pending_trajectory
     assert trajectory.via_times.size == 0  # straight
     assert trajectory.start.tolist() == [0.0, 0.0]  # from the reference position

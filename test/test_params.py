@@ -24,6 +24,9 @@ import pytest
     ('publish_when_idle', False, False),
     ('stream_priority', 0, 0),
     ('stream_priority', 99, 99),
+    ('stream_cpu_affinity', [], ()),
+    ('stream_cpu_affinity', [3, 1, 3], (1, 3)),
+    ('stream_cpu_affinity', (0, 1023), (0, 1023)),
 ])
 def test_valid_values_become_canonical(name, value, expected):
     assert params.check_value(name, value) == (expected, '')
@@ -52,6 +55,15 @@ def test_valid_values_become_canonical(name, value, expected):
     ('stream_priority', 50.0, 'stream_priority=50.0: must be an integer'),
     ('stream_priority', True, 'stream_priority=True: must be an integer'),
     ('stream_priority', None, 'stream_priority: cannot be unset .*an integer'),
+    ('stream_cpu_affinity', [1024], r'^stream_cpu_affinity\[0\]=1024: a CPU index must be from '
+                                    r'0 to 1023 \(\[\] = any CPU\)$'),
+    ('stream_cpu_affinity', [0, -1], r'^stream_cpu_affinity\[1\]=-1: a CPU index'),
+    ('stream_cpu_affinity', [1.0], r'^stream_cpu_affinity: expected a list of CPU indices '
+                                   r'\(integer\[\]\), e\.g\. \[1\] or \[\], got 1\.0 at index 0$'),
+    ('stream_cpu_affinity', [True], 'got True at index 0'),
+    ('stream_cpu_affinity', 1, r'expected a list of CPU indices .*, got 1$'),
+    ('stream_cpu_affinity', '[1]', r"got '\[1\]'$"),
+    ('stream_cpu_affinity', None, r'stream_cpu_affinity: cannot be unset .*integer\[\]'),
     # Not set (a delete request): named as such, never as a missing decimal point.
     ('goal', None, r'goal: cannot be unset or deleted; give a list of numbers'),
     ('via_points', None, r'via_points: cannot be unset .*\[\]'),
@@ -91,6 +103,7 @@ def test_invalid_values_are_named_with_value_and_rule(name, value, match):
     # ROS 2's YAML parser gives `[]` no type: the node is handed None.
     ('via_points', None, ((), '')),
     ('start', None, ((), '')),
+    ('stream_cpu_affinity', None, ((), '')),
     ('goal', None, (None, 'goal=[]: must have 1 to 3 coordinates (x, y, z), got 0')),
     ('duration', None, (None, 'duration: got an empty list [], expected a number')),
     ('frame_id', None, (None, 'frame_id: got an empty list [], expected a frame id (string)')),

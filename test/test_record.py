@@ -8,6 +8,7 @@ are known in advance, so the recorded CSV can be compared value by value.
 
 import contextlib
 import csv
+import math
 import os
 import random
 import signal
@@ -383,15 +384,19 @@ def test_records_the_real_node(harness, tmp_path, stamped):
     assert pose_stamps.min() < start and pose_stamps.max() > end + 0.2
     rec = plotting.load_recorded(out)
     overlay = plotting.figure_data(traj, recorded=rec).recorded
-    # Every moving sample the node published is in the file: as many as the
-    # harness' own subscriber received (how many the node managed to publish
-    # on a loaded machine is not for this test to say).
+    # The file holds the moving samples: at least as many as the harness' own
+    # subscriber received (a subscriber in this process, starved on a loaded
+    # machine, may lose some from its queue: 64 of 99 in one loaded suite), and
+    # no more than the plan has grid instants inside the movement (how many
+    # the node managed to publish on a loaded machine is not for this test to say).
     assert wait_until(lambda: any(_stamp_s(p) > end + 0.2 for p in h.poses), timeout=WAIT), \
         'the harness received no pose after the movement'
     received = [_linear(msg) for _, msg in h.velocities]
     published_moving = sum(1 for v in received if any(v))
-    moving = np.any(overlay.velocity != 0.0, axis=1)
-    assert np.count_nonzero(moving) == published_moving > 10
+    moving = np.count_nonzero(np.any(overlay.velocity != 0.0, axis=1))
+    rate = node.get_parameter('rate_hz').value
+    inside = math.ceil(round(traj.duration * rate, 6)) - 1  # grid instants k / rate in (0, T)
+    assert published_moving <= moving <= inside and moving > 10, (published_moving, moving)
     # Poses carry the node's sample stamps: they fall exactly on the plan, and
     # their fitted offset is the movement's start.
     np.testing.assert_allclose(overlay.position, traj.position(overlay.pose_t), atol=1e-5)

@@ -63,12 +63,26 @@ assert libc.capset(ctypes.byref(header), data) == 0, ctypes.get_errno()
 
 
 def _use_fifo_in_a_child(priority, unprivileged):
-    """Run use_fifo(priority) in a new interpreter; return (reason, policy, priority)."""
+    """
+    Run use_fifo(priority) in a new interpreter with a thread already running.
+
+    Return (reason, policy, priority) of its main thread, and the same
+    (policy, priority) of the thread that ran before and of one started after.
+    """
     code = ((_UNPRIVILEGED if unprivileged else '') +
-            'import os; from minjerk_ros.stream import use_fifo\n'
+            'import os, threading; from minjerk_ros.stream import use_fifo\n'
+            'def policy(tid):\n'
+            '    return (os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority)\n'
+            'release, ids = threading.Event(), []\n'
+            'def wait():\n'
+            '    ids.append(threading.get_native_id()); release.wait(30)\n'
+            'before = threading.Thread(target=wait); before.start()\n'
+            'while not ids: pass\n'
             f'reason = use_fifo({priority})\n'
-            'print(repr((reason, os.sched_getscheduler(0), '
-            'os.sched_getparam(0).sched_priority)))\n')
+            'after = threading.Thread(target=wait); after.start()\n'
+            'while len(ids) < 2: pass\n'
+            'print(repr((reason,) + policy(0) + (policy(ids[0]), policy(ids[1]))))\n'
+            'release.set()\n')
     result = subprocess.run(
         [sys.executable, '-c', code], capture_output=True, text=True, timeout=60,
         cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)))
@@ -78,17 +92,19 @@ def _use_fifo_in_a_child(priority, unprivileged):
 
 def test_use_fifo_gives_the_priority_or_says_why_not():
     assert use_fifo(0) == 'the normal scheduler (stream_priority 0)'
-    reason, policy, priority = _use_fifo_in_a_child(12, unprivileged=True)
+    reason, policy, priority, before, after = _use_fifo_in_a_child(12, unprivileged=True)
     assert policy == os.SCHED_OTHER and priority == 0
+    assert before == after == (os.SCHED_OTHER, 0)
     assert 'SCHED_FIFO priority 12 was refused (PermissionError' in reason, reason
     assert 'rtprio' in reason and 'stream_priority to 0' in reason
-    # With this process's privileges: granted, or refused with the same explanation.
-    reason, policy, priority = _use_fifo_in_a_child(12, unprivileged=False)
+    # With this process's privileges: granted, or refused with the same explanation;
+    # for the thread that ran before the call too, and for one started after it.
+    reason, policy, priority, before, after = _use_fifo_in_a_child(12, unprivileged=False)
     if reason:
         assert 'SCHED_FIFO priority 12 was refused' in reason
-        assert (policy, priority) == (os.SCHED_OTHER, 0)
+        assert (policy, priority) == before == after == (os.SCHED_OTHER, 0)
     else:
-        assert (policy, priority) == (os.SCHED_FIFO, 12)
+        assert (policy, priority) == before == after == (os.SCHED_FIFO, 12)
 
 
 @pytest.mark.parametrize('priority', [50, 0])
@@ -116,6 +132,31 @@ def test_every_thread_of_the_publishing_process_has_the_priority(harness, priori
     assert wait_until(lambda: h.poses and stamp_ns(h.poses[-1]) >= resumed, timeout=10.0)
     stamps = [stamp_ns(pose) for pose in list(h.poses)]
     assert not [t for t in stamps if stopped + 2 * period <= t < resumed - period]
+
+
+def test_every_thread_of_the_publishing_process_stays_on_the_cpus_asked(harness):
+    allowed = sorted(os.sched_getaffinity(0))
+    cpu = allowed[-1]
+    h = harness(stream_cpu_affinity=[cpu])
+    assert h.node.stream_placement == ''
+    pid = h.node.stream_pid
+    for tid in _threads(pid):
+        assert os.sched_getaffinity(tid) == {cpu}, tid
+    # The node's own process is not pinned.
+    assert sorted(os.sched_getaffinity(0)) == allowed
+    assert wait_until(lambda: len(h.poses) > 5, timeout=10.0), 'no stream from the pinned process'
+
+
+def test_cpus_the_node_may_not_use_are_named_and_the_stream_runs_on_any(harness):
+    allowed = os.sched_getaffinity(0)
+    missing = max(allowed) + 1  # beyond every CPU this process may use
+    h = harness(stream_cpu_affinity=[min(allowed), missing])
+    assert h.node.stream_placement == (
+        f'any CPU: stream_cpu_affinity {[min(allowed), missing]} names CPU {[missing]} that '
+        f'this process may not use (it may use {sorted(allowed)}: online CPUs, its cpuset)')
+    for tid in _threads(h.node.stream_pid):
+        assert os.sched_getaffinity(tid) == allowed, tid
+    assert wait_until(lambda: len(h.poses) > 5, timeout=10.0), 'no stream'
 
 
 def test_use_sim_time_switched_on_and_off_at_run_time(harness):

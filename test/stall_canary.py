@@ -1,0 +1,52 @@
+"""
+Record when a CPU was taken from real-time processes: the machine's own stalls.
+
+Run as its own process by test_burst.py::
+
+    python stall_canary.py OUT CPU PRIORITY
+
+It keeps itself on CPU (sched_setaffinity) with SCHED_FIFO at PRIORITY,
+above the stream's, and wakes every WAKE_SECONDS. Whatever keeps it from
+waking on time - the hypervisor not running that virtual CPU (steal), an
+interrupt or a kernel thread of higher priority - keeps every process of
+lower priority on that CPU from running too. Each wake-up more than
+STALL_NS after the previous one is appended to OUT as ``<previous ns>
+<now ns>`` (CLOCK_REALTIME, the clock of the node's stamps); the first line
+is ``scheduling <reason or ''>``. SIGINT or SIGTERM ends it.
+"""
+
+import os
+import signal
+import sys
+import time
+
+WAKE_SECONDS = 0.0005
+STALL_NS = 1_000_000  # a wake-up this late is a stall (twice the period)
+
+
+def main(argv):
+    """Watch the CPU until SIGINT/SIGTERM; return the exit status."""
+    out, cpu, priority = argv[0], int(argv[1]), int(argv[2])
+    done = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: done.append(True))
+    try:
+        os.sched_setaffinity(0, {cpu})
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        scheduling = ''
+    except OSError as error:
+        scheduling = f'{type(error).__name__}: {error}'
+    with open(out, 'w', buffering=1) as stream:
+        stream.write(f'scheduling {scheduling!r}\n')
+        previous = time.time_ns()
+        while not done:
+            time.sleep(WAKE_SECONDS)
+            now = time.time_ns()
+            if now - previous > STALL_NS:
+                stream.write(f'{previous} {now}\n')
+            previous = now
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main(sys.argv[1:]))
