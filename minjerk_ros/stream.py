@@ -121,12 +121,20 @@ def use_fifo(priority):
         param = os.sched_param(priority)
         _each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, param))
     except (AttributeError, OSError) as error:  # no CAP_SYS_NICE / rtprio limit, not Linux
-        _each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0)))
+        use_normal()
         return (f'the normal scheduler: SCHED_FIFO priority {priority} was refused '
                 f'({type(error).__name__}: {error}); allow it with an rtprio limit '
                 f'(/etc/security/limits.conf, ulimit -r) or CAP_SYS_NICE, or set '
                 f'stream_priority to 0 to silence this')
     return ''
+
+
+def use_normal():
+    """Put every thread of this process back on the normal scheduler (always allowed)."""
+    try:
+        _each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0)))
+    except (AttributeError, OSError):  # not Linux
+        pass
 
 
 def use_cpus(cpus):
@@ -528,6 +536,10 @@ class _Child:
                     self._velocity_pub.wait_for_all_acked(Duration(seconds=ack_timeout))
         finally:
             self._stop.set()
+            # The rest (threads joined, DDS torn down, the interpreter's exit: tens of
+            # milliseconds of CPU) is not real-time work: at real-time priority it
+            # would hold up other streams on this CPU.
+            use_normal()
             self._spinner.join(2 * SIM_CLOCK_POLL + 1.0)
             self._executor.shutdown(timeout_sec=1.0)
             self._node.destroy_node()

@@ -231,7 +231,7 @@ class Recordings:
         return self.node_file.scheduling or self.bare_file.scheduling
 
 
-def test_burst_of_calls_while_publishing_at_500_hz(node_process, installed, tmp_path):
+def test_burst_of_calls_while_publishing_at_500_hz(node_process, installed, tmp_path, capsys):
     allowed = sorted(os.sched_getaffinity(0))
     cpu = allowed[-1]  # the stream's
     processes = [subprocess.Popen(
@@ -257,7 +257,7 @@ def test_burst_of_calls_while_publishing_at_500_hz(node_process, installed, tmp_
                 env=installed.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         _run_burst(proc, bare, Recordings(Recording(tmp_path / 'reference_velocity.txt'),
                                           Recording(tmp_path / 'bare_velocity.txt')),
-                   {c: tmp_path / f'canary{c}.txt' for c in allowed}, cpu)
+                   {c: tmp_path / f'canary{c}.txt' for c in allowed}, cpu, capsys)
     finally:
         _end_all(processes)
 
@@ -282,7 +282,7 @@ def _end_all(processes, timeout=10.0):
     assert not left, f'still running after SIGKILL: {left}'
 
 
-def _run_burst(proc, bare, recording, canary_files, cpu):
+def _run_burst(proc, bare, recording, canary_files, cpu, capsys):
     # This process no longer subscribes to the stream (see the module docstring).
     proc.client.destroy_subscription(proc.velocity_subscription)
     stop = proc.client.create_client(Trigger, 'minjerk/stop')
@@ -344,13 +344,15 @@ def _run_burst(proc, bare, recording, canary_files, cpu):
     assert len(bare) > 0.2 * RATE * window, 'the bare publisher stopped'
     bare_gaps = np.diff(np.concatenate(([stamps[0]], bare, [stamps[-1]]))) / NS
     largest, bare_largest = stamp_gaps.max() / PERIOD, bare_gaps.max() / PERIOD
-    print(f'\n[minjerk] burst: {CALLS} calls ({answered}) in {burst_seconds:.2f} s, '
-          f'round trip p50 {np.median(trips) * 1e3:.1f} ms, max {np.max(trips) * 1e3:.1f} ms; '
-          f'node: {len(stamps)} samples over {window:.2f} s ({(len(stamps) - 1) / window:.1f} Hz)'
-          f', largest gap {largest:.2f} periods, '
-          f'gaps > 1.5 periods: {int(np.sum(stamp_gaps > 1.5 * PERIOD))}; bare publisher: '
-          f'{len(bare)} samples ({(len(bare) - 1) / window:.1f} Hz), largest gap '
-          f'{bare_largest:.2f} periods; recorder: {recording.scheduling or "SCHED_FIFO"}')
+    report = []  # printed past pytest's capture: every run's figures are in its log
+    report.append(
+        f'\n[minjerk] burst: {CALLS} calls ({answered}) in {burst_seconds:.2f} s, '
+        f'round trip p50 {np.median(trips) * 1e3:.1f} ms, max {np.max(trips) * 1e3:.1f} ms; '
+        f'node: {len(stamps)} samples over {window:.2f} s ({(len(stamps) - 1) / window:.1f} Hz)'
+        f', largest gap {largest:.2f} periods, '
+        f'gaps > 1.5 periods: {int(np.sum(stamp_gaps > 1.5 * PERIOD))}; bare publisher: '
+        f'{len(bare)} samples ({(len(bare) - 1) / window:.1f} Hz), largest gap '
+        f'{bare_largest:.2f} periods; recorder: {recording.scheduling or "SCHED_FIFO"}')
     assert window >= burst_seconds - 0.5
     # The machine's stalls over the same stretch, on the stream's CPU and the others.
     stalls, refused = {}, set()
@@ -361,15 +363,18 @@ def _run_burst(proc, bare, recording, canary_files, cpu):
                              dtype=np.int64).reshape(-1, 2)
     left = unexplained_ns(stamps, stalls[cpu], GAP_PERIODS * PERIOD * NS) / NS / PERIOD
     worst = int(np.argmax(left))
-    print('[minjerk] burst: machine stalls (canary, > 1 ms): ' + ', '.join(
+    report.append('[minjerk] burst: machine stalls (canary, > 1 ms): ' + ', '.join(
         f'CPU {c}{" (the stream)" if c == cpu else ""} {len(found)}, largest '
         f'{(np.diff(found).max() if len(found) else 0) / NS * 1e3:.1f} ms'
         for c, found in stalls.items()) +
         f'; node gap beyond them: largest {left[worst]:.2f} periods (that gap '
         f'{stamp_gaps[worst] / PERIOD:.2f}); issue 9 bound {GAP_PERIODS} periods')
     if refused:  # no SCHED_FIFO here: neither the canaries nor the stream can have it
-        print(f'[minjerk] burst: the canaries have no SCHED_FIFO ({refused}): the bound is '
-              f'not asserted, liveness is')
+        report.append(f'[minjerk] burst: the canaries have no SCHED_FIFO ({refused}): the '
+                      f'bound is not asserted, liveness is')
+    with capsys.disabled():
+        print('\n'.join(report))
+    if refused:
         assert largest <= bare_largest + STALL_SECONDS * RATE, \
             f'largest gap {largest:.2f} periods, bare publisher {bare_largest:.2f} in the ' \
             f'same run; node log: {proc.stderr()[-2000:]}'

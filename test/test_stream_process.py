@@ -67,10 +67,11 @@ def _use_fifo_in_a_child(priority, unprivileged):
     Run use_fifo(priority) in a new interpreter with a thread already running.
 
     Return (reason, policy, priority) of its main thread, and the same
-    (policy, priority) of the thread that ran before and of one started after.
+    (policy, priority) of the thread that ran before and of one started after;
+    last, the set of their (policy, priority) after use_normal().
     """
     code = ((_UNPRIVILEGED if unprivileged else '') +
-            'import os, threading; from minjerk_ros.stream import use_fifo\n'
+            'import os, threading; from minjerk_ros.stream import use_fifo, use_normal\n'
             'def policy(tid):\n'
             '    return (os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority)\n'
             'release, ids = threading.Event(), []\n'
@@ -81,7 +82,9 @@ def _use_fifo_in_a_child(priority, unprivileged):
             f'reason = use_fifo({priority})\n'
             'after = threading.Thread(target=wait); after.start()\n'
             'while len(ids) < 2: pass\n'
-            'print(repr((reason,) + policy(0) + (policy(ids[0]), policy(ids[1]))))\n'
+            'found = (reason,) + policy(0) + (policy(ids[0]), policy(ids[1]))\n'
+            'use_normal()\n'
+            'print(repr(found + ({policy(0), policy(ids[0]), policy(ids[1])},)))\n'
             'release.set()\n')
     result = subprocess.run(
         [sys.executable, '-c', code], capture_output=True, text=True, timeout=60,
@@ -92,14 +95,17 @@ def _use_fifo_in_a_child(priority, unprivileged):
 
 def test_use_fifo_gives_the_priority_or_says_why_not():
     assert use_fifo(0) == 'the normal scheduler (stream_priority 0)'
-    reason, policy, priority, before, after = _use_fifo_in_a_child(12, unprivileged=True)
+    reason, policy, priority, before, after, _ = _use_fifo_in_a_child(12, unprivileged=True)
     assert policy == os.SCHED_OTHER and priority == 0
     assert before == after == (os.SCHED_OTHER, 0)
     assert 'SCHED_FIFO priority 12 was refused (PermissionError' in reason, reason
     assert 'rtprio' in reason and 'stream_priority to 0' in reason
     # With this process's privileges: granted, or refused with the same explanation;
     # for the thread that ran before the call too, and for one started after it.
-    reason, policy, priority, before, after = _use_fifo_in_a_child(12, unprivileged=False)
+    reason, policy, priority, before, after, normal = _use_fifo_in_a_child(
+        12, unprivileged=False)
+    # use_normal() (before the publishing process's teardown) puts all of them back.
+    assert normal == {(os.SCHED_OTHER, 0)}
     if reason:
         assert 'SCHED_FIFO priority 12 was refused' in reason
         assert (policy, priority) == before == after == (os.SCHED_OTHER, 0)
