@@ -68,6 +68,7 @@ class NodeProcess:
         self.parameters = AsyncParameterClient(self.client, 'minjerk')
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.client)
+        self._spin_thread = spin_thread
         self._spinner = spin_thread(self.executor)
         assert self.start.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT), self.stderr()
         assert self.parameters.wait_for_services(timeout_sec=DISCOVERY_TIMEOUT)
@@ -80,6 +81,16 @@ class NodeProcess:
         else:
             assert wait_until(lambda: len(self.velocities) > 5, DISCOVERY_TIMEOUT), \
                 self.stderr()
+
+    def drop_velocity_subscription(self):
+        """Destroy the subscription to reference_velocity, with the spinning thread stopped."""
+        # Destroyed under a spin_once in the spinning thread, its event handlers raised
+        # InvalidHandle there (destruction requested while in the wait set), which
+        # ended the thread: no reply completed after that.
+        self._spinner.stop()
+        self.client.destroy_subscription(self.velocity_subscription)
+        self.velocity_subscription = None
+        self._spinner = self._spin_thread(self.executor)
 
     def call(self, future, timeout=10.0):
         return call_future(future, timeout)
