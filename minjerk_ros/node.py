@@ -475,11 +475,13 @@ class MinJerkNode(Node):
 
     def _on_stream_gone(self, status):
         # (stream.StreamProcess's reader thread.) No stream means no reference: say so
-        # loudly; main() ends the node, a controller sees the topic stop.
-        self._stream_lost = status
+        # loudly; main() ends the node, a controller sees the topic stop. The log
+        # first: main() may exit as soon as the flag is set, and this thread (a
+        # daemon) with it - a loaded suite lost the message that way.
         self.get_logger().fatal(
             f'the publishing process (pid {self._stream.pid}) ended unexpectedly, exit status '
             f'{status!r}: reference_velocity is no longer published; the node shuts down')
+        self._stream_lost = status
 
     @property
     def stream_alive(self):
