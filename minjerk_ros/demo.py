@@ -133,6 +133,11 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
         if not _wait(lambda: len(record_path(log_path).read_text().splitlines()) > 20
                      if record_path(log_path).exists() else False, timeout):
             raise RuntimeError(f'minjerk_record recorded nothing within {timeout} s')
+        # Both of this client's subscriptions matched and receiving (they are discovered
+        # one by one): a loaded machine once gave the pose subscription nothing.
+        if not _wait(lambda: samples and poses, timeout):
+            raise RuntimeError(f'no reference_velocity and reference_pose received within '
+                               f'{timeout} s (see {log_path})')
         count_before = len(samples)
         began = time.perf_counter()
         try:
@@ -145,7 +150,13 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
         trajectory, start_ns = moved.trajectory, moved.start_time.nanoseconds
         if not client.wait_until_done(trajectory.duration + timeout):
             raise RuntimeError('the movement did not end on the node clock in time')
-        time.sleep(0.5)
+        # Until a pose stamped after the end has arrived (at rest the node keeps
+        # publishing; config/minjerk.yaml: publish_when_idle), bounded.
+        end_ns = start_ns + int(round(trajectory.duration * 1e9))
+        _wait(lambda: poses and _stamp_ns(poses[-1].header.stamp) > end_ns, timeout)
+        # ... and the velocity at rest after it (its own subscription), bounded.
+        _wait(lambda: len(samples) > count_before and
+              not any((samples[-1].vx, samples[-1].vy, samples[-1].vz)), timeout)
         received = samples[count_before:]
         pose_list = list(poses)
     finally:
@@ -186,7 +197,9 @@ def summarize(result):
         print(f'from ~/plan: tau1 = {tau1:.4f} (chapter: {CHAPTER_TAU1}); passage time'
               f'{"s" if len(times) > 1 else ""} '
               + ', '.join(f'{t:.4f} s' for t in times))
-        if result.start_ns is not None:
+        if not result.poses:
+            failed.append('no reference_pose received')
+        elif result.start_ns is not None:
             for point, t in zip(trajectory.via_points, times):
                 near = min(result.poses, key=lambda p: np.linalg.norm(np.array(
                     [p.pose.position.x, p.pose.position.y, p.pose.position.z])[:len(point)]
