@@ -103,8 +103,10 @@ def test_a_clock_jump_past_the_end_lands_at_the_goal_at_rest(harness, capfd):
     # ... with a warning that names the jump.
     jump = f'the clock jumped forward by {10.0!r} s (from {start_ns / NS!r} s to ' \
         f'{clock.now_ns / NS!r} s), past the end of the movement'
+    # (The node logs it when the publishing process reports it: through the socket and
+    # the node's thread for movement ends, which a loaded suite delayed past 2 s.)
     err = []
-    assert wait_until(lambda: err.append(capfd.readouterr().err) or jump in ''.join(err), 2.0)
+    assert wait_until(lambda: err.append(capfd.readouterr().err) or jump in ''.join(err), 20.0)
     # A new movement back to the origin starts from there, at the new sim time.
     assert h.set_params_atomically(goal=[0.0, 0.0], via_points=[]).successful
     assert h.trigger('start').success
