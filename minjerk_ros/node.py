@@ -210,6 +210,7 @@ class MinJerkNode(Node):
         # ~/plan_preview: the accepted plan ~/start would run from rest, stamp zero.
         plan_qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._plan_pub = self.create_publisher(MultiDOFJointTrajectory, '~/plan', plan_qos)
+        self._plan_last = None  # (build, what, start_ns) of the last ~/plan message
         self._preview_pub = self.create_publisher(
             MultiDOFJointTrajectory, '~/plan_preview', plan_qos)
         self._trigger_services = [
@@ -338,6 +339,8 @@ class MinJerkNode(Node):
         self._preview_pub.publish(plan_message(trajectory, values['frame_id'], 0))
         if reframed and not replan and self._path_last is not None:
             self._publish_path(*self._path_last)  # again, in the new frame
+        if reframed and self._plan_last is not None:
+            self._publish_plan(*self._plan_last)  # latched: late joiners get the new frame
         if replan:
             self._publish_path(trajectory, self._now_ns())
             self.get_logger().info(
@@ -515,6 +518,7 @@ class MinJerkNode(Node):
 
     def _publish_plan(self, build, what, start_ns):
         """Publish ``build(what, frame_id, start_ns)`` on ~/plan; return its stamp as text."""
+        self._plan_last = (build, what, start_ns)  # published again on a frame_id change
         self._plan_pub.publish(build(what, self._values['frame_id'], start_ns))
         # Exact, so a client can tell this plan from earlier ones (client.py).
         return f'~/plan stamp {start_ns // NS}.{start_ns % NS:09d} s'

@@ -174,11 +174,19 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
 def _as_float_array(name, value):
     if isinstance(value, (str, bytes)):
         raise PlanningError(f'{name} must be numbers, got {value!r}')
+    # Before the conversion: numpy casts a complex array to float by dropping the
+    # imaginary part (with a warning only).
+    try:
+        complex_input = np.iscomplexobj(value)
+    except (TypeError, ValueError):  # ragged: the conversion below names it
+        complex_input = False
+    if complex_input:
+        raise PlanningError(f'{name} must be real numbers, got {value!r}')
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as error:
         raise PlanningError(f'{name} must be numbers, got {value!r} ({error})') from None
-    if array.dtype == object or np.iscomplexobj(array):
+    if array.dtype == object:
         raise PlanningError(f'{name} must be real numbers, got {value!r}')
     return array
 

@@ -148,6 +148,25 @@ def test_immediate_stop_publishes_a_hold(harness):
     assert point.velocities[0].linear.x == point.velocities[0].linear.y == 0.0
 
 
+def test_a_frame_change_publishes_the_running_plan_again_in_the_new_frame(harness):
+    h = harness()
+    listener = PlanListener(h.client)
+    running, msg = _started(h, listener)
+    count = len(listener.plans)
+    (result,) = h.set_params(frame_id='odom')
+    assert result.successful, result.reason
+    assert wait_until(lambda: len(listener.plans) > count, timeout=5.0)
+    again = listener.plans[-1]
+    assert again.header.frame_id == 'odom'
+    assert messages.stamp_nanoseconds(again.header.stamp) == running.start_ns
+    _assert_same_curve(running.trajectory, messages.trajectory_from_message(again, dim=2))
+    # A late joiner (transient local) gets the plan in the new frame.
+    late = PlanListener(h.client)
+    assert wait_until(lambda: late.plans, timeout=5.0)
+    assert late.plans[-1].header.frame_id == 'odom'
+    assert messages.stamp_nanoseconds(late.plans[-1].header.stamp) == running.start_ns
+
+
 def test_preview_follows_accepted_parameters_with_stamp_zero(harness):
     h = harness()
     listener = PlanListener(h.client)

@@ -370,6 +370,11 @@ NAN, INF = float('nan'), float('inf')
     ({'start': [0, 0, 0, 0], 'goal': [1, 1, 1, 1], 'via_points': ()}, r'1 to 3'),
     ({'start': [[0, 0]]}, r'start must be a point'),
     ({'start': 'ab'}, r'start must be numbers'),
+    ({'start': [0.0, 1j]}, r'start must be real numbers'),
+    # numpy would drop the imaginary parts of a complex array, with a warning only.
+    ({'goal': np.array([0.0, 0.3 + 0.1j])}, r'goal must be real numbers'),
+    ({'via_points': np.array([[0.1, 0.2j]])}, r'via_points must be real numbers'),
+    ({'start_velocity': np.zeros(2, dtype=complex)}, r'start_velocity must be real numbers'),
     ({'goal': [0, 0.3, 0.1]}, r'goal has 3 coordinates but start has 2'),
     ({'via_points': [[0.1, 0.2, 0.3]]}, r'via_points must be a sequence of points with 2'),
     ({'via_points': [0.1, 0.2]}, r'shape \(n, 2\)'),
