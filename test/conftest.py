@@ -65,18 +65,13 @@ def ros_context():
         rclpy.try_shutdown(context=context)
 
 
-def spin_until(executor, predicate, timeout=5.0, step=0.01):
-    """Spin ``executor`` in this thread until ``predicate()`` or ``timeout`` s; return it."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=step)
-    return True
+def wait_until(predicate, timeout=15.0, step=0.005):
+    """
+    Wait (without spinning) until ``predicate()`` or ``timeout`` s; return it.
 
-
-def wait_until(predicate, timeout=5.0, step=0.005):
-    """Wait (without spinning) until ``predicate()`` or ``timeout`` s; return it."""
+    The default is long: it costs nothing when the effect comes, and a loaded
+    machine (a second suite beside this one) delays callbacks by seconds.
+    """
     deadline = time.monotonic() + timeout
     while not predicate():
         if time.monotonic() > deadline:
@@ -188,14 +183,14 @@ class NodeHarness:
         self.executor.add_node(self.node)
         self.executor.add_node(self.client)
         self.thread = spin_thread(self.executor)
-        assert self.start_client.wait_for_service(timeout_sec=5.0)
-        assert self.stop_client.wait_for_service(timeout_sec=5.0)
-        assert self.parameters.wait_for_services(timeout_sec=5.0)
+        assert self.start_client.wait_for_service(timeout_sec=20.0)
+        assert self.stop_client.wait_for_service(timeout_sec=20.0)
+        assert self.parameters.wait_for_services(timeout_sec=20.0)
         # The stream comes from the node's publishing process, discovered on its own.
         assert wait_until(lambda: velocity_subscription.get_publisher_count() > 0,
-                          timeout=10.0), 'reference_velocity not discovered'
+                          timeout=20.0), 'reference_velocity not discovered'
         assert wait_until(lambda: self.velocities or not self.node.get_parameter(
-            'publish_when_idle').value, timeout=5.0), 'no reference_velocity received'
+            'publish_when_idle').value, timeout=15.0), 'no reference_velocity received'
         self.round_trips = []
 
     def trigger(self, which='start', timeout=20.0):
@@ -205,6 +200,19 @@ class NodeHarness:
         response = call_future(client.call_async(self._trigger_type.Request()), timeout)
         self.round_trips.append((which, time.perf_counter() - began))
         return response
+
+    def started(self):
+        """
+        Return the Movement the last ``~/start`` put in force, running or ended since.
+
+        Not ``node.running_motion``, which is None once the movement has ended:
+        on a loaded machine a reply can arrive after a 1 s movement is over.
+        """
+        from minjerk_ros.reference import Movement
+        state = self.node._reference.state
+        movement = state if isinstance(state, Movement) else state.after
+        assert isinstance(movement, Movement), f'no movement started: {state}'
+        return movement
 
     def set_params(self, **values):
         """Set parameters one by one through the service; return the results."""

@@ -51,9 +51,9 @@ class SimClock:
         self.publisher = harness.client.create_publisher(Clock, '/clock', 10)
         self.now_ns = None
         # Discovery of the /clock subscriptions (node and stream) before the first message.
-        assert wait_until(lambda: self.publisher.get_subscription_count() > 1, timeout=5.0)
+        assert wait_until(lambda: self.publisher.get_subscription_count() > 1, timeout=15.0)
 
-    def set_time(self, t_ns, timeout=5.0):
+    def set_time(self, t_ns, timeout=15.0):
         """
         Publish ``t_ns`` until the node's clock reads it (best-effort subscription).
 
@@ -80,7 +80,7 @@ class SimClock:
             wait_until(reached, timeout=0.2, step=0.0005)
         self.now_ns = t_ns
 
-    def sample(self, t_ns, since, timeout=5.0):
+    def sample(self, t_ns, since, timeout=15.0):
         """Wait for the velocity sample stamped ``t_ns`` received after index ``since``."""
         found = []
 
@@ -102,7 +102,7 @@ class SimClock:
         self.set_time(t_ns)
         return self.sample(t_ns, since) if expect_sample else None
 
-    def pose_at(self, t_ns, timeout=5.0):
+    def pose_at(self, t_ns, timeout=15.0):
         """Return the reference_pose stamped ``t_ns``."""
         found = []
 

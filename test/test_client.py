@@ -34,8 +34,7 @@ def _running(h):
 
 def _check_chapter_result(h, result):
     # The node's own running plan, and plan() with the passage time the node chose.
-    running = _running(h)
-    assert running is not None
+    running = h.started()
     assert result.start_time.nanoseconds == running.start_ns
     _assert_same_curve(running.trajectory, result.trajectory)
     expected = plan([0.0, 0.0], [0.0, 0.3], 1.0, [[0.1, 0.2]],
@@ -57,8 +56,8 @@ def test_move_with_the_node_spun_in_another_thread(harness):
     assert h.client.executor is h.executor
     result = client.move([0.0, 0.3], [[0.1, 0.2]], 1.0)
     _check_chapter_result(h, result)
-    assert client.wait_until_done(timeout=5.0)
-    assert wait_until(lambda: _running(h) is None, timeout=2.0)
+    assert client.wait_until_done(timeout=15.0)
+    assert wait_until(lambda: _running(h) is None, timeout=10.0)
 
 
 def test_move_without_an_executor_spins_the_node_itself(harness, ros_context):
@@ -69,7 +68,7 @@ def test_move_without_an_executor_spins_the_node_itself(harness, ros_context):
         client = MinJerkClient(bare, 'minjerk')
         result = client.move([0.0, 0.3], [[0.1, 0.2]], 1.0)
         _check_chapter_result(h, result)
-        assert client.wait_until_done(timeout=5.0)
+        assert client.wait_until_done(timeout=15.0)
         # A second movement from where the first ended, straight.
         again = client.move([0.3, 0.0], (), 1.0)
         np.testing.assert_array_equal(again.trajectory.start, [0.0, 0.3])
@@ -149,9 +148,11 @@ def test_no_node_raises_within_the_timeout(ros_context, spin_thread):
 
 
 def test_stop_returns_where_it_comes_to_rest(harness):
+    # A 10 s movement: the next request must come while it runs, and a loaded machine
+    # delayed a round trip by 0.6 s (a 1 s movement ended before a stop arrived).
     h = harness(stop_duration=0.2)
     client = MinJerkClient(h.client, 'minjerk')
-    moved = client.move([0.0, 0.3], [[0.1, 0.2]], 1.0)
+    moved = client.move([0.0, 0.3], [[0.1, 0.2]], 10.0)
     time.sleep(0.3)
     stopped = client.stop()
     assert stopped.trajectory is not None
@@ -165,7 +166,7 @@ def test_stop_returns_where_it_comes_to_rest(harness):
     t = (stopped.start_time.nanoseconds - moved.start_time.nanoseconds) * 1e-9
     for a, b in zip(moved.trajectory.state(t), stopped.trajectory.state(0.0)):
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
-    assert client.wait_until_done(timeout=5.0)
+    assert client.wait_until_done(timeout=15.0)
     again = client.stop()
     assert again.trajectory is None and 'rest' in again.message
 

@@ -196,7 +196,7 @@ def test_live_node_survives_random_parameter_updates(harness):
     # Alive and responsive: stream still flowing, a known movement runs to its end.
     before = len(h.velocities)
     assert wait_until(lambda: len(h.velocities) > before + 20 or
-                      not h.node.get_parameter('publish_when_idle').value, timeout=5.0)
+                      not h.node.get_parameter('publish_when_idle').value, timeout=15.0)
     no_limits = dict.fromkeys(params.LIMITS, 0.0)  # the fuzz may have left tight ones
     result = h.set_params_atomically(
         goal=[0.2, 0.1], via_points=[], duration=0.5, start=[0.0, 0.0], publish_when_idle=True,
@@ -210,7 +210,7 @@ def test_live_node_survives_random_parameter_updates(harness):
     assert wait_until(lambda: h.node.running_motion is None, timeout=15.0)
     response = h.trigger('start')
     assert response.success, response.message
-    assert wait_until(lambda: h.node.running_motion is None, timeout=5.0)
+    assert wait_until(lambda: h.node.running_motion is None, timeout=15.0)
     # The node took its last sample; its arrival here is waited for (bounded), not slept.
     assert wait_until(lambda: np.all(linear(h.velocities[-1][1]) == 0.0) and
                       h.poses[-1].pose.position.x == pytest.approx(0.2), timeout=10.0)

@@ -67,7 +67,7 @@ def test_parameter_refusal_names_limit_peak_and_shortest_duration(harness):
     h = harness(stamped=True, **LIMITS)
     count = len(h.velocities)
     assert h.trigger('start').success
-    running = h.node.running_motion
+    running = h.started()
     pending = h.node.pending_trajectory
     (result,) = h.set_params(duration=0.3)
     assert not result.successful
@@ -93,7 +93,7 @@ def test_parameter_refusal_names_limit_peak_and_shortest_duration(harness):
     assert chosen.duration == shortest
     assert _independent_peak(chosen, 2) <= 6.0 < _independent_peak(chosen, 2) * (1 + 1e-8)
     assert _untouched(h, running)
-    assert wait_until(lambda: h.node.running_motion is None, timeout=5.0)
+    assert wait_until(lambda: h.node.running_motion is None, timeout=15.0)
     _stream_matches(h, running, count)
 
 
@@ -115,12 +115,12 @@ def test_duration_zero_is_the_shortest_within_the_limits(harness):
     assert f'duration={pending.duration!r} s' in response.message
     assert 'duration 0: the shortest within max_velocity=1.0 m/s and ' \
         'max_acceleration=6.0 m/s^2' in response.message, response.message
-    running = h.node.running_motion
+    running = h.started()
     msg = listener.plan_stamped(running.start_ns)
     rebuilt = messages.trajectory_from_message(msg, dim=2)
     assert rebuilt.duration == pending.duration
     # Only max_velocity: the speed limit decides (straight 0.3 m: T = 1.875 * 0.3 / v).
-    assert wait_until(lambda: h.node.running_motion is None, timeout=5.0)
+    assert wait_until(lambda: h.node.running_motion is None, timeout=15.0)
     assert h.set_params_atomically(goal=[0.0, 0.0], via_points=[], max_acceleration=0.0,
                                    max_velocity=0.5).successful
     assert h.node.pending_trajectory.duration == pytest.approx(1.875 * 0.3 / 0.5, rel=1e-9)
@@ -145,7 +145,7 @@ def test_start_while_moving_beyond_the_limits_is_refused(harness):
     h = harness(stamped=True, duration=3.0, **LIMITS)
     count = len(h.velocities)
     assert h.trigger('start').success
-    running = h.node.running_motion
+    running = h.started()
     time.sleep(0.5)
     # The next movement from rest at the running goal is a zero-length one, within any
     # limit: accepted. From the moving reference, which is faster than the new limit,
@@ -165,7 +165,7 @@ def test_bounded_stop_is_the_shortest_within_the_limits(harness):
     h = harness(stop_duration=2.0, duration=3.0, **LIMITS)
     listener = PlanListener(h.client)
     assert h.trigger('start').success
-    moving = h.node.running_motion
+    moving = h.started()
     time.sleep(0.6)
     response = h.trigger('stop')
     assert response.success
@@ -204,10 +204,10 @@ def test_stop_that_cannot_respect_the_limits_says_why(harness):
     # from t = 0.14 s to 9.859 s; the next movement is a zero-length one, within any
     # limit, so the parameters are accepted).
     assert h.set_params_atomically(via_points=[], max_acceleration=0.005).successful
-    moving = h.node.running_motion
+    moving = h.started()
     response = h.trigger('stop')
     assert response.success
-    stop = h.node.running_motion
+    stop = h.started()
     assert stop is not moving and stop.kind == 'stopping', response.message
     t = (stop.start_ns - moving.start_ns) * 1e-9
     magnitude = float(np.linalg.norm(moving.trajectory.acceleration(t)))
@@ -227,20 +227,20 @@ def test_client_duration_zero_and_refusal(harness):
     assert result.duration == pytest.approx(_shortest_from_rest(*CHAPTER, **LIMITS), rel=1e-8)
     assert result.trajectory.peak_acceleration() <= 6.0
     assert 'duration 0: the shortest' in result.message
-    assert result.start_time.nanoseconds == h.node.running_motion.start_ns
+    assert result.start_time.nanoseconds == h.started().start_ns
 
 
 def test_duration_zero_while_moving_is_the_shortest_from_the_moving_state(harness):
     h = harness(duration=3.0, **LIMITS)
     listener = PlanListener(h.client)
     assert h.trigger('start').success
-    first = h.node.running_motion
+    first = h.started()
     time.sleep(0.6)
     assert h.set_params_atomically(goal=[0.3, 0.0], via_points=[], duration=0.0).successful
     response = h.trigger('start')
     assert response.success and 're-planned' in response.message, response.message
     assert 'duration 0: the shortest within' in response.message
-    second = h.node.running_motion
+    second = h.started()
     rebuilt = messages.trajectory_from_message(listener.plan_stamped(second.start_ns), dim=2)
     p, v, a = first.trajectory.state((second.start_ns - first.start_ns) * 1e-9)
     duration = rebuilt.duration

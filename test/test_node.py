@@ -61,8 +61,7 @@ def _run_movement(h, extra=0.0):
     before = len(h.velocities)
     response = h.trigger('start')
     assert response.success, response.message
-    motion = h.node.running_motion
-    assert motion is not None
+    motion = h.started()
     assert wait_until(lambda: h.node.running_motion is None,
                       timeout=motion.trajectory.duration + 5.0)
     _until_at_rest(h, before)
@@ -293,7 +292,7 @@ def test_rejections_leave_plan_and_stream_untouched(harness):
     before_count = len(h.velocities)
     response = h.trigger('start')
     assert response.success
-    motion = h.node.running_motion
+    motion = h.started()
     for name, parameter, named in REJECTIONS:
         future = h.parameters.set_parameters([parameter])
         assert wait_until(future.done)
@@ -301,12 +300,12 @@ def test_rejections_leave_plan_and_stream_untouched(harness):
         assert not result.successful, (name, parameter.value)
         assert named in result.reason, (parameter.value, result.reason)
         assert h.node.pending_trajectory is before
-        assert h.node.running_motion is motion
+        assert h.started() is motion  # not replaced (it may have ended)
         assert h.node.describe_parameter(name).type == \
             h.node.get_parameter(name).type_.value
     for name, value in values.items():
         assert h.node.get_parameter(name).value == value, name
-    assert wait_until(lambda: h.node.running_motion is None, timeout=5.0)
+    assert wait_until(lambda: h.node.running_motion is None, timeout=15.0)
     trajectory = motion.trajectory
     for msg in h.messages_after(before_count):
         t = (_stamp_ns(msg) - motion.start_ns) * 1e-9
@@ -315,15 +314,18 @@ def test_rejections_leave_plan_and_stream_untouched(harness):
 
 
 def test_start_while_moving_replans_continuously(harness):
-    h = harness(stamped=True, rate_hz=500.0)
+    # A 10 s movement: the next request must come while it runs, and a loaded machine
+    # delayed a round trip by 0.6 s (a 1 s movement ended before a re-plan arrived).
+    h = harness(stamped=True, rate_hz=500.0, duration=10.0)
     before = len(h.velocities)
     assert h.trigger('start').success
     time.sleep(0.4)
-    assert all(r.successful for r in h.set_params(goal=[0.3, 0.0], via_points=[]))
+    assert all(r.successful for r in h.set_params(goal=[0.3, 0.0], via_points=[],
+                                                  duration=1.0))
     response = h.trigger('start')
     assert response.success and 're-planned' in response.message
-    second = h.node.running_motion
-    assert wait_until(lambda: h.node.running_motion is None, timeout=5.0)
+    second = h.started()
+    assert wait_until(lambda: h.node.running_motion is None, timeout=15.0)
     _until_at_rest(h, before)
     msgs = h.messages_after(before)
     velocities = np.array([_linear(m) for m in msgs])
@@ -342,7 +344,9 @@ def test_start_while_moving_replans_continuously(harness):
 
 @pytest.mark.parametrize('stop_duration', [0.0, 0.2])
 def test_stop_brings_the_reference_to_rest(harness, stop_duration):
-    h = harness(stop_duration=stop_duration)
+    # A 10 s movement: the next request must come while it runs, and a loaded machine
+    # delayed a round trip by 0.6 s (a 1 s movement ended before a stop arrived).
+    h = harness(stop_duration=stop_duration, duration=10.0)
     assert h.trigger('start').success
     time.sleep(0.4)
     before = len(h.velocities)
@@ -352,7 +356,7 @@ def test_stop_brings_the_reference_to_rest(harness, stop_duration):
         assert 'stopped at' in response.message and h.node.running_motion is None
     else:
         assert 'stopping in 0.2 s' in response.message
-    assert wait_until(lambda: h.node.running_motion is None, timeout=2.0)
+    assert wait_until(lambda: h.node.running_motion is None, timeout=10.0)
     _until_at_rest(h, before, moved=False)
     # Five samples at rest (publish_when_idle): a bounded wait for them to arrive.
     at_rest = len(h.velocities)
@@ -366,7 +370,7 @@ def test_stop_brings_the_reference_to_rest(harness, stop_duration):
     # The next start goes on from where the reference rests.
     response = h.trigger('start')
     assert response.success
-    assert h.node.running_motion.trajectory.start.tolist() == pytest.approx([rest.x, rest.y])
+    assert h.started().trajectory.start.tolist() == pytest.approx([rest.x, rest.y])
     assert h.trigger('stop').success
     assert h.trigger('stop').message.startswith(('already at rest', 'stop'))
 
@@ -428,7 +432,7 @@ def test_a_slow_plan_at_rest_starts_with_its_start_state(harness):
     sent_ns = h.node.get_clock().now().nanoseconds
     response = h.trigger('start')
     assert response.success, response.message
-    motion = h.node.running_motion
+    motion = h.started()
     assert motion.start_ns >= sent_ns + 250_000_000  # timed from after planning
     assert wait_until(lambda: h.node.running_motion is None, timeout=10.0)
     _until_at_rest(h, before)
@@ -444,17 +448,19 @@ def test_a_slow_plan_at_rest_starts_with_its_start_state(harness):
 
 
 def test_a_slow_replan_while_moving_is_continuous(harness):
+    # A 10 s movement: the next request must come while it runs, and a loaded machine
+    # delayed a round trip by 0.6 s (a 1 s movement ended before a re-plan arrived).
     h = harness(stamped=True, rate_hz=200.0)
-    assert h.set_params(duration=2.0)[0].successful
+    assert h.set_params(duration=10.0)[0].successful
     before = len(h.velocities)
     assert h.trigger('start').success
-    first = h.node.running_motion
+    first = h.started()
     time.sleep(0.5)
-    assert h.set_params_atomically(goal=[0.3, 0.0], via_points=[]).successful
+    assert h.set_params_atomically(goal=[0.3, 0.0], via_points=[], duration=1.0).successful
     _slow_planner(h.node, 0.25)  # 50 periods: the first prediction is overrun
     response = h.trigger('start')
     assert response.success and 're-planned' in response.message, response.message
-    second = h.node.running_motion
+    second = h.started()
     # Planned from the first movement's state at the instant the second starts.
     p, v, a = first.trajectory.state((second.start_ns - first.start_ns) * 1e-9)
     assert second.trajectory.start.tolist() == p.tolist()
@@ -467,7 +473,9 @@ def test_a_slow_replan_while_moving_is_continuous(harness):
 
 
 def test_with_publish_when_idle_false_a_stop_at_rest_sends_nothing(harness):
-    h = harness(publish_when_idle=False, stop_duration=0.0)
+    # A 10 s movement: the next request must come while it runs, and a loaded machine
+    # delayed a round trip by 0.6 s (a 1 s movement ended before a stop arrived).
+    h = harness(publish_when_idle=False, stop_duration=0.0, duration=10.0)
     response = h.trigger('stop')
     assert response.success and response.message == 'already at rest at [0.0, 0.0] m'
     time.sleep(0.3)
@@ -477,7 +485,7 @@ def test_with_publish_when_idle_false_a_stop_at_rest_sends_nothing(harness):
     time.sleep(0.3)
     response = h.trigger('stop')
     assert response.message.startswith('stopped at [')
-    assert wait_until(lambda: h.node.running_motion is None, timeout=2.0)
+    assert wait_until(lambda: h.node.running_motion is None, timeout=10.0)
     _until_at_rest(h, 0)
     count = len(h.velocities)
     assert np.all(_linear(h.velocities[-1][1]) == 0.0)

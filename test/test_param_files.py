@@ -386,7 +386,7 @@ def test_unknown_and_deleted_parameters_are_named(harness):
     assert list(h.node.get_parameter('goal').value) == [0.0, 0.3]  # nothing stored
     # A delete request (type NOT_SET, what `ros2 param delete` sends) for our parameters.
     client = h.client.create_client(SetParameters, 'minjerk/set_parameters')
-    assert client.wait_for_service(timeout_sec=5.0)
+    assert client.wait_for_service(timeout_sec=20.0)
     request = SetParameters.Request(parameters=[
         ParameterMsg(name=name, value=ParameterValue(type=0)) for name in ('via_points',
                                                                            'duration')])
@@ -434,12 +434,12 @@ def test_a_dimension_change_needs_its_via_points_in_the_same_request(harness):
 
 def test_path_is_republished_in_the_new_frame(harness):
     h = harness()
-    assert wait_until(lambda: h.paths, timeout=5.0)
+    assert wait_until(lambda: h.paths, timeout=15.0)
     before = h.paths[-1]
     assert before.header.frame_id == 'world'
     (result,) = h.set_params(frame_id='arm_base')
     assert result.successful, result.reason
-    assert wait_until(lambda: h.paths[-1].header.frame_id == 'arm_base', timeout=5.0)
+    assert wait_until(lambda: h.paths[-1].header.frame_id == 'arm_base', timeout=15.0)
     after = h.paths[-1]
     assert {pose.header.frame_id for pose in after.poses} == {'arm_base'}
     # The same plan, at the same stamps: only the frame changed.

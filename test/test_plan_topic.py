@@ -41,7 +41,7 @@ class PlanListener:
         node.create_subscription(MultiDOFJointTrajectory, f'{name}/plan_preview',
                                  self.previews.append, PLAN_QOS)
 
-    def plan_stamped(self, stamp_ns, timeout=5.0):
+    def plan_stamped(self, stamp_ns, timeout=15.0):
         """Return the ~/plan message with this header stamp (waits, bounded)."""
         def find():
             return next((m for m in reversed(self.plans)
@@ -57,7 +57,7 @@ def _started(h, listener, **values):
         assert result.successful, result.reason
     response = h.trigger('start')
     assert response.success, response.message
-    running = h.node.running_motion
+    running = h.started()
     msg = listener.plan_stamped(running.start_ns)
     assert f'~/plan stamp {running.start_ns // 10 ** 9}.{running.start_ns % 10 ** 9:09d} s' \
         in response.message
@@ -100,18 +100,20 @@ def test_plan_message_is_the_plan(harness, name, values, via):
 
 
 def test_replan_while_moving_and_smooth_stop(harness):
-    h = harness(stop_duration=0.2)
+    # A 10 s movement: the next request must come while it runs, and a loaded machine
+    # delayed a round trip by 0.6 s (a 1 s movement ended before a re-plan or a stop arrived).
+    h = harness(stop_duration=0.2, duration=10.0)
     listener = PlanListener(h.client)
     first, first_msg = _started(h, listener)
     old = messages.trajectory_from_message(first_msg, dim=2)
     time.sleep(0.3)
     assert h.set_params_atomically(goal=[0.2, 0.1], via_points=[0.1, 0.0],
-                                   duration=1.5).successful
+                                   duration=6.0).successful
     second, msg = _started(h, listener)
     # The re-plan starts from the old plan's state at its start instant, exactly.
     t = (second.start_ns - first.start_ns) * 1e-9
     p, v, a = old.state(t)
-    rebuilt = _check_against_plan(msg, second, p, [0.2, 0.1], 1.5, [[0.1, 0.0]], v, a)
+    rebuilt = _check_against_plan(msg, second, p, [0.2, 0.1], 6.0, [[0.1, 0.0]], v, a)
     for expected, got in zip((p, v, a), rebuilt.state(0.0)):
         np.testing.assert_allclose(got, expected, rtol=1e-13, atol=1e-15)
     time.sleep(0.3)
@@ -134,7 +136,9 @@ def test_replan_while_moving_and_smooth_stop(harness):
 
 
 def test_immediate_stop_publishes_a_hold(harness):
-    h = harness(stop_duration=0.0)
+    # A 10 s movement: the next request must come while it runs, and a loaded machine
+    # delayed a round trip by 0.6 s (a 1 s movement ended before a stop arrived).
+    h = harness(stop_duration=0.0, duration=10.0)
     listener = PlanListener(h.client)
     _started(h, listener)
     time.sleep(0.2)
@@ -155,14 +159,14 @@ def test_a_frame_change_publishes_the_running_plan_again_in_the_new_frame(harnes
     count = len(listener.plans)
     (result,) = h.set_params(frame_id='odom')
     assert result.successful, result.reason
-    assert wait_until(lambda: len(listener.plans) > count, timeout=5.0)
+    assert wait_until(lambda: len(listener.plans) > count, timeout=15.0)
     again = listener.plans[-1]
     assert again.header.frame_id == 'odom'
     assert messages.stamp_nanoseconds(again.header.stamp) == running.start_ns
     _assert_same_curve(running.trajectory, messages.trajectory_from_message(again, dim=2))
     # A late joiner (transient local) gets the plan in the new frame.
     late = PlanListener(h.client)
-    assert wait_until(lambda: late.plans, timeout=5.0)
+    assert wait_until(lambda: late.plans, timeout=15.0)
     assert late.plans[-1].header.frame_id == 'odom'
     assert messages.stamp_nanoseconds(late.plans[-1].header.stamp) == running.start_ns
 
@@ -170,14 +174,14 @@ def test_a_frame_change_publishes_the_running_plan_again_in_the_new_frame(harnes
 def test_preview_follows_accepted_parameters_with_stamp_zero(harness):
     h = harness()
     listener = PlanListener(h.client)
-    assert wait_until(lambda: listener.previews, timeout=5.0)  # transient local, from setup
+    assert wait_until(lambda: listener.previews, timeout=15.0)  # transient local, from setup
     first = listener.previews[-1]
     assert messages.stamp_nanoseconds(first.header.stamp) == 0
     _assert_same_curve(h.node.pending_trajectory, messages.trajectory_from_message(first, 2))
     count = len(listener.previews)
     result = h.set_params_atomically(goal=[0.3, 0.0], via_points=[0.2, 0.2])
     assert result.successful
-    assert wait_until(lambda: len(listener.previews) > count, timeout=5.0)
+    assert wait_until(lambda: len(listener.previews) > count, timeout=15.0)
     preview = listener.previews[-1]
     assert messages.stamp_nanoseconds(preview.header.stamp) == 0
     rebuilt = messages.trajectory_from_message(preview, dim=2)

@@ -368,7 +368,7 @@ def test_records_the_real_node(harness, tmp_path, stamped):
         wait_for(lambda: len(_pose_stamps(out)) >= 10, 'the first rows with a pose', proc)
         response = h.trigger('start')
         assert response.success, response.message
-        start = node.running_motion.start_ns * 1e-9
+        start = h.started().start_ns * 1e-9
         end = start + traj.duration
         # ...and end once the file holds poses from after the movement.
         wait_for(lambda: any(p > end + 0.2 for p in _pose_stamps(out)),

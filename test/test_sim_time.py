@@ -134,7 +134,7 @@ def test_start_before_the_first_clock_is_refused(harness):
     from reliability_support import SimClock
     clock = SimClock(h, RATE)
     clock.set_time(1000 * NS)
-    assert wait_until(lambda: h.velocities, 2.0)
+    assert wait_until(lambda: h.velocities, 10.0)
     assert stamp_ns(h.velocities[0][1]) == 1000 * NS
     response = h.trigger('start')
     assert response.success, response.message
