@@ -40,7 +40,7 @@ a stall hits. What is asserted: every call answered, the stream in order on
 its grid, and no gap over ASSERTED_PERIODS periods beyond the machine's
 stalls. The issue's 3 periods are not asserted: in the loaded fresh-clone
 suites at af84afd the largest gap beyond the stalls was 3.00 periods in
-three of six runs (1.00-2.00 in the others), which leaves a bound of 3 no
+three of the five that printed it (1.00-2.00 in the others), which leaves a bound of 3 no
 margin; 10 does, and still fails each stall of the stream that this test
 found in its own design (rclpy's first log call in the sample loop: 16-19
 periods; real-time priority during another process's start-up: 65).

@@ -106,17 +106,22 @@ class NodeProcess:
         return status, self.stderr()
 
     def close(self):
-        if self.process.poll() is None:
-            self.process.kill()
-            self.process.wait(timeout=10.0)
-        self._stderr.close()
-        # The spinning thread first: shutting the executor down under a spin_once
-        # raised InvalidHandle there (its guard condition destroyed mid-wait).
+        # This process's node first, while the node's process still runs: destroyed
+        # right after that process was killed, while DDS was removing its endpoints,
+        # destroy_node() crashed with a segmentation fault (a loaded pair at 10f93d4).
+        # The spinning thread before that: shutting the executor down under a
+        # spin_once raised InvalidHandle there (its guard condition destroyed
+        # mid-wait). A thread that does not stop leaves the node alone (stop() raises).
         try:
             self._spinner.stop()
-        finally:
+            self.executor.remove_node(self.client)
             self.executor.shutdown(timeout_sec=2.0)
             self.client.destroy_node()
+        finally:
+            if self.process.poll() is None:
+                self.process.kill()
+                self.process.wait(timeout=10.0)
+            self._stderr.close()
 
 
 def test_installed_node_streams_the_plan(node_process):
