@@ -10,9 +10,12 @@ above the stream's, and wakes every WAKE_SECONDS. Whatever keeps it from
 waking on time - the hypervisor not running that virtual CPU (steal), an
 interrupt or a kernel thread of higher priority - keeps every process of
 lower priority on that CPU from running too. Each wake-up more than
-STALL_NS after the previous one is appended to OUT as ``<previous ns>
-<now ns>`` (CLOCK_REALTIME, the clock of the node's stamps); the first line
-is ``scheduling <reason or ''>``. SIGINT or SIGTERM ends it.
+STALL_NS after the previous one is appended to OUT as ``<due ns> <now ns>``
+(CLOCK_REALTIME, the clock of the node's stamps): from when it was due
+(the previous wake-up plus its sleep) to when it ran, the time the CPU was
+taken from it; the first line is ``scheduling <reason or ''>``. Its own
+writes are not counted: the next interval starts after each one. SIGINT or
+SIGTERM ends it.
 """
 
 import os
@@ -21,6 +24,7 @@ import sys
 import time
 
 WAKE_SECONDS = 0.0005
+WAKE_NS = 500_000
 STALL_NS = 1_000_000  # a wake-up this late is a stall (twice the period)
 
 
@@ -43,7 +47,8 @@ def main(argv):
             time.sleep(WAKE_SECONDS)
             now = time.time_ns()
             if now - previous > STALL_NS:
-                stream.write(f'{previous} {now}\n')
+                stream.write(f'{previous + WAKE_NS} {now}\n')
+                now = time.time_ns()  # a write that blocked is not the machine's stall
             previous = now
     return 0
 

@@ -31,19 +31,21 @@ thread). A stall the canary saw kept the stream from running too.
 
 What is measured: each gap in the node's stream less its overlap with the
 stalls the canary recorded on the stream's CPU (what the machine took from
-it), against issue 9's bound of GAP_PERIODS periods, printed with whether it
-held; a comparison with the bare publisher's largest gap, as the bound was
-asserted before, failed in 1 of 10 loaded fresh-clone suites (commit
-c279c60: a 332 ms gap in the node's stream where the bare publisher's
-largest was 210 ms), and two processes' largest gaps cannot tell which one
-a stall hits. What is asserted: every call answered, the stream in order on
-its grid, and no gap over ASSERTED_PERIODS periods beyond the machine's
-stalls. The issue's 3 periods are not asserted: in the loaded fresh-clone
-suites at af84afd the largest gap beyond the stalls was 3.00 periods in
-three of the five that printed it (1.00-2.00 in the others), which leaves a bound of 3 no
-margin; 10 does, and still fails each stall of the stream that this test
-found in its own design (rclpy's first log call in the sample loop: 16-19
-periods; real-time priority during another process's start-up: 65).
+it), against issue 9's bound of GAP_PERIODS periods, asserted. What is
+asserted besides: every call answered, the stream in order on its grid. A
+comparison with the bare publisher's largest gap, as the bound was asserted
+before, failed in 1 of 10 loaded fresh-clone suites (commit c279c60: a 332
+ms gap in the node's stream where the bare publisher's largest was 210 ms),
+and two processes' largest gaps cannot tell which one a stall hits; the
+bare publisher's figures are printed.
+
+Every gap longer than one period is reduced by its stalls. Until 03f3b67
+only gaps longer than the bound were (the others "cannot exceed it"), so
+the printed figure was the largest raw gap of at most 3 periods whenever
+one occurred, and the loaded suites' "3.00 beyond the stalls" (af84afd,
+c17a9bd, 10f93d4) were raw 3-period gaps: reduced, the largest remainder
+in a traced run beside two suites was 1.23 periods (BENCHMARKS.md, "The
+500 Hz burst").
 
 Where the system refuses SCHED_FIFO (no rtprio limit or CAP_SYS_NICE) the
 canary cannot see what an ordinary process does to the stream, and the
@@ -75,8 +77,7 @@ RATE = 500.0
 PERIOD = 1.0 / RATE
 CALLS = 1000
 IN_FLIGHT = 8  # requests outstanding at once
-GAP_PERIODS = 3.0  # issue 9's bound on the node's largest gap, in periods (printed)
-ASSERTED_PERIODS = 10.0  # ... the bound asserted (the module docstring says why)
+GAP_PERIODS = 3.0  # issue 9's bound on the node's gaps beyond the machine's stalls, periods
 STALL_SECONDS = 1.0  # without SCHED_FIFO: the node's largest gap at most the bare one's + this
 BARE = REPO / 'benchmarks' / 'baseline_publisher.py'
 RECORDER = REPO / 'test' / 'stamp_recorder.py'
@@ -158,21 +159,38 @@ def _within(stalls, begin, end):
     return stalls[(stalls[:, 1] > begin) & (stalls[:, 0] < end)].tolist()
 
 
-def unexplained_ns(stamps, stalls, longer_than):
+def unexplained_ns(stamps, stalls, period_ns):
     """
     Return each gap between ``stamps`` less its overlap with ``stalls`` (ns).
 
     ``stalls`` are disjoint ``[begin, end]`` intervals of one CPU (a canary's).
-    Only gaps longer than ``longer_than`` ns are reduced (the others cannot
-    exceed it).
+    Every gap longer than one period is reduced (a gap of one period is the
+    grid's, whatever stalled inside it).
     """
     gaps = np.diff(stamps)
-    (long,) = np.nonzero(gaps > longer_than)
+    (long,) = np.nonzero(gaps > period_ns)
     begin, end = stamps[long, None], stamps[long + 1, None]
     overlap = np.clip(np.minimum(end, stalls[None, :, 1]) -
                       np.maximum(begin, stalls[None, :, 0]), 0, None).sum(axis=1)
     gaps[long] -= overlap
     return gaps
+
+
+def test_unexplained_gaps_against_a_time_mask():
+    # Independent: each gap's nanoseconds not covered by a stall, counted on a mask.
+    rng = np.random.default_rng(9)
+    period = 2000
+    for _ in range(200):
+        stamps = np.cumsum(rng.integers(1, 6, size=30)) * period
+        edges = np.sort(rng.choice(int(stamps[-1]) + 3000, size=2 * rng.integers(0, 8),
+                                   replace=False))
+        stalls = edges.reshape(-1, 2).astype(np.int64)
+        covered = np.zeros(int(stamps[-1]) + 3001, dtype=bool)
+        for begin, end in stalls:
+            covered[begin:end] = True
+        expected = [b - a if b - a <= period else (b - a) - int(covered[a:b].sum())
+                    for a, b in zip(stamps[:-1], stamps[1:])]
+        assert unexplained_ns(stamps, stalls, period).tolist() == expected
 
 
 class Recording:
@@ -366,7 +384,7 @@ def _run_burst(proc, bare, recording, canary_files, cpu, capsys):
         refused |= {scheduling} - {''}
         stalls[c] = np.array(_within(found, stamps[0], stamps[-1]),
                              dtype=np.int64).reshape(-1, 2)
-    left = unexplained_ns(stamps, stalls[cpu], GAP_PERIODS * PERIOD * NS) / NS / PERIOD
+    left = unexplained_ns(stamps, stalls[cpu], int(PERIOD * NS)) / NS / PERIOD
     worst = int(np.argmax(left))
     report.append('[minjerk] burst: machine stalls (canary, > 1 ms): ' + ', '.join(
         f'CPU {c}{" (the stream)" if c == cpu else ""} {len(found)}, largest '
@@ -374,8 +392,7 @@ def _run_burst(proc, bare, recording, canary_files, cpu, capsys):
         for c, found in stalls.items()) +
         f'; node gap beyond them: largest {left[worst]:.2f} periods (that gap '
         f'{stamp_gaps[worst] / PERIOD:.2f}); issue 9 bound {GAP_PERIODS} periods: '
-        f'{"held" if left[worst] <= GAP_PERIODS else "NOT held"}; asserted: '
-        f'{ASSERTED_PERIODS} periods')
+        f'{"held" if left[worst] <= GAP_PERIODS else "NOT held"}')
     if refused:  # no SCHED_FIFO here: neither the canaries nor the stream can have it
         report.append(f'[minjerk] burst: the canaries have no SCHED_FIFO ({refused}): the '
                       f'bound is not asserted, liveness is')
@@ -388,7 +405,7 @@ def _run_burst(proc, bare, recording, canary_files, cpu, capsys):
     else:
         assert 'the publishing process runs with' not in proc.stderr(), proc.stderr()
         around = _within(stalls[cpu], stamps[worst], stamps[worst + 1])
-        assert left[worst] <= ASSERTED_PERIODS, (
+        assert left[worst] <= GAP_PERIODS, (
             f"a gap of {stamp_gaps[worst] / PERIOD:.2f} periods in the node's stream at "
             f"{stamps[worst] / NS!r} s, {left[worst]:.2f} of them beyond the machine's stalls "
             f"on its CPU {cpu} ({around}); bare publisher's largest gap "
