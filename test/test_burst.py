@@ -364,7 +364,9 @@ def _run_burst(proc, bare, recording, canary_files, cpu, capsys):
     # The bare publisher's samples over the same stretch of time (same clock).
     bare = np.array(recording.bare[first_bare:], dtype=np.int64)
     bare = bare[(bare >= stamps[0]) & (bare <= stamps[-1])]
-    assert len(bare) > 0.2 * RATE * window, 'the bare publisher stopped'
+    # An ordinary-priority process: beside two suites' bursts it fell to 84 Hz (a loaded
+    # pair at 612c3c6). Only a figure here; the comparison without SCHED_FIFO needs it.
+    bare_rate = len(bare) / window
     bare_gaps = np.diff(np.concatenate(([stamps[0]], bare, [stamps[-1]]))) / NS
     largest, bare_largest = stamp_gaps.max() / PERIOD, bare_gaps.max() / PERIOD
     report = []  # printed past pytest's capture: every run's figures are in its log
@@ -399,6 +401,7 @@ def _run_burst(proc, bare, recording, canary_files, cpu, capsys):
     with capsys.disabled():
         print('\n'.join(report))
     if refused:
+        assert bare_rate > 0.2 * RATE, f'the bare publisher stopped ({bare_rate:.1f} Hz)'
         assert largest <= bare_largest + STALL_SECONDS * RATE, \
             f'largest gap {largest:.2f} periods, bare publisher {bare_largest:.2f} in the ' \
             f'same run; node log: {proc.stderr()[-2000:]}'
