@@ -13,8 +13,12 @@ starved of CPU makes every DDS writer matched to it wait, and so does another
 publisher to the same subscriber preempted in the middle of a write: record
 each stream in a recorder of its own (BENCHMARKS.md, "The 500 Hz burst").
 Every message is appended to OUT at once as one line,
-``<topic index> <stamp ns> <x> <y> <z>``; the first line is
-``scheduling <reason or ''>``. SIGINT or SIGTERM ends it.
+``<topic index> <stamp ns> <x> <y> <z> <source ns> <sequence>``: the
+header stamp, the linear velocity, and from DDS the writer's time of the
+write (CLOCK_REALTIME) and its publication sequence number (-1 where the
+middleware gives none), which tell a sample the publisher never sent from
+one lost on the way; the first line is ``scheduling <reason or ''>``.
+SIGINT or SIGTERM ends it.
 """
 
 import signal
@@ -38,10 +42,13 @@ def main(argv):
     stream.write(f'scheduling {scheduling!r}\n')
 
     def recorder(index):
-        def record(msg):
+        def record(msg, info):
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             v = msg.twist.linear
-            stream.write(f'{index} {stamp} {v.x!r} {v.y!r} {v.z!r}\n')
+            source = info.get('source_timestamp') or -1
+            sequence = info.get('publication_sequence_number')
+            sequence = -1 if sequence is None else sequence
+            stream.write(f'{index} {stamp} {v.x!r} {v.y!r} {v.z!r} {source} {sequence}\n')
         return record
 
     for index, topic in enumerate(topics):

@@ -29,9 +29,14 @@ SCHED_FIFO above the stream's, records every moment the CPU was taken from
 it (the hypervisor not running that virtual CPU, an interrupt, a kernel
 thread). A stall the canary saw kept the stream from running too.
 
-What is measured: each gap in the node's stream less its overlap with the
-stalls the canary recorded on the stream's CPU (what the machine took from
-it), against issue 9's bound of GAP_PERIODS periods, asserted. What is
+What is measured: each gap between two consecutive writes of the node's
+stream (consecutive DDS publication numbers, recorded with each sample)
+less its overlap with the stalls the canary recorded on the stream's CPU
+(what the machine took from it), against issue 9's bound of GAP_PERIODS
+periods, asserted. Samples written and lost on the way (missing numbers: a
+reliable writer keeps 10 samples, 20 ms, for a recorder the machine holds
+up) are counted and printed, as is how long after its instant each sample
+was written (the DDS source time). What is
 asserted besides: every call answered, the stream in order on its grid. A
 comparison with the bare publisher's largest gap, as the bound was asserted
 before, failed in 1 of 10 loaded fresh-clone suites (commit c279c60: a 332
@@ -200,6 +205,7 @@ class Recording:
         self.path = path
         self.scheduling = None
         self.stamps, self.velocities = [], []
+        self.sources, self.sequences = [], []  # the writer's: time of the write, number
         self._offset = 0
 
     def read(self):
@@ -215,9 +221,11 @@ class Recording:
             if line.startswith('scheduling '):
                 self.scheduling = line[len('scheduling '):]
                 continue
-            _, stamp, x, y, z = line.split()
+            _, stamp, x, y, z, source, sequence = line.split()
             self.stamps.append(int(stamp))
             self.velocities.append((float(x), float(y), float(z)))
+            self.sources.append(int(source))
+            self.sequences.append(int(sequence))
         return self
 
 
@@ -387,7 +395,19 @@ def _run_burst(proc, bare, recording, canary_files, cpu, capsys):
         stalls[c] = np.array(_within(found, stamps[0], stamps[-1]),
                              dtype=np.int64).reshape(-1, 2)
     left = unexplained_ns(stamps, stalls[cpu], int(PERIOD * NS)) / NS / PERIOD
-    worst = int(np.argmax(left))
+    # A gap between two consecutive writes is the publisher's; one across missing
+    # publication numbers was written and lost on the way to the recorder (a reliable
+    # writer keeps 10 samples, 20 ms, for a reader the machine holds up).
+    taken = slice(first, first + len(stamps))
+    sequences = np.array(recording.node_file.sequences[taken], dtype=np.int64)
+    numbered = bool(np.all(sequences >= 0))
+    steps = np.diff(sequences) if numbered else np.ones(len(stamps) - 1, dtype=np.int64)
+    assert np.all(steps >= 1), 'publication numbers out of order'
+    written = steps == 1
+    worst = int(np.argmax(np.where(written, left, 0.0)))
+    lost_worst = int(np.argmax(np.where(written, 0.0, stamp_gaps)))
+    sources = np.array(recording.node_file.sources[taken], dtype=np.int64)
+    late = (sources - stamps)[sources > 0] / NS * 1e3
     report.append('[minjerk] burst: machine stalls (canary, > 1 ms): ' + ', '.join(
         f'CPU {c}{" (the stream)" if c == cpu else ""} {len(found)}, largest '
         f'{(np.diff(found).max() if len(found) else 0) / NS * 1e3:.1f} ms'
@@ -395,6 +415,18 @@ def _run_burst(proc, bare, recording, canary_files, cpu, capsys):
         f'; node gap beyond them: largest {left[worst]:.2f} periods (that gap '
         f'{stamp_gaps[worst] / PERIOD:.2f}); issue 9 bound {GAP_PERIODS} periods: '
         f'{"held" if left[worst] <= GAP_PERIODS else "NOT held"}')
+    written_at = 'unknown'
+    if len(late):
+        written_at = (f'{np.median(late):.3f} / {np.percentile(late, 99):.3f} / '
+                      f'{late.max():.3f} ms')
+    lost = "; no publication numbers: every gap counted as the publisher's"
+    if numbered:
+        lost = (f'; lost on the way to the recorder: {int(np.sum(steps - 1))} samples in '
+                f'{int(np.sum(~written))} gaps')
+        if not written.all():
+            lost += f', the largest {stamp_gaps[lost_worst] / PERIOD:.2f} periods'
+    report.append('[minjerk] burst: written after their instants (DDS source time) '
+                  f'p50 / p99 / max {written_at}{lost}')
     if refused:  # no SCHED_FIFO here: neither the canaries nor the stream can have it
         report.append(f'[minjerk] burst: the canaries have no SCHED_FIFO ({refused}): the '
                       f'bound is not asserted, liveness is')
@@ -409,7 +441,8 @@ def _run_burst(proc, bare, recording, canary_files, cpu, capsys):
         assert 'the publishing process runs with' not in proc.stderr(), proc.stderr()
         around = _within(stalls[cpu], stamps[worst], stamps[worst + 1])
         assert left[worst] <= GAP_PERIODS, (
-            f"a gap of {stamp_gaps[worst] / PERIOD:.2f} periods in the node's stream at "
+            f'a gap of {stamp_gaps[worst] / PERIOD:.2f} periods between two consecutive '
+            f"writes of the node's stream at "
             f"{stamps[worst] / NS!r} s, {left[worst]:.2f} of them beyond the machine's stalls "
             f"on its CPU {cpu} ({around}); bare publisher's largest gap "
             f'{bare_largest:.2f}; node log: {proc.stderr()[-2000:]}')
