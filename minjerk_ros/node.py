@@ -474,7 +474,16 @@ class MinJerkNode(Node):
 
     def _on_stream_log(self, severity, text):
         # (stream.StreamProcess's thread for movement ends.) What the stream has to say.
-        getattr(self.get_logger(), severity)(text)
+        # One call site per severity: rclpy's logger raises ValueError when one call
+        # site logs at another severity than the first time (an 'info' movement end,
+        # then a 'warning' late resume, ended this thread: a loaded pair at a43dcae).
+        logger = self.get_logger()
+        if severity == 'warning':
+            logger.warning(text)
+        elif severity == 'error':
+            logger.error(text)
+        else:
+            logger.info(text)
 
     def _on_stream_gone(self, status):
         # (stream.StreamProcess's reader thread.) No stream means no reference: say so
