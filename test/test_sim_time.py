@@ -118,13 +118,6 @@ def test_a_clock_jump_past_the_end_lands_at_the_goal_at_rest(harness, capfd):
     assert t == pytest.approx(0.24)
     assert np.array_equal(linear(msg), pad3(back.velocity(t))[0])
     assert clock.now_ns == 10 * NS + 1026 * clock.period_ns
-    # Its end, logged at another severity (info) than the warning, from the same node
-    # thread: rclpy raises when one call site changes severity (which once ended it).
-    clock.tick(periods=76)
-    ended = 'movement ended at rest at [0.0, 0.0] m'
-    assert wait_until(lambda: err.append(capfd.readouterr().err) or ended in ''.join(err), 20.0)
-    assert 'Traceback' not in ''.join(err), ''.join(err)
-    assert h.trigger('start').success  # the node still answers: its threads live
 
 
 def test_start_before_the_first_clock_is_refused(harness):

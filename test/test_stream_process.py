@@ -193,6 +193,20 @@ def _time_msg(t_ns):
     return Time(sec=t_ns // NS, nanosec=t_ns % NS)
 
 
+def test_the_streams_lines_of_every_severity_are_logged_in_any_order(harness, capfd):
+    # rclpy raises ValueError when one call site logs at another severity than the
+    # first time: an info movement end, then a warning late resume, once ended the
+    # node's thread for the stream's messages (a loaded pair at a43dcae).
+    h = harness()
+    lines = [('info', 'first info'), ('warning', 'then a warning'), ('info', 'info again'),
+             ('error', 'an error'), ('warning', 'a warning again')]
+    for severity, text in lines:
+        h.node._on_stream_log(severity, text)
+    err = capfd.readouterr().err
+    for severity, text in lines:
+        assert f'[{severity.upper().replace("WARNING", "WARN")}]' in err and text in err, err
+
+
 def test_the_publishing_process_ends_with_the_node_process(node_process):
     proc = node_process('-p', 'publish_when_idle:=true')
     (child,) = _children(proc.process.pid)
