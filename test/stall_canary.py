@@ -23,8 +23,8 @@ import signal
 import sys
 import time
 
-WAKE_SECONDS = 0.0005
 WAKE_NS = 500_000
+WAKE_SECONDS = WAKE_NS / 1e9  # the sleep asked for (0.5 ms)
 STALL_NS = 1_000_000  # a wake-up this late is a stall (twice the period)
 
 
