@@ -259,7 +259,8 @@ class MinJerkNode(Node):
         self.get_logger().info(
             f'publishing {self._velocity_topic} ({kind}) and '
             f'{self._pose_topic} at {values["rate_hz"]!r} Hz from process '
-            f'{self._stream.pid} ({how.split(":")[0]}{where}), '
+            f'{self._stream.pid} ({how.split(":")[0]}{where}, over '
+            f'{self._stream.transport}), '
             f'services {", ".join(srv.service_name for srv in self._trigger_services)}, '
             f'plan on {self._path_pub.topic_name}; reference at rest at '
             f'{_fmt(values["initial_position"])} m; next movement to '
@@ -612,6 +613,11 @@ class MinJerkNode(Node):
     def stream_placement(self):
         """Return '' if the publishing process runs on stream_cpu_affinity's CPUs, else why not."""
         return self._stream.placement
+
+    @property
+    def stream_transport(self):
+        """Return the publishing process's DDS transport in words (dds_transport)."""
+        return self._stream.transport
 
     @property
     def last_sample_ns(self):

@@ -46,7 +46,9 @@ threads started afterwards inherit it. A thread of the process
 holding the interpreter is then never preempted by ordinary processes
 while the sample loop waits for it. All of them sleep between samples.
 With ``cpus`` (``stream_cpu_affinity``) the process is kept on those CPUs
-the same way.
+the same way. Before its participant exists it sets its environment for DDS
+over UDP only (``use_udp``, ``dds_transport``): Fast DDS opening a reader's
+shared-memory port can sleep 333 ms holding the writer's lock.
 """
 
 import gc
@@ -58,6 +60,7 @@ import socket
 import struct
 import subprocess
 import sys
+import tempfile
 import threading
 import weakref
 
@@ -209,6 +212,8 @@ class StreamProcess:
         self.scheduling = reply[1]
         #: '' if the child runs on the CPUs asked (or any, none asked), else why not.
         self.placement = reply[2]
+        #: The child's DDS transport in words (dds_transport: UDP, not shared memory).
+        self.transport = reply[3]
         self._reader = threading.Thread(target=self._read, name='minjerk_stream_reader',
                                         daemon=True)
         self._settler = threading.Thread(target=self._settle, name='minjerk_stream_ends',
@@ -346,16 +351,39 @@ def main(argv=None):
     shm = mmap.mmap(memory, _LAST.size)
     os.close(memory)
     config = conn.recv()
+    transport, profile = use_udp()
     try:
         child = _Child(config, conn, shm)
     except Exception as error:  # reported to the node, which fails to start
         conn.send(('failed', f'{type(error).__name__}: {error}'))
         return 1
+    finally:
+        if profile is not None:  # read when the participant was created
+            os.unlink(profile)
     # Set up at the normal scheduler: now every thread, DDS's too, and every
     # thread started later (they inherit it).
     placement = use_cpus(config.get('cpus', ()))
     scheduling = use_fifo(config.get('priority', 0))
-    return child.run(scheduling, placement)
+    return child.run(scheduling, placement, transport)
+
+
+def use_udp():
+    """
+    Set this process's environment for DDS over UDP only, before its participant.
+
+    Return the transport in words and the XML profiles file written (to be
+    removed once the participant exists), or None: ``dds_transport`` says why.
+    """
+    from minjerk_ros.dds_transport import stream_environment
+    updates, profile, how = stream_environment(os.environ)
+    os.environ.update(updates)
+    if profile is None:
+        return how, None
+    fd, path = tempfile.mkstemp(prefix='minjerk_stream_', suffix='.xml')
+    with os.fdopen(fd, 'w') as out:
+        out.write(profile)
+    os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = path
+    return how, path
 
 
 class _Child:
@@ -443,14 +471,14 @@ class _Child:
         self._stop.set()
         self._wake.set()
 
-    def run(self, scheduling, placement):
+    def run(self, scheduling, placement, transport):
         """Sample and publish until told to exit; then the final zero."""
         threading.Thread(target=self._commands, daemon=True).start()
         # Keep what lives as long as the process out of the collector's full passes,
         # and let the sample loop have the interpreter soon after it wakes.
         gc.freeze()
         sys.setswitchinterval(SWITCH_INTERVAL)
-        self._send(('ready', scheduling, placement))
+        self._send(('ready', scheduling, placement, transport))
         clock, reference, wake, stop = self._clock, self._reference, self._wake, self._stop
         buffer = self._shm
         try:

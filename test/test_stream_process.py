@@ -165,6 +165,24 @@ def test_cpus_the_node_may_not_use_are_named_and_the_stream_runs_on_any(harness)
     assert wait_until(lambda: len(h.poses) > 5, timeout=10.0), 'no stream'
 
 
+def _shared_memory_ports(pid):
+    """Return the Fast DDS shared-memory ports process ``pid`` has mapped."""
+    return {line.split()[-1] for line in Path(f'/proc/{pid}/maps').read_text().splitlines()
+            if '/dev/shm/fastrtps_port' in line}
+
+
+def test_the_publishing_process_sends_over_udp_not_shared_memory(harness):
+    # Opening a reader's shared-memory port can hold publish() for 333 ms
+    # (dds_transport); the stream reaches this process's subscriptions over UDP.
+    h = harness()
+    assert wait_until(lambda: len(h.poses) > 5, timeout=10.0), 'no stream'
+    # This process keeps rmw_fastrtps's LOCALHOST set-up, shared memory included:
+    # what the check looks for is there to be seen.
+    assert _shared_memory_ports(os.getpid())
+    assert _shared_memory_ports(h.node.stream_pid) == set()
+    assert h.node.stream_transport == 'UDP (no shared memory), localhost discovery'
+
+
 def test_use_sim_time_switched_on_and_off_at_run_time(harness):
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
