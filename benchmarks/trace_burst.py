@@ -48,8 +48,15 @@ def _write(name, text):
     (TRACING / name).write_text(text)
 
 
-def _marker():
-    _write('trace_marker', f'REALTIME {time.time_ns()} MONO {time.monotonic_ns()}\n')
+def _marker(cpu):
+    # Written from the traced CPU: the kernel refuses a marker (EBADF) from a CPU
+    # that tracing_cpumask leaves out.
+    allowed = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {cpu})
+    try:
+        _write('trace_marker', f'REALTIME {time.time_ns()} MONO {time.monotonic_ns()}\n')
+    finally:
+        os.sched_setaffinity(0, allowed)
 
 
 def run(out):
@@ -65,14 +72,14 @@ def run(out):
     _write('set_event', '\n'.join(EVENTS) + '\n')
     _write('trace', '')
     _write('tracing_on', '1')
-    _marker()
+    _marker(cpu)
     try:
         result = subprocess.run(
             [sys.executable, '-m', 'pytest', '-q', '-s', '-p', 'no:cacheprovider',
              'test/test_burst.py', '--basetemp', str(out / 'basetemp')],
             cwd=REPO, capture_output=True, text=True, timeout=900)
     finally:
-        _marker()
+        _marker(cpu)
         _write('tracing_on', '0')
         (out / 'trace.txt').write_text((TRACING / 'trace').read_text())
         _write('trace', '')
