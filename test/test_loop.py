@@ -27,7 +27,9 @@ import pytest
 
 pytestmark = pytest.mark.timeout(240)
 
-START = re.compile(r'at its stamp, simulation time (\S+) s, from step (\d+) '
+# The start as the sim took it: at the sample's stamp, or on its arrival when the
+# stamp is ahead of a sim running late (a loaded machine).
+START = re.compile(r'(?:at its stamp|on arrival), simulation time (\S+) s, from step (\d+) '
                    r'\(step 0 at clock time (\d+) ns\)')
 
 
@@ -73,7 +75,9 @@ def test_make_loop_runs_both_trials_through_real_processes(installed, tmp_path):
 
     # Replay the fixed trial offline: the same model, started where the sim logged.
     log = (out / 'admittance_sim_fixed.log').read_text()
-    started_at, started_step, origin_ns = START.search(log).groups()
+    start = START.search(log)
+    assert start, log
+    started_at, started_step, origin_ns = start.groups()
     started_at, started_step, origin_ns = float(started_at), int(started_step), int(origin_ns)
     robot, _ = build_robot(_sim_values(False))
     period_ns = int(round(1e9 / ROBOT['rate_hz']))

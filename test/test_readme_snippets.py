@@ -46,7 +46,8 @@ def test_from_python_runs_as_shown_and_ends_cleanly_on_ctrl_c(
     (tmp_path / 'controller.py').write_text(code)
     comment = re.search(r'^    # (started to .*), \.\.\.$', code, re.M).group(1)
     expected = comment.split(':')[0]  # 'started to [0.3, 0.0] m'
-    env = dict(installed.env, PYTHONUNBUFFERED='1')
+    # PYTHONFAULTHANDLER: should it hang after Ctrl-C, SIGABRT makes it print where.
+    env = dict(installed.env, PYTHONUNBUFFERED='1', PYTHONFAULTHANDLER='1')
     out_path, err_path = tmp_path / 'out.txt', tmp_path / 'err.txt'
     process = _run_until([sys.executable, 'controller.py'], env, tmp_path, out_path, err_path)
     try:
@@ -67,7 +68,12 @@ def test_from_python_runs_as_shown_and_ends_cleanly_on_ctrl_c(
                   if line.startswith('v = ') and '+0.0000, +0.0000' not in line]
         print(f'\n[minjerk] From Python: {len(moving)} moving samples printed')
         process.send_signal(signal.SIGINT)
-        status = process.wait(timeout=15.0)
+        try:
+            status = process.wait(timeout=15.0)
+        except subprocess.TimeoutExpired:
+            process.send_signal(signal.SIGABRT)  # the threads' stacks, to stderr
+            process.wait(timeout=10.0)
+            pytest.fail(f'still running 15 s after SIGINT; its stacks:\n{err_path.read_text()}')
     finally:
         if process.poll() is None:
             process.kill()
