@@ -8,7 +8,7 @@ end 0.6 s later. Each new subscriber makes a DDS thread of the publisher
 open its shared-memory port, and now and then that thread sleeps 333 ms in
 the port's health check holding the writer's lock (dds_transport.py). Run
 once with the middleware's transports and once with what the node's
-publishing process uses (``dds_transport.stream_environment``), both on
+publishing process uses (its own ``stream.use_udp``), both on
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a domain of their own::
 
     python benchmarks/shm_stall.py [--seconds 120] [--churners 3] [--domain 77]
@@ -22,7 +22,6 @@ import os
 import random
 import subprocess
 import sys
-import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -31,12 +30,19 @@ sys.path.insert(0, os.path.dirname(HERE))
 SLOW = 0.020  # s: a publish() slower than this is counted
 
 
-def publisher(seconds):
+def publisher(seconds, udp):
     """Publish at 500 Hz for ``seconds``; print 'slow <s>' per slow publish(), then totals."""
+    profile = None
+    if udp:  # what the node's publishing process does before its participant
+        from minjerk_ros.stream import use_udp
+        how, profile = use_udp()
+        print(f'transport {how}', flush=True)
     import rclpy
     from geometry_msgs.msg import TwistStamped
     rclpy.init(args=[])
     node = rclpy.create_node('shm_stall_publisher')
+    if profile is not None:
+        os.unlink(profile)
     pub = node.create_publisher(TwistStamped, 'shm_stall', 10)
     msg, period, count = TwistStamped(), 0.002, 0
     due = time.monotonic()
@@ -83,12 +89,12 @@ def churner(seconds):
         context.try_shutdown()
 
 
-def run(label, publisher_env, args, env):
+def run(udp, args, env):
     """Run one publisher and the churners; return the table row."""
     me = os.path.abspath(__file__)
     pub = subprocess.Popen([sys.executable, me, '--role', 'publisher', '--seconds',
-                            str(args.seconds + 5)], env=publisher_env, stdout=subprocess.PIPE,
-                           text=True)
+                            str(args.seconds + 5)] + (['--udp'] if udp else []),
+                           env=env, stdout=subprocess.PIPE, text=True)
     time.sleep(3.0)
     churners = [subprocess.Popen([sys.executable, me, '--role', 'churner', '--seconds',
                                   str(args.seconds)], env=env, stdout=subprocess.PIPE, text=True)
@@ -98,6 +104,9 @@ def run(label, publisher_env, args, env):
     lines = pub.communicate(timeout=60)[0].splitlines()
     slow = [float(line.split()[1]) for line in lines if line.startswith('slow ')]
     samples = [int(line.split()[1]) for line in lines if line.startswith('samples ')]
+    how = [line.split(' ', 1)[1] for line in lines if line.startswith('transport ')]
+    label = f'{how[0]} (the publishing process)' if how else \
+        'rmw_fastrtps LOCALHOST (shared memory + UDP)'
     longest = f'{1000 * max(slow):.1f}' if slow else '-'
     return (f'| {label} | {samples[0] if samples else "?"} | {subscribed} | {len(slow)} | '
             f'{longest} |')
@@ -110,28 +119,21 @@ def main():
     parser.add_argument('--churners', type=int, default=3)
     parser.add_argument('--domain', type=int, default=77)
     parser.add_argument('--role', choices=['publisher', 'churner'])
+    parser.add_argument('--udp', action='store_true', help='publisher: stream.use_udp first')
     args = parser.parse_args()
     if args.role == 'publisher':
-        return publisher(args.seconds)
+        return publisher(args.seconds, args.udp)
     if args.role == 'churner':
         return churner(args.seconds)
-    from minjerk_ros.dds_transport import stream_environment
     env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    updates, profile, how = stream_environment(env)
-    with tempfile.NamedTemporaryFile('w', suffix='.xml') as file:
-        udp = dict(env, **updates)
-        if profile is not None:
-            file.write(profile)
-            file.flush()
-            udp['FASTRTPS_DEFAULT_PROFILES_FILE'] = file.name
-        print(f'{args.seconds:g} s each, {args.churners} churners, LOCALHOST, domain '
-              f'{args.domain}\n')
-        print('| publisher transport | samples | subscriptions made | publish() > 20 ms '
-              '| longest (ms) |')
-        print('|---|---|---|---|---|')
-        print(run('rmw_fastrtps LOCALHOST (shared memory + UDP)', env, args, env), flush=True)
-        print(run(f'{how} (the publishing process)', udp, args, env), flush=True)
+    print(f'{args.seconds:g} s each, {args.churners} churners, LOCALHOST, domain '
+          f'{args.domain}\n')
+    print('| publisher transport | samples | subscriptions made | publish() > 20 ms '
+          '| longest (ms) |')
+    print('|---|---|---|---|---|')
+    print(run(False, args, env), flush=True)
+    print(run(True, args, env), flush=True)
 
 
 if __name__ == '__main__':

@@ -33,12 +33,11 @@ What is measured: each gap between two consecutive writes of the node's
 stream (consecutive DDS publication numbers, recorded with each sample)
 less its overlap with the stalls the canary recorded on the stream's CPU
 (what the machine took from it): issue 9's bound of GAP_PERIODS periods is
-printed with whether it held, ASSERTED_PERIODS asserted. In two loaded
-pairs of suites at a43dcae the 3 periods held in three runs (1.00, 1.00,
-3.00) and not in one, where both suites' bursts ran at once for 60 s (926
-canary stalls on the stream's CPU): a gap of 4.00 periods between two
-consecutive writes, 3.74 beyond the stalls, whose cause is not found
-(BENCHMARKS.md, "The 500 Hz burst"). Samples written and lost on the way
+printed with whether it held, ASSERTED_PERIODS asserted. With shared
+memory the stream stopped for 334 ms now and then (Fast DDS's port check,
+dds_transport); over UDP the 3 periods held in the 14 runs since, at 3.00
+exactly in one (BENCHMARKS.md, "The 334 ms stall"), too few to assert
+them yet. Samples written and lost on the way
 (missing numbers: a reliable writer keeps 10 samples, 20 ms, for a
 recorder the machine holds up) are counted and printed, as is how long
 after its instant each sample was written (the DDS source time). What is
