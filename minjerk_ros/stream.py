@@ -36,15 +36,21 @@ kind (``use_sim_time``: its own ``/clock`` subscription). It ignores SIGINT
 and SIGTERM: the node ends it.
 
 Threads of the child, all short: the sample loop (``_Child.run``, the main
-thread), the command reader (``_commands``) and an executor thread for the
-``/clock`` subscription. With ``priority`` > 0 the child gives every
-thread of the process (DDS's included) ``SCHED_FIFO`` at that priority once
-it has set up, at the normal scheduler (its imports and DDS set-up take
-about half a second of CPU: at real-time priority that CPU is taken from
-other real-time processes, other nodes' streams kept on it lost 130 ms);
-threads started afterwards inherit it. A thread of the process
-holding the interpreter is then never preempted by ordinary processes
-while the sample loop waits for it. All of them sleep between samples.
+thread), the command reader (``_commands``), an executor thread for the
+``/clock`` subscription, and DDS's own. With ``priority`` > 0, once it has
+set up at the normal scheduler (its imports and DDS set-up take about half
+a second of CPU: at real-time priority that CPU is taken from other
+real-time processes, other nodes' streams kept on it lost 130 ms), the
+child gives the sample loop ``SCHED_FIFO`` at that priority and every other
+thread of the process ``SCHED_FIFO`` one below (``helper_priority``; both 1
+for priority 1); threads started afterwards inherit from the thread that
+starts them. The loop preempts them when a sample is due: at one priority
+on one CPU a thread runs until it blocks, and a plan's install or a burst
+of discovery traffic would run before the sample. One of them holding the
+interpreter gives it up within the switch interval (``SWITCH_INTERVAL``),
+and is never preempted by ordinary processes meanwhile; one holding a DDS
+writer's lock runs while the loop waits for it, since nothing of the
+process is between the two priorities. All of them sleep between samples.
 With ``cpus`` (``stream_cpu_affinity``) the process is kept on those CPUs
 the same way. Before its participant exists it sets its environment for DDS
 over UDP only (``use_udp``, ``dds_transport``): Fast DDS opening a reader's
@@ -108,21 +114,25 @@ def _each_thread(apply):
         done |= threads
 
 
-def use_fifo(priority):
+def use_fifo(priority, others=None):
     """
-    Give every thread of this process SCHED_FIFO at ``priority``; return '' or why not.
+    Give this process SCHED_FIFO: the calling thread ``priority``, the others ``others``.
 
-    Threads started afterwards inherit the policy (Linux). ``priority`` 0
-    keeps the normal scheduler. Called once the process has set up (imports,
-    DDS participant), so that its start does not hold a CPU at real-time
-    priority for the half second its imports take, away from other
-    real-time processes (the streams of other nodes).
+    Return '' or why not. ``others`` (default ``priority``) is for every
+    other thread of the process; threads started afterwards inherit the
+    policy and priority of the thread that starts them (Linux). ``priority``
+    0 keeps the normal scheduler. Called once the process has set up
+    (imports, DDS participant), so that its start does not hold a CPU at
+    real-time priority for the half second its imports take, away from
+    other real-time processes (the streams of other nodes).
     """
     if priority <= 0:
         return 'the normal scheduler (stream_priority 0)'
+    caller = threading.get_native_id()
+    others = priority if others is None else others
     try:
-        param = os.sched_param(priority)
-        _each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, param))
+        _each_thread(lambda tid: os.sched_setscheduler(
+            tid, os.SCHED_FIFO, os.sched_param(priority if tid == caller else others)))
     except (AttributeError, OSError) as error:  # no CAP_SYS_NICE / rtprio limit, not Linux
         use_normal()
         return (f'the normal scheduler: SCHED_FIFO priority {priority} was refused '
@@ -362,9 +372,19 @@ def main(argv=None):
             os.unlink(profile)
     # Set up at the normal scheduler: now every thread, DDS's too, and every
     # thread started later (they inherit it).
+    # The sample loop (this thread) one priority above the process's other threads
+    # (DDS's, the command reader, the /clock spinner), which are started by now:
+    # at the same priority on its CPU any of them would run to its end, a plan's
+    # install, a burst of discovery traffic, before the sample due.
     placement = use_cpus(config.get('cpus', ()))
-    scheduling = use_fifo(config.get('priority', 0))
+    priority = config.get('priority', 0)
+    scheduling = use_fifo(priority, helper_priority(priority))
     return child.run(scheduling, placement, transport)
+
+
+def helper_priority(priority):
+    """Return the SCHED_FIFO priority of the publishing process's threads but its loop."""
+    return max(1, priority - 1)
 
 
 def use_udp():
@@ -438,6 +458,10 @@ class _Child:
         self._executor.add_node(self._node)
         self._spinner = threading.Thread(target=self._spin, daemon=True)
         self._spinner.start()
+        # Started here, before use_fifo, so that it gets the helpers' priority (a
+        # thread started by the sample loop would inherit the loop's). The node
+        # sends nothing before 'ready'.
+        threading.Thread(target=self._commands, daemon=True).start()
 
     def _spin(self):
         try:
@@ -473,7 +497,6 @@ class _Child:
 
     def run(self, scheduling, placement, transport):
         """Sample and publish until told to exit; then the final zero."""
-        threading.Thread(target=self._commands, daemon=True).start()
         # Keep what lives as long as the process out of the collector's full passes,
         # and let the sample loop have the interpreter soon after it wakes.
         gc.freeze()

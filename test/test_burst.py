@@ -32,12 +32,17 @@ thread). A stall the canary saw kept the stream from running too.
 What is measured: each gap between two consecutive writes of the node's
 stream (consecutive DDS publication numbers, recorded with each sample)
 less its overlap with the stalls the canary recorded on the stream's CPU
-(what the machine took from it): issue 9's bound of GAP_PERIODS periods is
-printed with whether it held, ASSERTED_PERIODS asserted. With shared
-memory the stream stopped for 334 ms now and then (Fast DDS's port check,
-dds_transport); over UDP the 3 periods held in the 14 runs since, at 3.00
-exactly in one (BENCHMARKS.md, "The 334 ms stall"), too few to assert
-them yet. Samples written and lost on the way
+(what the machine took from it); asserted: none beyond GAP_PERIODS
+periods, issue 9's bound. Over UDP it held in the 18 runs since the
+change (with shared memory the stream stopped for 334 ms now and then:
+Fast DDS's port check, dds_transport), at exactly 3.00 in two, raw
+3-period gaps with no canary stall in them: not traced. Two suspects are
+removed since: the stream's own threads at the sample loop's priority on
+its CPU (a plan's install, DDS's work: each would run to its end before a
+sample due; the loop is now one priority above them, stream.py), and, where
+two suites share a machine, the other suite's stream at the same priority
+on the same CPU, which the canaries, above both, cannot see: one of these
+tests runs at a time on a machine (a lock file). Samples written and lost on the way
 (missing numbers: a reliable writer keeps 10 samples, 20 ms, for a
 recorder the machine holds up) are counted and printed, as is how long
 after its instant each sample was written (the DDS source time). What is
@@ -65,6 +70,8 @@ stream's path - stops it for as long as the burst lasts, and fails this).
 """
 
 import ast
+import contextlib
+import fcntl
 import os
 import re
 import signal
@@ -86,8 +93,7 @@ RATE = 500.0
 PERIOD = 1.0 / RATE
 CALLS = 1000
 IN_FLIGHT = 8  # requests outstanding at once
-GAP_PERIODS = 3.0  # issue 9's bound on the node's gaps beyond the machine's stalls (printed)
-ASSERTED_PERIODS = 10.0  # ... the bound asserted (the module docstring says why)
+GAP_PERIODS = 3.0  # issue 9's bound on the node's gaps beyond the machine's stalls
 STALL_SECONDS = 1.0  # without SCHED_FIFO: the node's largest gap at most the bare one's + this
 BARE = REPO / 'benchmarks' / 'baseline_publisher.py'
 RECORDER = REPO / 'test' / 'stamp_recorder.py'
@@ -98,6 +104,8 @@ CANARY = REPO / 'test' / 'stall_canary.py'
 STREAM_PRIORITY = 80
 RECORDER_PRIORITY = 70
 CANARY_PRIORITY = 90
+LOCK_PATH = '/tmp/minjerk_ros_test_burst.lock'  # one of these tests at a time per machine
+LOCK_TIMEOUT = 600.0  # s
 
 GOALS = ([0.0, 0.3], [0.3, 0.0], [0.2, 0.25], [0.05, 0.3])
 
@@ -267,7 +275,39 @@ class Recordings:
         return self.node_file.scheduling or self.bare_file.scheduling
 
 
+@contextlib.contextmanager
+def _alone_on_this_machine(timeout=LOCK_TIMEOUT):
+    """
+    Hold the machine-wide lock of this test; wait up to ``timeout`` s for it.
+
+    Two suites at once on one machine would run two of these tests' streams
+    at STREAM_PRIORITY on the same CPU, each delaying the other, and the
+    canaries, above both, cannot see it (a real deployment keeps one stream
+    per reserved core). The kernel releases the lock when its holder dies.
+    """
+    with open(LOCK_PATH, 'a') as lock:
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    pytest.fail(f'{LOCK_PATH} held by another run of this test for '
+                                f'{timeout} s')
+                time.sleep(0.5)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
 def test_burst_of_calls_while_publishing_at_500_hz(node_process, installed, tmp_path, capsys):
+    with _alone_on_this_machine():
+        _burst_test(node_process, installed, tmp_path, capsys)
+
+
+def _burst_test(node_process, installed, tmp_path, capsys):
     allowed = sorted(os.sched_getaffinity(0))
     cpu = allowed[-1]  # the stream's
     processes = [subprocess.Popen(
@@ -418,9 +458,8 @@ def _run_burst(proc, bare, recording, canary_files, cpu, capsys):
         f'{(np.diff(found).max() if len(found) else 0) / NS * 1e3:.1f} ms'
         for c, found in stalls.items()) +
         f'; node gap beyond them: largest {left[worst]:.2f} periods (that gap '
-        f'{stamp_gaps[worst] / PERIOD:.2f}); issue 9 bound {GAP_PERIODS} periods: '
-        f'{"held" if left[worst] <= GAP_PERIODS else "NOT held"}; asserted: '
-        f'{ASSERTED_PERIODS} periods')
+        f'{stamp_gaps[worst] / PERIOD:.2f}); bound {GAP_PERIODS} periods: '
+        f'{"held" if left[worst] <= GAP_PERIODS else "NOT held"}')
     written_at = 'unknown'
     if len(late):
         written_at = (f'{np.median(late):.3f} / {np.percentile(late, 99):.3f} / '
@@ -446,7 +485,7 @@ def _run_burst(proc, bare, recording, canary_files, cpu, capsys):
     else:
         assert 'the publishing process runs with' not in proc.stderr(), proc.stderr()
         around = _within(stalls[cpu], stamps[worst], stamps[worst + 1])
-        assert left[worst] <= ASSERTED_PERIODS, (
+        assert left[worst] <= GAP_PERIODS, (
             f'a gap of {stamp_gaps[worst] / PERIOD:.2f} periods between two consecutive '
             f"writes of the node's stream at "
             f"{stamps[worst] / NS!r} s, {left[worst]:.2f} of them beyond the machine's stalls "

@@ -15,7 +15,7 @@ import sys
 import time
 
 from conftest import REPO, wait_until
-from minjerk_ros.stream import use_fifo
+from minjerk_ros.stream import helper_priority, use_fifo
 import pytest
 from reliability_support import NS, stamp_ns
 
@@ -62,9 +62,9 @@ assert libc.capset(ctypes.byref(header), data) == 0, ctypes.get_errno()
 """
 
 
-def _use_fifo_in_a_child(priority, unprivileged):
+def _use_fifo_in_a_child(priority, unprivileged, others=None):
     """
-    Run use_fifo(priority) in a new interpreter with a thread already running.
+    Run use_fifo(priority, others) in a new interpreter with a thread already running.
 
     Return (reason, policy, priority) of its main thread, and the same
     (policy, priority) of the thread that ran before and of one started after;
@@ -79,7 +79,7 @@ def _use_fifo_in_a_child(priority, unprivileged):
             '    ids.append(threading.get_native_id()); release.wait(30)\n'
             'before = threading.Thread(target=wait); before.start()\n'
             'while not ids: pass\n'
-            f'reason = use_fifo({priority})\n'
+            f'reason = use_fifo({priority}, {others})\n'
             'after = threading.Thread(target=wait); after.start()\n'
             'while len(ids) < 2: pass\n'
             'found = (reason,) + policy(0) + (policy(ids[0]), policy(ids[1]))\n'
@@ -111,6 +111,18 @@ def test_use_fifo_gives_the_priority_or_says_why_not():
         assert (policy, priority) == before == after == (os.SCHED_OTHER, 0)
     else:
         assert (policy, priority) == before == after == (os.SCHED_FIFO, 12)
+    # The others at their own priority; a thread started by the caller inherits the
+    # caller's.
+    reason, policy, priority, before, after, normal = _use_fifo_in_a_child(
+        12, unprivileged=False, others=7)
+    assert normal == {(os.SCHED_OTHER, 0)}
+    if not reason:
+        assert (policy, priority) == after == (os.SCHED_FIFO, 12)
+        assert before == (os.SCHED_FIFO, 7)
+
+
+def test_the_publishing_process_helpers_are_one_priority_below_its_loop():
+    assert [helper_priority(p) for p in (1, 2, 50, 99)] == [1, 1, 49, 98]
 
 
 @pytest.mark.parametrize('priority', [50, 0])
@@ -119,11 +131,18 @@ def test_every_thread_of_the_publishing_process_has_the_priority(harness, priori
     pid = h.node.stream_pid
     assert pid in _children(os.getpid()) and pid != os.getpid()
     scheduling = h.node.stream_scheduling
-    expected = (os.SCHED_FIFO, priority) if priority and not scheduling else (os.SCHED_OTHER, 0)
     if priority and scheduling:  # this machine refuses SCHED_FIFO: the reason is given
         assert 'was refused' in scheduling
-    for tid in _threads(pid):
-        assert (os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority) == expected
+    granted = priority and not scheduling
+    threads = _threads(pid)
+    assert pid in threads and len(threads) > 3  # the sample loop, its helpers, DDS's
+    for tid in threads:
+        # The sample loop (the main thread) above every other thread of the process.
+        expected = (os.SCHED_OTHER, 0)
+        if granted:
+            expected = (os.SCHED_FIFO, priority if tid == pid else helper_priority(priority))
+        assert (os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority) == \
+            expected, (tid, Path(f'/proc/{pid}/task/{tid}/comm').read_text())
     # The node's own process (requests, planning) keeps the normal scheduler.
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
     # And the stream is that process's: no sample is stamped while it is stopped.
