@@ -376,24 +376,27 @@ class Trajectory:
         way.
         """
         times = np.asarray(t, dtype=float)
-        if times.ndim > 1:
-            raise ValueError(f't must be a float or a 1-D array of times, got shape '
-                             f'{np.shape(t)}')
-        times = times.reshape(-1)
+        if times.ndim != 1:
+            if times.ndim > 1:
+                raise ValueError(f't must be a float or a 1-D array of times, got shape '
+                                 f'{np.shape(t)}')
+            times = times.reshape(-1)
         segments, count = table.shape[1], times.shape[0]
-        if count > 1 and (times[1:] >= times[:-1]).all():
+        # (count_nonzero and the searchsorted method: a third of the call's fixed
+        # cost went to numpy's reduction and function wrappers.)
+        if count > 1 and np.count_nonzero(times[1:] >= times[:-1]) == count - 1:
             # Sorted (the usual case: a grid; not with nan): each segment's
             # times are one run, and its column is repeated over the run.
             if times[0] < 0.0 or times[-1] > self._end:
                 times = np.minimum(np.maximum(times, 0.0), self._end)
-            bounds = np.searchsorted(times, self._inner, side='left').tolist()
+            bounds = times.searchsorted(self._inner, side='left').tolist()
             runs = [end - begin for begin, end in zip([0] + bounds, bounds + [count])]
             gathered = table.repeat(runs, axis=1)
         else:
             times = np.maximum(times, 0.0)
             np.minimum(times, self._end, out=times)
             if segments * count > _ONE_HOT_LIMIT:
-                gathered = table.take(np.searchsorted(self._inner, times, side='right'), axis=1)
+                gathered = table.take(self._inner.searchsorted(times, side='right'), axis=1)
             else:
                 # One-hot selection as a matrix product (exact: one term is
                 # x * 1, the others x * 0, all finite). at_or_after[j] = times

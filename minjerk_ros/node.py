@@ -21,8 +21,9 @@ Threading and processes
   ``__init__``, ended by ``stop_stream()`` / ``publish_zero()`` /
   ``destroy_node()``): a hidden node ``_<name>_stream`` that publishes
   ``reference_velocity`` and ``reference_pose`` on the names resolved here,
-  on the grid of the same clock, with SCHED_FIFO at ``stream_priority``
-  when the system allows it. It never plans and never waits for a request:
+  on the grid of the same clock, with SCHED_FIFO when the system allows it
+  (its sample loop at ``stream_priority``, its other threads one below).
+  It never plans and never waits for a request:
   it has an interpreter of its own, so no request holding this process's
   GIL can delay a sample (BENCHMARKS.md, "Stream timing", has the
   measurements that rejected a thread in this process). ``Reference``

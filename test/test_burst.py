@@ -276,38 +276,52 @@ class Recordings:
 
 
 @contextlib.contextmanager
-def _alone_on_this_machine(timeout=LOCK_TIMEOUT):
+def _alone_on_this_machine(path=LOCK_PATH, timeout=LOCK_TIMEOUT):
     """
-    Hold the machine-wide lock of this test; wait up to ``timeout`` s for it.
+    Hold the machine-wide lock of this test; yield the seconds waited for it.
 
     Two suites at once on one machine would run two of these tests' streams
     at STREAM_PRIORITY on the same CPU, each delaying the other, and the
     canaries, above both, cannot see it (a real deployment keeps one stream
     per reserved core). The kernel releases the lock when its holder dies.
     """
-    with open(LOCK_PATH, 'a') as lock:
-        deadline = time.monotonic() + timeout
+    with open(path, 'a') as lock:
+        began = time.monotonic()
+        deadline = began + timeout
         while True:
             try:
                 fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 break
             except BlockingIOError:
                 if time.monotonic() > deadline:
-                    pytest.fail(f'{LOCK_PATH} held by another run of this test for '
-                                f'{timeout} s')
+                    pytest.fail(f'{path} held by another run of this test for {timeout} s')
                 time.sleep(0.5)
         try:
-            yield
+            yield time.monotonic() - began
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
+def test_one_burst_at_a_time_on_a_machine(tmp_path):
+    path, entered = tmp_path / 'lock', []
+    with _alone_on_this_machine(path):
+        # A second holder (another suite: another open file) waits, and gives up.
+        began = time.monotonic()
+        with pytest.raises(pytest.fail.Exception, match='held by another run'):
+            with _alone_on_this_machine(path, timeout=1.0):
+                entered.append('while held')
+        assert time.monotonic() - began >= 1.0
+    with _alone_on_this_machine(path, timeout=60.0):  # released
+        entered.append('after')
+    assert entered == ['after']
+
+
 def test_burst_of_calls_while_publishing_at_500_hz(node_process, installed, tmp_path, capsys):
-    with _alone_on_this_machine():
-        _burst_test(node_process, installed, tmp_path, capsys)
+    with _alone_on_this_machine() as waited:
+        _burst_test(node_process, installed, tmp_path, capsys, waited)
 
 
-def _burst_test(node_process, installed, tmp_path, capsys):
+def _burst_test(node_process, installed, tmp_path, capsys, waited):
     allowed = sorted(os.sched_getaffinity(0))
     cpu = allowed[-1]  # the stream's
     processes = [subprocess.Popen(
@@ -333,7 +347,7 @@ def _burst_test(node_process, installed, tmp_path, capsys):
                 env=installed.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         _run_burst(proc, bare, Recordings(Recording(tmp_path / 'reference_velocity.txt'),
                                           Recording(tmp_path / 'bare_velocity.txt')),
-                   {c: tmp_path / f'canary{c}.txt' for c in allowed}, cpu, capsys)
+                   {c: tmp_path / f'canary{c}.txt' for c in allowed}, cpu, capsys, waited)
     finally:
         _end_all(processes)
 
@@ -358,7 +372,7 @@ def _end_all(processes, timeout=10.0):
     assert not left, f'still running after SIGKILL: {left}'
 
 
-def _run_burst(proc, bare, recording, canary_files, cpu, capsys):
+def _run_burst(proc, bare, recording, canary_files, cpu, capsys, waited):
     # This process no longer subscribes to the stream (see the module docstring).
     proc.drop_velocity_subscription()
     stop = proc.client.create_client(Trigger, 'minjerk/stop')
@@ -422,9 +436,10 @@ def _run_burst(proc, bare, recording, canary_files, cpu, capsys):
     bare_rate = len(bare) / window
     bare_gaps = np.diff(np.concatenate(([stamps[0]], bare, [stamps[-1]]))) / NS
     largest, bare_largest = stamp_gaps.max() / PERIOD, bare_gaps.max() / PERIOD
-    report = []  # printed past pytest's capture: every run's figures are in its log
+    # Printed past pytest's capture: every run's figures are in its log.
+    report = [f'\n[minjerk] burst: waited {waited:.1f} s for {LOCK_PATH}']
     report.append(
-        f'\n[minjerk] burst: {CALLS} calls ({answered}) in {burst_seconds:.2f} s, '
+        f'[minjerk] burst: {CALLS} calls ({answered}) in {burst_seconds:.2f} s, '
         f'round trip p50 {np.median(trips) * 1e3:.1f} ms, max {np.max(trips) * 1e3:.1f} ms; '
         f'node: {len(stamps)} samples over {window:.2f} s ({(len(stamps) - 1) / window:.1f} Hz)'
         f', largest gap {largest:.2f} periods, '
