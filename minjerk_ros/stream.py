@@ -371,11 +371,11 @@ def main(argv=None):
         if profile is not None:  # read when the participant was created
             os.unlink(profile)
     # Set up at the normal scheduler: now every thread, DDS's too, and every
-    # thread started later (they inherit it).
-    # The sample loop (this thread) one priority above the process's other threads
-    # (DDS's, the command reader, the /clock spinner), which are started by now:
-    # at the same priority on its CPU any of them would run to its end, a plan's
-    # install, a burst of discovery traffic, before the sample due.
+    # thread started later (they inherit it). The sample loop (this thread) one
+    # priority above the process's other threads (DDS's, the command reader, the
+    # /clock spinner), which are started by now: at the same priority on its CPU
+    # any of them would run to its end (a plan's install, a burst of discovery
+    # traffic) before the sample due.
     placement = use_cpus(config.get('cpus', ()))
     priority = config.get('priority', 0)
     scheduling = use_fifo(priority, helper_priority(priority))
