@@ -116,7 +116,10 @@ def test_use_fifo_gives_the_priority_or_says_why_not():
     reason, policy, priority, before, after, normal = _use_fifo_in_a_child(
         12, unprivileged=False, others=7)
     assert normal == {(os.SCHED_OTHER, 0)}
-    if not reason:
+    if reason:
+        assert 'SCHED_FIFO priority 12 was refused' in reason
+        assert (policy, priority) == before == after == (os.SCHED_OTHER, 0)
+    else:
         assert (policy, priority) == after == (os.SCHED_FIFO, 12)
         assert before == (os.SCHED_FIFO, 7)
 
