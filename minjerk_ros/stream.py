@@ -370,12 +370,8 @@ def main(argv=None):
     finally:
         if profile is not None:  # read when the participant was created
             os.unlink(profile)
-    # Set up at the normal scheduler: now every thread, DDS's too, and every
-    # thread started later (they inherit it). The sample loop (this thread) one
-    # priority above the process's other threads (DDS's, the command reader, the
-    # /clock spinner), which are started by now: at the same priority on its CPU
-    # any of them would run to its end (a plan's install, a burst of discovery
-    # traffic) before the sample due.
+    # Set up at the normal scheduler: now every thread, DDS's too, the sample loop
+    # (this thread) one priority above the others (the module docstring says why).
     placement = use_cpus(config.get('cpus', ()))
     priority = config.get('priority', 0)
     scheduling = use_fifo(priority, helper_priority(priority))

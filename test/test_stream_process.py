@@ -101,27 +101,19 @@ def test_use_fifo_gives_the_priority_or_says_why_not():
     assert 'SCHED_FIFO priority 12 was refused (PermissionError' in reason, reason
     assert 'rtprio' in reason and 'stream_priority to 0' in reason
     # With this process's privileges: granted, or refused with the same explanation;
-    # for the thread that ran before the call too, and for one started after it.
-    reason, policy, priority, before, after, normal = _use_fifo_in_a_child(
-        12, unprivileged=False)
-    # use_normal() (before the publishing process's teardown) puts all of them back.
-    assert normal == {(os.SCHED_OTHER, 0)}
-    if reason:
-        assert 'SCHED_FIFO priority 12 was refused' in reason
-        assert (policy, priority) == before == after == (os.SCHED_OTHER, 0)
-    else:
-        assert (policy, priority) == before == after == (os.SCHED_FIFO, 12)
-    # The others at their own priority; a thread started by the caller inherits the
-    # caller's.
-    reason, policy, priority, before, after, normal = _use_fifo_in_a_child(
-        12, unprivileged=False, others=7)
-    assert normal == {(os.SCHED_OTHER, 0)}
-    if reason:
-        assert 'SCHED_FIFO priority 12 was refused' in reason
-        assert (policy, priority) == before == after == (os.SCHED_OTHER, 0)
-    else:
-        assert (policy, priority) == after == (os.SCHED_FIFO, 12)
-        assert before == (os.SCHED_FIFO, 7)
+    # for the thread that ran before the call too, and for one started after it
+    # (which inherits the caller's). The others at their own priority, if given.
+    for others in (None, 7):
+        reason, policy, priority, before, after, normal = _use_fifo_in_a_child(
+            12, unprivileged=False, others=others)
+        # use_normal() (before the publishing process's teardown) puts all of them back.
+        assert normal == {(os.SCHED_OTHER, 0)}
+        if reason:
+            assert 'SCHED_FIFO priority 12 was refused' in reason
+            assert (policy, priority) == before == after == (os.SCHED_OTHER, 0)
+        else:
+            assert (policy, priority) == after == (os.SCHED_FIFO, 12)
+            assert before == (os.SCHED_FIFO, 12 if others is None else others)
 
 
 def test_the_publishing_process_helpers_are_one_priority_below_its_loop():
