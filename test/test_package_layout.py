@@ -30,6 +30,17 @@ ROSDEP_KEYS = {
     'trajectory_msgs': 'trajectory_msgs',
     'yaml': 'python3-yaml',
 }
+# What the tests and benchmarks import beyond that, and its rosdep key.
+TEST_ROSDEP_KEYS = {
+    'ament_flake8': 'ament_flake8',
+    'ament_pep257': 'ament_pep257',
+    'catkin_pkg': 'python3-catkin-pkg',
+    'hypothesis': 'python3-hypothesis',
+    'mpmath': 'python3-mpmath',
+    'pytest': 'python3-pytest',
+    'rosgraph_msgs': 'rosgraph_msgs',
+    'scipy': 'python3-scipy',
+}
 
 
 def test_installed_layout(installed):
@@ -78,6 +89,18 @@ def test_installed_executable_starts_and_reports_bad_config(installed):
     assert 'duration' in result.stderr and 'Traceback' not in result.stderr
 
 
+def _third_party_imports(paths):
+    """Return the top-level modules outside the standard library that ``paths`` import."""
+    imported = set()
+    for path in paths:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                imported.update(alias.name.split('.')[0] for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                imported.add(node.module.split('.')[0])
+    return imported - set(sys.stdlib_module_names) - {PACKAGE}
+
+
 def test_package_xml_declares_every_dependency():
     package = parse_package(str(REPO / 'package.xml'))
     assert package.package_format == 3
@@ -86,14 +109,7 @@ def test_package_xml_declares_every_dependency():
         ['ament_python']
     exec_depends = {d.name for d in package.exec_depends}
     test_depends = {d.name for d in package.test_depends}
-    imported = set()
-    for path in (REPO / PACKAGE).glob('*.py'):
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Import):
-                imported.update(alias.name.split('.')[0] for alias in node.names)
-            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
-                imported.add(node.module.split('.')[0])
-    third_party = imported - set(sys.stdlib_module_names) - {PACKAGE}
+    third_party = _third_party_imports((REPO / PACKAGE).glob('*.py'))
     unknown = third_party - set(ROSDEP_KEYS)
     assert not unknown, f'imports without a known rosdep key: {sorted(unknown)}'
     missing = {ROSDEP_KEYS[m] for m in third_party} - exec_depends
@@ -103,6 +119,32 @@ def test_package_xml_declares_every_dependency():
         assert key in exec_depends, key
     for key in ('ament_flake8', 'ament_pep257', 'python3-pytest'):
         assert key in test_depends, key
+
+
+def test_package_xml_declares_what_the_tests_and_benchmarks_import():
+    package = parse_package(str(REPO / 'package.xml'))
+    depends = {d.name for d in package.exec_depends} | {d.name for d in package.test_depends}
+    local = {path.stem for path in (REPO / 'test').glob('*.py')}
+    paths = list((REPO / 'test').glob('*.py')) + list((REPO / 'benchmarks').glob('*.py'))
+    third_party = _third_party_imports(paths) - local
+    keys = {**ROSDEP_KEYS, **TEST_ROSDEP_KEYS}
+    unknown = third_party - set(keys)
+    assert not unknown, f'test imports without a known rosdep key: {sorted(unknown)}'
+    missing = {keys[m] for m in third_party} - depends
+    assert not missing, f'package.xml lacks <test_depend> for {sorted(missing)}'
+    # pytest.mark.timeout (setup.cfg's timeout too) is the pytest-timeout plugin.
+    assert 'python3-pytest-timeout' in depends
+
+
+def test_license_file_is_the_license_package_xml_names():
+    package = parse_package(str(REPO / 'package.xml'))
+    assert [str(name) for name in package.licenses] == ['Apache-2.0']
+    text = (REPO / 'LICENSE').read_text()
+    assert text.split()[:5] == ['Apache', 'License', 'Version', '2.0,', 'January']
+    # The full text: the terms (sections 1 to 9) and the appendix, not only a notice.
+    assert '9. Accepting Warranty or Additional Liability.' in text
+    assert 'END OF TERMS AND CONDITIONS' in text
+    assert 'APPENDIX: How to apply the Apache License to your work.' in text
 
 
 def test_setup_files():
