@@ -312,7 +312,9 @@ class Trajectory:
 
         ``value`` is the exact maximum of the Euclidean norm of the
         ``order``-th derivative (0 to 5; 1 = speed in m/s, 2 = acceleration
-        magnitude in m/s^2), ``time`` (s) the first time it is reached. Per
+        magnitude in m/s^2), ``time`` (s) the first time it is reached
+        (within 1e-12 of the value: ties are decided by time, not by
+        round-off, so every CPU gives the same instant). Per
         segment the squared norm is a polynomial in the segment's normalised
         time; its maximum lies at an end of the segment or at a real root of
         its derivative (companion-matrix roots refined by a Newton step), and
@@ -476,10 +478,19 @@ def _peaks(coefficients, knots, orders):
         with np.errstate(over='ignore'):
             for _ in range(order):
                 norm /= steps[:, None]
-        segment, index = divmod(int(np.argmax(norm)), norm.shape[1])
-        when = knots[segment] + candidates[block * count + segment, index] * steps[segment]
-        result.append((float(norm[segment, index]), float(when)))
+        largest = float(norm.max())
+        # Ties (a straight movement's two acceleration peaks, mirror images)
+        # differ only by round-off, whose sign varies with the CPU's
+        # eigenvalue and BLAS kernels: every candidate within _TIE of the
+        # largest counts as reached, and the earliest of them is returned.
+        tied = norm >= largest * (1.0 - _TIE)
+        times = knots[:-1, None] + candidates[block * count:(block + 1) * count] * steps[:, None]
+        result.append((largest, float(times[tied].min())))
     return result
+
+
+# Relative difference below which two candidate peaks are the same value.
+_TIE = 1e-12
 
 
 def _real_parts_of_roots(slope):

@@ -310,3 +310,23 @@ def test_peaks_are_cached_and_orders_checked():
     assert traj.peak(1) is traj.peak(1)
     with pytest.raises(ValueError, match='order must be'):
         traj.peak(7)
+
+
+@pytest.mark.parametrize('reverse', [False, True])
+def test_tied_peaks_give_the_first_instant_whatever_the_root_order(reverse, monkeypatch):
+    # The two acceleration peaks of a straight movement (s = 1/2 -+ sqrt(3)/6)
+    # have equal values up to round-off; the root finder's order of the
+    # candidates (which differs between CPUs) must not choose between them.
+    from minjerk_ros import curve
+    real = curve._real_parts_of_roots
+
+    def ordered(slope):
+        roots = np.sort(real(slope), axis=1)
+        return roots[:, ::-1] if reverse else roots
+    monkeypatch.setattr(curve, '_real_parts_of_roots', ordered)
+    for duration in (0.3, 1.0, 1.7, 12.5):
+        traj = plan([0.1, 0.1, -0.2], [0.4, 0.5, 0.3], duration)
+        _, when = traj.peak(2)
+        assert when == pytest.approx(duration * (0.5 - math.sqrt(3.0) / 6.0), rel=1e-9)
+        # Jerk: 60 D (1 - 6 s + 6 s^2) / T^3 peaks at both ends; the first is t = 0.
+        assert traj.peak(3)[1] == 0.0
