@@ -20,7 +20,7 @@ from functools import lru_cache
 from math import frexp, inf, isfinite, ldexp
 
 from minjerk_ros.curve import Trajectory
-from minjerk_ros.errors import PlanningError
+from minjerk_ros.errors import PlanningError, shown
 from minjerk_ros.fixed_times import coefficients_from_derivatives, costs_from_derivatives, \
     exact_cost, knot_derivatives, one_via_states, segment_coefficients
 from minjerk_ros.passage_times import MAX_VIA_POINTS, optimal_passage_times
@@ -164,7 +164,7 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
             and (knots[1:] > knots[:-1]).all()):
         raise PlanningError(
             f'the movement cannot be represented in floating point '
-            f'(duration={float(duration)!r}, start={start.tolist()}, goal={goal.tolist()})')
+            f'(duration={float(duration)!r}, start={shown(start)}, goal={shown(goal)})')
     return Trajectory(knots, coefficients, physical_cost, start, goal, vias,
                       velocity0, acceleration0)
 
@@ -173,7 +173,7 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
 
 def _as_float_array(name, value):
     if isinstance(value, (str, bytes)):
-        raise PlanningError(f'{name} must be numbers, got {value!r}')
+        raise PlanningError(f'{name} must be numbers, got {shown(value)}')
     # Before the conversion: numpy casts a complex array to float by dropping the
     # imaginary part (with a warning only).
     try:
@@ -181,13 +181,13 @@ def _as_float_array(name, value):
     except (TypeError, ValueError):  # ragged: the conversion below names it
         complex_input = False
     if complex_input:
-        raise PlanningError(f'{name} must be real numbers, got {value!r}')
+        raise PlanningError(f'{name} must be real numbers, got {shown(value)}')
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as error:
-        raise PlanningError(f'{name} must be numbers, got {value!r} ({error})') from None
+        raise PlanningError(f'{name} must be numbers, got {shown(value)} ({error})') from None
     if array.dtype == object:
-        raise PlanningError(f'{name} must be real numbers, got {value!r}')
+        raise PlanningError(f'{name} must be real numbers, got {shown(value)}')
     return array
 
 
@@ -203,7 +203,7 @@ def _point(name, value, dim=None):
     array = _as_float_array(name, value)
     if array.ndim != 1 or not 1 <= array.shape[0] <= MAX_DIM:
         raise PlanningError(f'{name} must be a point with 1 to {MAX_DIM} coordinates, '
-                            f'got {value!r}')
+                            f'got {shown(value)}')
     if dim is not None and array.shape[0] != dim:
         raise PlanningError(f'{name} has {array.shape[0]} coordinates but start has '
                             f'{dim}; all points need the same number')
@@ -216,7 +216,7 @@ def _optional_vector(name, value, dim):
         return np.zeros(dim)
     array = _as_float_array(name, value)
     if array.shape != (dim,):
-        raise PlanningError(f'{name} must have {dim} components like start, got {value!r}')
+        raise PlanningError(f'{name} must have {dim} components like start, got {shown(value)}')
     _check_finite(name, array)
     return array
 
@@ -224,10 +224,10 @@ def _optional_vector(name, value, dim):
 def _duration(value):
     if isinstance(value, (bool, np.bool_)) or not isinstance(
             value, (int, float, np.integer, np.floating)):
-        raise PlanningError(f'duration must be a number of seconds, got {value!r}')
+        raise PlanningError(f'duration must be a number of seconds, got {shown(value)}')
     duration = np.float64(value)  # numpy arithmetic: overflow gives inf, not an exception
     if not np.isfinite(duration) or duration <= 0.0:
-        raise PlanningError(f'duration must be finite and > 0 s, got {value!r}')
+        raise PlanningError(f'duration must be finite and > 0 s, got {shown(value)}')
     return duration
 
 
@@ -251,23 +251,26 @@ def _via_times(value, n, duration):
     times = _as_float_array('via_times', value)
     if times.ndim != 1 or times.shape[0] != n:
         raise PlanningError(f'via_times must hold one time per via point ({n}), '
-                            f'got {value!r}')
+                            f'got {shown(value)}')
     _check_finite('via_times', times)
     if n and not (times[0] > 0.0 and times[-1] < duration):
         raise PlanningError(f'via_times must lie strictly inside (0, {duration}) s, '
-                            f'got {times.tolist()}')
+                            f'got {shown(times)}')
     if (times[1:] <= times[:-1]).any():
-        raise PlanningError(f'via_times must be strictly increasing, got {times.tolist()}')
+        later = int(np.argmax(times[1:] <= times[:-1])) + 1
+        raise PlanningError(f'via_times must be strictly increasing; via_times[{later}] = '
+                            f'{float(times[later])!r} s follows {float(times[later - 1])!r} s '
+                            f'(got {shown(times)})')
     return times
 
 
 def _refuse_short_segment(via_times, steps, duration):
     shortest = int(np.argmin(steps))
     raise PlanningError(
-        f'via_times={np.asarray(via_times, dtype=float).tolist()}: segment {shortest} lasts '
-        f'{float(steps[shortest] * duration)!r} s, shorter than {MIN_SEGMENT} of the duration '
+        f'via_times must leave every segment at least {MIN_SEGMENT} of the duration '
         f'({float(MIN_SEGMENT * duration)!r} s), the shortest segment plan() represents '
-        f'accurately')
+        f'accurately; segment {shortest} lasts {float(steps[shortest] * duration)!r} s '
+        f'(via_times={shown(np.asarray(via_times, dtype=float))})')
 
 
 def _check_distinct(points):
@@ -278,9 +281,9 @@ def _check_distinct(points):
     if close.any():
         first, second = np.argwhere(close)[0]
         names = ['start'] + [f'via_points[{i}]' for i in range(len(points) - 2)] + ['goal']
-        raise PlanningError(f'{names[second]} {points[second].tolist()} coincides with '
-                            f'{names[first]}; via points must differ from start, goal '
-                            f'and each other')
+        raise PlanningError(f'via points must differ from start, goal and each other: '
+                            f'{names[second]} {shown(points[second])} coincides with '
+                            f'{names[first]}')
 
 
 @lru_cache(maxsize=64)

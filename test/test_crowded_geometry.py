@@ -100,8 +100,9 @@ def test_segments_shorter_than_the_limit_are_refused(times, shortest):
     vias = [[0.1, 0.2], [0.1 + 1e-7, 0.2]] if shortest == 1 else [[1e-7, 0.0], [0.2, 0.2]]
     if shortest == 2:
         vias = [[0.1, 0.2], [0.3, 0.3 - 1e-8]]
-    with pytest.raises(PlanningError, match=rf'via_times=.*segment {shortest} lasts .* shorter '
-                                            rf'than 1e-06 of the duration'):
+    with pytest.raises(PlanningError, match=rf'^via_times must leave every segment at least '
+                                            rf'1e-06 of the duration .*; segment {shortest} '
+                                            rf'lasts .* \(via_times=\['):
         plan([0.0, 0.0], [0.3, 0.3], 1.0, vias, via_times=times)
 
 

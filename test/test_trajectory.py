@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 from hypothesis import assume, example, given, HealthCheck, settings, strategies as st
+from minjerk_ros.errors import shown
 from minjerk_ros.trajectory import plan, PlanningError, tau1_polynomial
 import numpy as np
 from numpy.polynomial import Polynomial
@@ -411,6 +412,50 @@ def test_bad_input_raises_planning_error(kwargs, match):
     with pytest.raises(PlanningError, match=match):
         plan(arguments.pop('start'), arguments.pop('goal'), arguments.pop('duration'),
              arguments.pop('via_points'), **arguments)
+
+
+_MANY = np.linspace(0.0, 1.0, 10002)[1:-1]
+
+
+@pytest.mark.parametrize('kwargs, rule', [
+    ({'via_points': np.column_stack([_MANY, _MANY])}, 'via_points has 10000 points'),
+    ({'via_points': [[float(x), 0.1] for x in _MANY] + [[0.2, 'x']]}, 'via_points must be numbers'),
+    ({'via_points': [[float(x), 0.1] for x in _MANY] + [[0.2]]}, 'via_points must be numbers'),
+    ({'via_times': _MANY}, 'via_times must hold one time per via point (1)'),
+    ({'via_points': [[0.05 + 0.9 * k / 99, 0.1] for k in range(100)],
+      'via_times': np.linspace(0.5, 0.99, 100)[::-1]}, 'via_times must be strictly increasing'),
+    ({'via_points': [[0.05 + 0.9 * k / 99, 0.1] for k in range(100)],
+      'via_times': np.linspace(0.0, 0.99, 100)}, 'via_times must lie strictly inside'),
+    ({'via_points': [[0.05 + 0.9 * k / 99, 0.1] for k in range(100)],
+      'via_times': np.concatenate([[0.1, 0.1 + 1e-8], np.linspace(0.2, 0.9, 98)])},
+     'via_times must leave every segment at least 1e-06'),
+    ({'start': [0.0] * 10000}, 'start must be a point with 1 to 3 coordinates'),
+    ({'start_velocity': list(_MANY)}, 'start_velocity must have 2 components'),
+    ({'duration': 'x' * 10000}, 'duration must be a number of seconds'),
+])
+def test_refusals_of_huge_requests_state_the_rule_first_in_a_few_hundred_characters(kwargs,
+                                                                                     rule):
+    arguments = {'start': [0.0, 0.0], 'goal': [1.0, 0.3], 'duration': 1.0,
+                 'via_points': [[0.1, 0.2]]}
+    arguments.update(kwargs)
+    with pytest.raises(PlanningError) as refusal:
+        plan(arguments.pop('start'), arguments.pop('goal'), arguments.pop('duration'),
+             arguments.pop('via_points'), **arguments)
+    message = str(refusal.value)
+    assert message.startswith(rule)
+    assert len(message) <= 400, message
+
+
+def test_shown_values_are_bounded_and_keep_both_ends():
+    assert shown([0.5, 1.5]) == '[0.5, 1.5]'
+    assert shown(np.arange(10.0)) == '[0.0, 1.0, 2.0, ..., 8.0, 9.0] (10 items)'
+    assert shown((1,)) == '(1,)'
+    deep = []
+    for _ in range(2000):   # nested deeper than the interpreter's recursion limit
+        deep = [deep]
+    assert len(shown(deep)) < 40
+    assert len(shown('y' * 100000)) <= 160
+    assert len(shown([['z' * 1000] * 3] * 3)) <= 200
 
 
 def test_planning_error_is_a_value_error():
