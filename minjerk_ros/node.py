@@ -44,6 +44,7 @@ import threading
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from minjerk_ros import motion, params, request_plans
+from minjerk_ros.declare import CANONICAL_TYPE, canonical, descriptor
 from minjerk_ros.messages import hold_message, plan_message
 from minjerk_ros.reference import fmt as _fmt, Movement, NS, plan_summary, Reference
 from minjerk_ros.replies import ResendOnTimeout
@@ -71,59 +72,8 @@ PATH_PERIOD = 0.05  # s, how soon ~/path follows an accepted plan, at the latest
 # longer wait only delays the exit: without one the zero still reached every
 # subscriber in the tests (it is written by publish()); this covers a retransmission.
 ACK_TIMEOUT = 0.1
-_ARRAY_TYPES = (
-    Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY, Parameter.Type.INTEGER_ARRAY,
-    Parameter.Type.DOUBLE_ARRAY, Parameter.Type.STRING_ARRAY)
-_CANONICAL_TYPE = {
-    'point': Parameter.Type.DOUBLE_ARRAY,
-    'optional_point': Parameter.Type.DOUBLE_ARRAY,
-    'points': Parameter.Type.DOUBLE_ARRAY,
-    'seconds': Parameter.Type.DOUBLE,
-    'bool': Parameter.Type.BOOL,
-    'frame': Parameter.Type.STRING,
-    'priority': Parameter.Type.INTEGER,
-    'cpus': Parameter.Type.INTEGER_ARRAY,
-}
-
-
 def _stamp(nanoseconds):
     return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
-
-
-def _descriptor(name, spec, read_only=None):
-    descriptor = ParameterDescriptor(
-        name=name,
-        description=spec.description + (f' Unit: {spec.unit}.' if spec.unit else ''),
-        read_only=spec.read_only if read_only is None else read_only,
-        # Types are checked by the node itself, so that a refusal always names the
-        # parameter, integers are accepted for doubles and [] for empty arrays.
-        dynamic_typing=True)
-    if spec.kind == 'priority':
-        low, high = spec.limits
-        descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
-    elif spec.limits is not None:
-        low, high = spec.limits
-        descriptor.floating_point_range = [
-            FloatingPointRange(from_value=low, to_value=high, step=0.0)]
-    return descriptor
-
-
-def _canonical(parameter):
-    """Convert ints to doubles and any empty array to its array type, for our parameters."""
-    spec = params.SPECS.get(parameter.name)
-    if spec is None:
-        return parameter
-    wanted = _CANONICAL_TYPE[spec.kind]
-    if wanted == Parameter.Type.DOUBLE_ARRAY and (
-            parameter.type_ == Parameter.Type.INTEGER_ARRAY or
-            (parameter.type_ in _ARRAY_TYPES and len(parameter.value) == 0)):
-        return Parameter(parameter.name, wanted, [float(v) for v in parameter.value])
-    if wanted == Parameter.Type.INTEGER_ARRAY and (
-            parameter.type_ in _ARRAY_TYPES and len(parameter.value) == 0):
-        return Parameter(parameter.name, wanted, [])
-    if wanted == Parameter.Type.DOUBLE and parameter.type_ == Parameter.Type.INTEGER:
-        return Parameter(parameter.name, wanted, float(parameter.value))
-    return parameter
 
 
 class _UnknownParameters(ParameterNotDeclaredException):
@@ -169,7 +119,7 @@ class MinJerkNode(Node):
         # type below (-p rate_hz:=100 is stored as 100.0), then made read-only.
         for name, spec in params.SPECS.items():
             default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
-            self.declare_parameter(name, default, _descriptor(name, spec, read_only=False))
+            self.declare_parameter(name, default, descriptor(name, spec, read_only=False))
         self._check_overrides()
         values = {}
         for name in params.SPECS:
@@ -191,12 +141,12 @@ class MinJerkNode(Node):
         self._pending = self._plan_next(values)
         # Store our parameters with their canonical types ([] as double[], 100 as 100.0).
         self.set_parameters([
-            Parameter(name, _CANONICAL_TYPE[spec.kind],
+            Parameter(name, CANONICAL_TYPE[spec.kind],
                       list(values[name]) if isinstance(values[name], tuple) else values[name])
             for name, spec in params.SPECS.items()])
         for name, spec in params.SPECS.items():
             if spec.read_only:
-                self.set_descriptor(name, _descriptor(name, spec))
+                self.set_descriptor(name, descriptor(name, spec))
         self.add_pre_set_parameters_callback(self._on_pre_set_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._commit_parameters)
@@ -293,7 +243,7 @@ class MinJerkNode(Node):
         if unknown:
             raise _UnknownParameters(
                 params.unknown_reason(unknown, self.list_parameters([], 0).names))
-        return [_canonical(parameter) for parameter in parameters]
+        return [canonical(parameter) for parameter in parameters]
 
     def _validate_parameters(self, parameters):
         """On-set callback: check the would-be snapshot and plan it; store nothing."""

@@ -36,15 +36,12 @@ instant (``MAX_ATTEMPTS`` in all). The handover is one reference swap under
 a lock held for a few bytecodes by either side, so a sample never waits for
 planning.
 
-A stream in another process (``attach``; the node's stream.StreamProcess)
-has its own Reference that takes the samples; this one plans. Each new
-state is handed over (``install``) before its first instant, which is
-chosen that much later (``HANDOVER_MARGIN`` times the slowest of the
-recent handovers, on the same clock: none while a simulated clock is
-paused); the stream refuses a state whose first instant it has already
-sampled, and the state is planned again for a later instant, as for an
-overrun plan. ``last_sample_ns`` is then the stream's, and the stream
-reports each movement's end (``settle``).
+The stream node (``stream_node``) owns one Reference and samples it; a
+plan received as a message runs through ``run_plan``, which takes it only
+where it continues the reference (same position and velocity at its start
+instant, an instant not yet sampled), so a plan made from a state that is
+no longer in force can never make the stream jump. ``stop`` is computed
+from the state in force the moment it is asked for.
 """
 
 from collections import namedtuple
@@ -57,8 +54,6 @@ import numpy as np
 NS = 1_000_000_000
 MAX_ATTEMPTS = 5  # plans made for one re-plan before it is refused
 MARGIN = 1.5  # predicted planning time = MARGIN * the last one measured
-HANDOVER_MARGIN = 2.0  # predicted handover = this * the slowest of the recent ones
-HANDOVER_HISTORY = 8  # handovers remembered for the prediction
 
 Rest = namedtuple('Rest', 'position dim after start_ns before')
 Movement = namedtuple('Movement', 'trajectory start_ns kind before')
@@ -119,21 +114,10 @@ class Reference:
         self._plan = plan
         self._lock = threading.Lock()
         self._state = Rest(_tuple3(position), len(position), None, None, None)
-        self._own_last_ns = None  # grid instant of the last sample taken
-        self._stream = None  # a StreamProcess that samples instead (attach)
+        self._last_ns = None  # grid instant of the last sample taken
         self._estimate_ns = 0  # predicted planning time of a re-plan, clock ns
-        self._handovers_ns = []  # recent handovers to the stream, clock ns
 
     # --- reading ------------------------------------------------------------
-
-    @property
-    def _last_ns(self):
-        stream = self._stream
-        return self._own_last_ns if stream is None else stream.last_sample_ns()
-
-    @_last_ns.setter
-    def _last_ns(self, value):
-        self._own_last_ns = value
 
     @property
     def state(self):
@@ -252,25 +236,60 @@ class Reference:
         last = self._last_ns
         return None if last is None else last + self.period_ns
 
-    # --- a stream in another process ------------------------------------------
+    # --- plans received as messages ------------------------------------------
 
-    def attach(self, stream):
+    def run_plan(self, trajectory, start_ns, tolerance=(1e-6, 1e-6)):
         """
-        Let ``stream`` (stream.StreamProcess) take the samples: it gets every new state.
+        Run ``trajectory`` from ``start_ns`` (None: the next instant); return (state, reason).
 
-        Then ``last_sample_ns`` is the stream's, a state is in force once the
-        stream has accepted it, and the stream reports ends (``settle``).
+        Taken only if its start instant is not sampled yet and its start
+        position and velocity are those of the reference at that instant
+        (within ``tolerance``: metres, metres per second): then ``state`` is
+        the new Movement and ``reason`` ''. Otherwise nothing changes,
+        ``state`` is None and ``reason`` says why.
         """
-        self._stream = stream
-
-    def install(self, new, instant):
-        """Swap in ``new`` (the stream's side); False if ``instant``'s sample was taken."""
         with self._lock:
             last = self._last_ns
-            if instant is not None and last is not None and last >= instant:
-                return False
+            if start_ns is None:
+                start_ns = self.due_after(self._clock_ns())
+            if last is not None and start_ns <= last:
+                return None, (f'it starts at {start_ns / NS!r} s, '
+                              f'{(last - start_ns) * 1e-6:.3f} ms before the last sample '
+                              f'already published ({last / NS!r} s)')
+            current = self._state
+            p, v, _ = self.state_at(current, start_ns)
+            start = motion.pad3(trajectory.start)
+            velocity = motion.pad3(trajectory.start_velocity)
+            jump = float(np.max(np.abs(start - p)))
+            step = float(np.max(np.abs(velocity - v)))
+            if jump > tolerance[0] or step > tolerance[1]:
+                return None, (f'it starts at {fmt(start[:trajectory.dim])} m moving at '
+                              f'{fmt(velocity[:trajectory.dim])} m/s, but at its start '
+                              f'instant {start_ns / NS!r} s the reference is at '
+                              f'{fmt(p[:trajectory.dim])} m moving at '
+                              f'{fmt(v[:trajectory.dim])} m/s (a plan must continue the '
+                              f'reference: same position and velocity)')
+            new = Movement(trajectory, start_ns, 'moving', self._pruned(current, last))
             self._state = new
-            return True
+            return new, ''
+
+    def hold(self, position=None):
+        """
+        Rest at once where the reference is at the next instant (or at ``position``).
+
+        Used after a backwards clock jump: any movement ends where the
+        reference is, nothing replays. Return the new Rest.
+        """
+        with self._lock:
+            current = self._state
+            if position is None:
+                t_ns = self.due_after(self._clock_ns())
+                position = self.state_at(current, t_ns)[0]
+            in_effect = self.in_effect(current, self._last_ns or 0)
+            dim = in_effect.trajectory.dim if isinstance(in_effect, Movement) else in_effect.dim
+            self._state = Rest(_tuple3(position), dim, None, None, None)
+            self._last_ns = None
+            return self._state
 
     def running(self):
         """Return the Movement in force, None at rest or once its end sample is taken."""
@@ -281,13 +300,6 @@ class Reference:
         if last is not None and (last - state.start_ns) * 1e-9 >= state.trajectory.duration:
             return None
         return state
-
-    def settle(self, start_ns):
-        """Settle the movement that started at ``start_ns``: the stream reported its end."""
-        with self._lock:
-            state = self._state
-            if isinstance(state, Movement) and state.start_ns == start_ns:
-                self._state = self.rest_of(state)
 
     # --- requests -----------------------------------------------------------
 
@@ -368,10 +380,7 @@ class Reference:
             state = self._state
             began = self._clock_ns()
             moving = predict and not self.ends_by(state, began)
-            # A stream in another process needs the state before its first instant.
-            handover = int(HANDOVER_MARGIN * max(self._handovers_ns, default=0))
-            predicted = self.due_after(
-                began + (self._estimate_ns if moving else 0) + handover)
+            predicted = self.due_after(began + (self._estimate_ns if moving else 0))
             built, from_moving = make(state, predicted)
             finished = self._clock_ns()
             if from_moving and predict:
@@ -389,24 +398,14 @@ class Reference:
                         continue  # planning overran the instant: again from a later one
                     t0 = predicted
                 else:
-                    t0 = self.due_after(max(finished + handover, predicted))
+                    t0 = self.due_after(max(finished, predicted))
                 before = self._pruned(current, last)
                 if isinstance(built, Rest):
                     new = built._replace(start_ns=t0, before=before)
                 else:
                     new = Movement(built, t0, kind if from_moving else 'moving', before)
-                if self._stream is not None:
-                    sent = self._clock_ns()
-                    accepted = self._stream.install(new, t0)
-                    self._handovers_ns = (self._handovers_ns + [self._clock_ns() - sent])[
-                        -HANDOVER_HISTORY:]
-                    if not accepted:
-                        continue  # the stream took that instant meanwhile: again
                 self._state = new
                 return Outcome(new, from_moving, attempt)
-        handed = '' if self._stream is None else (
-            f' and handing it to the publishing process took '
-            f'{self._handovers_ns[-1] * 1e-6!r} ms' if self._handovers_ns else '')
         raise PlanningOverrun(
-            f'planning took {max(0, finished - began) * 1e-6!r} ms{handed}, longer than '
+            f'planning took {max(0, finished - began) * 1e-6!r} ms, longer than '
             f'predicted {MAX_ATTEMPTS} times in a row; the reference goes on unchanged')

@@ -1,0 +1,501 @@
+"""
+The stream node: runs the plans it receives and publishes the reference at a fixed rate.
+
+``minjerk_stream`` (``ros2 run minjerk_ros minjerk_stream``; started by
+``minjerk_node`` as ``<planner>_stream``, visible like any node) owns the
+reference that runs. Its interface:
+
+* ``plan`` (subscription, ``trajectory_msgs/MultiDOFJointTrajectory``): a plan
+  to run, exactly (quintic Hermite through each point's position, velocity
+  and acceleration, ``messages.trajectory_from_message``), from
+  ``header.stamp`` (zero: the next sample). It is taken only where it
+  continues the reference (same position and velocity at its start instant,
+  an instant not yet sampled: ``Reference.run_plan``); otherwise it is
+  refused with a warning and the reference goes on unchanged. A message with
+  no points is a stop; one equal to the plan in force is ignored.
+* ``~/stop`` (``std_srvs/Trigger``): the stop from the state in force, computed
+  here the moment it is asked for; the reply says how long it takes and where
+  it comes to rest.
+* ``~/active_plan`` (``MultiDOFJointTrajectory``, transient local): the plan
+  in force, stamped with its start; a reference at rest is one point
+  (``messages.hold_message``). Published on every change.
+* ``reference_velocity`` (``Twist`` or ``TwistStamped``), ``reference_pose``
+  (``PoseStamped``) at ``rate_hz`` on a fixed grid of the node clock;
+  ``/diagnostics`` once a second.
+
+Threading
+---------
+* The sample loop (``run``, the main thread) samples the ``Reference`` and
+  publishes. With ``stream_priority`` > 0 it runs at SCHED_FIFO at that
+  priority, every other thread of the process one below (``realtime``), set
+  once the node is up. It never plans, logs or waits for a request: what it
+  has to say goes through a queue to the executor thread.
+* The executor thread (a SingleThreadedExecutor, started before the priorities
+  are set) runs every callback: ``plan``, ``~/stop``, the parameter services,
+  ``/clock`` and the diagnostics and log timer. A plan or a stop is one swap
+  of the Reference's state under its lock (held for a few bytecodes), so a
+  sample never waits for it.
+"""
+
+from collections import deque
+import gc
+import os
+import signal
+import sys
+import threading
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from minjerk_ros import params, request_plans
+from minjerk_ros.declare import CANONICAL_TYPE, canonical, descriptor
+from minjerk_ros.messages import hold_message, JOINT_NAME, plan_message, stamp_nanoseconds, \
+    trajectory_from_message
+from minjerk_ros.realtime import helper_priority, use_cpus, use_fifo, use_normal
+from minjerk_ros.reference import fmt, Movement, NS, Reference, Rest
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.clock import Clock, ClockType, JumpThreshold
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+NODE_NAME = 'minjerk_stream'
+# The parameters of params.SPECS this node uses (the planner forwards its own).
+PARAMETERS = ('initial_position', 'rate_hz', 'frame_id', 'publish_when_idle', 'stamped',
+              'stop_duration', 'max_velocity', 'max_acceleration', 'stream_priority',
+              'stream_cpu_affinity')
+SIM_CLOCK_POLL = 0.1  # s, longest sleep of the loop on a simulated clock (woken by jumps)
+SWITCH_INTERVAL = 0.0002  # s: the loop gets the interpreter soon after it wakes
+DIAGNOSTICS_PERIOD = 1.0  # s
+EVENTS_PERIOD = 0.02  # s, how soon the loop's events are logged
+ACK_TIMEOUT = 0.1  # s, longest wait at exit for subscribers to acknowledge the final zero
+# /diagnostics levels: WARN above these, ERROR if the largest gap exceeds GAP_ERROR periods.
+LATE_WARN = 0.01  # fraction of samples published late (more than a period after due)
+GAP_ERROR = 10.0
+PLAN_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Reliable and deep enough that a plan followed at once by a stop is not lost.
+COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class StreamNode(Node):
+    """Run received plans and stream the reference velocity and pose."""
+
+    def __init__(self, node_name=NODE_NAME, **kwargs):
+        super().__init__(node_name, **kwargs)
+        values = {}
+        for name in PARAMETERS:
+            spec = params.SPECS[name]
+            default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+            self.declare_parameter(name, default, descriptor(name, spec, read_only=False))
+            value, reason = params.check_initial(name, self.get_parameter(name).value)
+            if reason:
+                raise ValueError(reason)
+            values[name] = value
+        self.set_parameters([
+            Parameter(name, CANONICAL_TYPE[params.SPECS[name].kind],
+                      list(values[name]) if isinstance(values[name], tuple) else values[name])
+            for name in PARAMETERS])
+        for name in PARAMETERS:
+            if params.SPECS[name].read_only:
+                self.set_descriptor(name, descriptor(name, params.SPECS[name]))
+        self.add_pre_set_parameters_callback(
+            lambda parameters: [canonical(p) for p in parameters])
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self._values = values
+        self.period_ns = int(round(NS / values['rate_hz']))
+        self._clock = self.get_clock()
+        self.reference = Reference(values['initial_position'], self.period_ns,
+                                   lambda: self._clock.now().nanoseconds,
+                                   plan=request_plans.plan_on_grid)
+        self._stamped = values['stamped']
+        kind = TwistStamped if self._stamped else Twist
+        self._velocity_type = kind
+        self._velocity_msg = kind()
+        self._pose_msg = PoseStamped()
+        self._pose_msg.pose.orientation.w = 1.0
+        self._velocity_pub = self.create_publisher(kind, 'reference_velocity', 10)
+        self._pose_pub = self.create_publisher(PoseStamped, 'reference_pose', 10)
+        self._active_pub = self.create_publisher(
+            MultiDOFJointTrajectory, '~/active_plan', PLAN_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._active = None  # the message of the plan in force
+        self._wake = threading.Event()  # set on every change the loop should see at once
+        self._echo(self.reference.state)
+        self._plan_sub = self.create_subscription(
+            MultiDOFJointTrajectory, 'plan', self._on_plan, COMMAND_QOS)
+        self._stop_srv = self.create_service(Trigger, '~/stop', self._on_stop)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._events = deque()  # (severity, text) from the sample loop, logged by a timer
+        self.create_timer(EVENTS_PERIOD, self._log_events, clock=steady)
+        self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=steady)
+        self._jump = self._clock.create_jump_callback(
+            JumpThreshold(min_forward=Duration(nanoseconds=1),
+                          min_backward=Duration(nanoseconds=-1), on_clock_change=True),
+            post_callback=self._on_jump)
+        self.scheduling = 'not set yet'
+        self.placement = ''
+        self._stats = _Stats(self.period_ns)
+        self._announced = self.reference.state
+
+    # --- parameters -----------------------------------------------------------
+
+    def _validate_parameters(self, parameters):
+        values = dict(self._values)
+        for parameter in parameters:
+            if parameter.name not in PARAMETERS:
+                continue
+            value, reason = params.check_value(parameter.name, parameter.value)
+            if reason:
+                self.get_logger().warning(f'refused: {reason}')
+                return SetParametersResult(successful=False, reason=reason)
+            values[parameter.name] = value
+        self._values = values
+        return SetParametersResult(successful=True)
+
+    # --- plans and stops --------------------------------------------------------
+
+    def _echo(self, state):
+        """Publish the plan in force on ~/active_plan."""
+        frame_id = self._values['frame_id']
+        if isinstance(state, Movement):
+            msg = plan_message(state.trajectory, frame_id, state.start_ns)
+        else:
+            msg = hold_message(state.position[:state.dim], frame_id, state.start_ns or 0)
+        self._active = msg
+        self._active_pub.publish(msg)
+        self._wake.set()
+
+    def _on_plan(self, msg):
+        log = self.get_logger()
+        if not msg.points:
+            outcome, how = self.stop()
+            log.info(f'plan with no points: {how}')
+            return
+        if self._active is not None and msg.points == self._active.points and \
+                msg.header.stamp == self._active.header.stamp:
+            return  # the plan in force, sent again
+        try:
+            trajectory = self._trajectory(msg)
+        except ValueError as error:
+            log.warning(f'plan refused: {error}')
+            self._active_pub.publish(self._active)  # processed: the plan in force stays
+            return
+        start_ns = stamp_nanoseconds(msg.header.stamp) or None
+        state, reason = self.reference.run_plan(trajectory, start_ns)
+        if state is None:
+            log.warning(f'plan refused: {reason}')
+            self._active_pub.publish(self._active)
+            return
+        self._echo_exact(msg, state)
+        log.info(f'running a plan to {fmt(trajectory.goal)} m in {trajectory.duration!r} s '
+                 f'from {state.start_ns // NS}.{state.start_ns % NS:09d} s')
+
+    def _echo_exact(self, msg, state):
+        """Echo the received message itself (restamped): both sides rebuild the same curve."""
+        echo = MultiDOFJointTrajectory()
+        echo.header.frame_id = msg.header.frame_id
+        echo.header.stamp.sec, echo.header.stamp.nanosec = divmod(state.start_ns, NS)
+        echo.joint_names = [JOINT_NAME]
+        echo.points = msg.points
+        self._active = echo
+        self._active_pub.publish(echo)
+        self._wake.set()
+
+    def _trajectory(self, msg):
+        """Rebuild a plan; 2-D where the reference is 2-D even if the plan keeps y at zero."""
+        trajectory = trajectory_from_message(msg)
+        state = self.reference.state
+        dim = state.trajectory.dim if isinstance(state, Movement) else state.dim
+        return trajectory if trajectory.dim >= dim else trajectory_from_message(msg, dim)
+
+    def stop(self):
+        """Stop from the state in force; return (Outcome, text saying what happens)."""
+        values = self._values
+        limits = request_plans.limits_of(values)
+        reasons = []
+
+        def stopper(p, v, a):
+            trajectory, reason = request_plans.stop_within_limits(
+                p, v, a, limits, values['stop_duration'])
+            reasons.append(reason)
+            return trajectory
+
+        outcome = self.reference.stop(values['stop_duration'],
+                                      stopper if limits.active else None)
+        state = outcome.state
+        if isinstance(state, Movement):
+            self._echo(state)
+            how = ''
+            if reasons:
+                how = (f' (it cannot keep within the limits: {reasons[-1]})' if reasons[-1] else
+                       f' (the shortest stop within {request_plans.describe_limits(limits)})')
+            text = (f'stopping in {state.trajectory.duration!r} s{how}, at rest at '
+                    f'{fmt(state.trajectory.goal)} m')
+        elif outcome.replanned:
+            self._echo(state)
+            text = f'stopped at {fmt(state.position[:state.dim])} m'
+        else:
+            return outcome, f'already at rest at {fmt(state.position[:state.dim])} m'
+        stamp = self._active.header.stamp
+        return outcome, f'{text}; ~/active_plan stamp {stamp.sec}.{stamp.nanosec:09d} s'
+
+    def _on_stop(self, request, response):
+        _, response.message = self.stop()
+        response.success = True
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_jump(self, jump):
+        # A clock that went back (sim time reset, a bag looped): rest where the
+        # reference is, nothing replays.
+        if jump.clock_change == 0 and jump.delta.nanoseconds < 0:
+            last = self.reference.last_sample_ns
+            if last is not None:
+                position = Reference.state_at(self.reference.state, last)[0]
+                rest = self.reference.hold(position)
+                self._events.append((
+                    'warning', f'the clock jumped back by {-jump.delta.nanoseconds / NS!r} s '
+                    f'(to {self._clock.now().nanoseconds / NS!r} s): the reference rests at '
+                    f'{fmt(rest.position[:rest.dim])} m'))
+                self._echo(rest)
+        self._wake.set()
+
+    # --- the sample loop ------------------------------------------------------
+
+    def run(self, stop):
+        """Sample and publish until ``stop`` is set (an Event); return 0."""
+        gc.freeze()
+        sys.setswitchinterval(SWITCH_INTERVAL)
+        clock, reference, wake = self._clock, self.reference, self._wake
+        while not stop.is_set():
+            wake.clear()
+            now_ns = clock.now().nanoseconds
+            sim = clock.ros_time_is_active
+            if sim and now_ns == 0:  # no /clock yet: no grid, nothing to publish
+                wake.wait(SIM_CLOCK_POLL)
+                continue
+            sample = reference.sample(now_ns)
+            if sample is not None:
+                self._stats.add(sample.t_ns, now_ns, sample.skipped_ns)
+                self._emit(sample, sim)
+                continue
+            if sim:
+                wake.wait(SIM_CLOCK_POLL)  # set by the jump callback of every /clock
+            else:
+                wake.wait(max(0, reference.next_due_ns() - now_ns) / NS)
+        return 0
+
+    def _emit(self, sample, sim):
+        state = sample.state
+        if isinstance(state, Rest) and sample.ended is None:
+            first = state is not self._announced and state.after is not None
+            self._announced = state
+            if not (first or self._values['publish_when_idle']):
+                return
+        self._publish(sample.t_ns, sample.velocity, sample.position)
+        if sample.ended is None:
+            return
+        self._announced = state
+        trajectory = sample.ended.trajectory
+        end_ns = sample.ended.start_ns + int(round(trajectory.duration * NS))
+        previous_ns = sample.t_ns - sample.skipped_ns - self.period_ns
+        if sample.skipped_ns > 0 and end_ns < sample.t_ns - self.period_ns:
+            what = 'the clock jumped forward' if sim else 'the stream resumed late'
+            self._events.append((
+                'warning', f'{what} by {(sample.t_ns - previous_ns) / NS!r} s (from '
+                f'{previous_ns / NS!r} s to {sample.t_ns / NS!r} s), past the end of the '
+                f'movement at {end_ns / NS!r} s: it ends at the goal {fmt(trajectory.goal)} m'))
+        else:
+            self._events.append(('info', f'movement ended at rest at {fmt(trajectory.goal)} m'))
+
+    def _publish(self, t_ns, velocity, position):
+        msg = self._velocity_msg
+        pose = self._pose_msg
+        frame_id = self._values['frame_id']
+        sec, nanosec = divmod(t_ns, NS)
+        if self._stamped:
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+            msg.header.frame_id = frame_id
+            linear = msg.twist.linear
+        else:
+            linear = msg.linear
+        linear.x, linear.y, linear.z = velocity
+        point = pose.pose.position
+        point.x, point.y, point.z = position
+        pose.header.stamp.sec, pose.header.stamp.nanosec = sec, nanosec
+        pose.header.frame_id = frame_id
+        self._velocity_pub.publish(msg)
+        self._pose_pub.publish(pose)
+
+    def publish_zero(self, ack_timeout=ACK_TIMEOUT):
+        """Publish one zero velocity (at exit), waiting up to ``ack_timeout`` s for acks."""
+        msg = self._velocity_type()
+        if self._stamped:
+            msg.header.stamp = self._clock.now().to_msg()
+            msg.header.frame_id = self._values['frame_id']
+        self._velocity_pub.publish(msg)
+        if ack_timeout > 0.0:
+            self._velocity_pub.wait_for_all_acked(Duration(seconds=ack_timeout))
+
+    # --- what the loop has to say ---------------------------------------------
+
+    def _log_events(self):
+        logger = self.get_logger()
+        while self._events:
+            severity, text = self._events.popleft()
+            # One call site per severity: rclpy's logger refuses a call site that
+            # logs at another severity than it did the first time.
+            if severity == 'warning':
+                logger.warning(text)
+            else:
+                logger.info(text)
+
+    def _publish_diagnostics(self):
+        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: reference stream',
+                                  hardware_id=self.get_fully_qualified_name())
+        figures = self._stats.take()
+        level, summary = DiagnosticStatus.OK, 'streaming'
+        if self.scheduling:
+            level, summary = DiagnosticStatus.WARN, f'streaming with {self.scheduling}'
+        if figures['late_fraction'] > LATE_WARN:
+            level, summary = DiagnosticStatus.WARN, 'samples late'
+        if figures['max_gap_periods'] > GAP_ERROR:
+            level, summary = DiagnosticStatus.ERROR, 'the stream stalled'
+        if self._values['stream_priority'] == 0 and level == DiagnosticStatus.WARN and \
+                summary.startswith('streaming with'):
+            level, summary = DiagnosticStatus.OK, 'streaming (normal scheduler)'
+        state = self.reference.state
+        plan = 'at rest' if isinstance(state, Rest) else (
+            f'{state.kind} to {fmt(state.trajectory.goal)} m, '
+            f'{state.trajectory.duration!r} s from {state.start_ns / NS!r} s')
+        status.level, status.message = level, summary
+        status.values = [KeyValue(key=k, value=v) for k, v in (
+            ('rate_hz', f'{self._values["rate_hz"]!r}'),
+            ('achieved_rate_hz', f'{figures["rate_hz"]:.3f}'),
+            ('samples', str(figures['samples'])),
+            ('samples_late', str(figures['late'])),
+            ('samples_skipped', str(figures['skipped'])),
+            ('largest_gap_s', f'{figures["max_gap_s"]:.6f}'),
+            ('scheduling', self.scheduling or
+             f'SCHED_FIFO priority {self._values["stream_priority"]}'),
+            ('placement', self.placement or 'as configured'),
+            ('plan', plan))]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self._clock.now().to_msg()
+        self._diagnostics_pub.publish(array)
+
+
+class _Stats:
+    """Figures of the samples since the last report: written by the loop, read by the timer."""
+
+    def __init__(self, period_ns):
+        self._period_ns = period_ns
+        self._reset(None)
+
+    def _reset(self, began):
+        self.samples = self.late = self.skipped = 0
+        self.max_gap_ns = 0
+        self.began = began
+        self.last = None
+
+    def add(self, t_ns, now_ns, skipped_ns):
+        self.samples += 1
+        self.skipped += skipped_ns // self._period_ns
+        if now_ns - t_ns > self._period_ns:
+            self.late += 1
+        if self.last is not None:
+            self.max_gap_ns = max(self.max_gap_ns, now_ns - self.last)
+        if self.began is None:
+            self.began = now_ns
+        self.last = now_ns
+
+    def take(self):
+        samples, began, last = self.samples, self.began, self.last
+        figures = {
+            'samples': samples, 'late': self.late, 'skipped': self.skipped,
+            'late_fraction': self.late / samples if samples else 0.0,
+            'rate_hz': (samples - 1) * NS / (last - began) if samples > 1 and last > began
+            else 0.0,
+            'max_gap_s': self.max_gap_ns / NS,
+            'max_gap_periods': self.max_gap_ns / self._period_ns}
+        self._reset(last)
+        return figures
+
+
+def main(args=None):
+    """Run the stream node until SIGINT, SIGTERM or SIGHUP; return the exit status."""
+    stop = threading.Event()
+    signals = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    previous = {sig: signal.signal(sig, lambda signum, frame: stop.set()) for sig in signals}
+    parent = os.getppid() if '--exit-with-parent' in (args or sys.argv) else None
+    node = executor = spinner = None
+    status = 0
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        node = StreamNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+
+        def spin():
+            try:
+                while not stop.is_set() and rclpy.ok():
+                    executor.spin_once(timeout_sec=0.05)
+                    if parent is not None and os.getppid() != parent:
+                        stop.set()  # the planner has gone
+            except ExternalShutdownException:
+                pass
+            finally:
+                stop.set()
+                node._wake.set()
+
+        # Started before the priorities: it gets the helpers' one (use_fifo).
+        spinner = threading.Thread(target=spin, name='executor', daemon=True)
+        spinner.start()
+        values = node._values
+        node.placement = use_cpus(values['stream_cpu_affinity'])
+        priority = values['stream_priority']
+        node.scheduling = use_fifo(priority, helper_priority(priority))
+        if node.scheduling and priority > 0:
+            node.get_logger().warning(f'the sample loop runs with {node.scheduling}')
+        if node.placement:
+            node.get_logger().warning(f'the stream runs on {node.placement}')
+        kind = 'TwistStamped' if values['stamped'] else 'Twist'
+        node.get_logger().info(
+            f'publishing {node._velocity_pub.topic_name} ({kind}) and '
+            f'{node._pose_pub.topic_name} at {values["rate_hz"]!r} Hz, running plans from '
+            f'{node._plan_sub.topic_name}; stop service {node._stop_srv.service_name}; '
+            f'reference at rest at {fmt(values["initial_position"])} m')
+        node._wake.set()
+        status = node.run(stop)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as error:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {error}')
+        status = 1
+    finally:
+        stop.set()
+        use_normal()
+        if node is not None:
+            try:
+                node.publish_zero()
+            except Exception:  # the context is gone already
+                pass
+        if spinner is not None:
+            spinner.join(2.0)
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return status
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
