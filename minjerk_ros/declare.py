@@ -21,6 +21,8 @@ CANONICAL_TYPE = {
     'frame': Parameter.Type.STRING,
     'priority': Parameter.Type.INTEGER,
     'cpus': Parameter.Type.INTEGER_ARRAY,
+    'choice': Parameter.Type.STRING,
+    'node_name': Parameter.Type.STRING,
 }
 
 
@@ -36,6 +38,8 @@ def descriptor(name, spec, read_only=None):
     if spec.kind == 'priority':
         low, high = spec.limits
         descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+    elif spec.kind == 'choice':
+        descriptor.additional_constraints = f'one of {", ".join(spec.limits)}'
     elif spec.limits is not None:
         low, high = spec.limits
         descriptor.floating_point_range = [
@@ -59,3 +63,34 @@ def canonical(parameter):
     if wanted == Parameter.Type.DOUBLE and parameter.type_ == Parameter.Type.INTEGER:
         return Parameter(parameter.name, wanted, float(parameter.value))
     return parameter
+
+
+def declare_parameters(node, names, check=None):
+    """
+    Declare ``names`` of ``params.SPECS`` on ``node``; return their checked values.
+
+    Each is declared writable, checked (``params.check_initial``: ValueError
+    with the reason), stored with its canonical type (``-p rate_hz:=100`` is
+    stored as 100.0), then made read-only where its spec says so; set
+    requests are converted to the canonical types from then on.
+    """
+    values = {}
+    for name in names:
+        spec = params.SPECS[name]
+        default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+        node.declare_parameter(name, default, descriptor(name, spec, read_only=False))
+    if check is not None:
+        check()
+    for name in names:
+        value, reason = params.check_initial(name, node.get_parameter(name).value)
+        if reason:
+            raise ValueError(reason)
+        values[name] = value
+    node.set_parameters([
+        Parameter(name, CANONICAL_TYPE[params.SPECS[name].kind],
+                  list(values[name]) if isinstance(values[name], tuple) else values[name])
+        for name in names])
+    for name in names:
+        if params.SPECS[name].read_only:
+            node.set_descriptor(name, descriptor(name, params.SPECS[name]))
+    return values

@@ -1,79 +1,105 @@
 """
-The minjerk node: minimum-jerk reference velocity on request, at a fixed rate.
+The planner node: minimum-jerk movements on request, run by its stream node.
 
 Parameters describe the next movement; every accepted change is solved at
 once (trajectory.plan), an invalid or unsolvable one is refused with a reason
-and the previous plan stays. ``~/start`` runs the plan, ``~/stop`` brings the
-reference to rest, and a publishing process sends the reference velocity
-(Twist or TwistStamped) and pose at ``rate_hz``, on a fixed grid of the node
-clock. The movement logic (rest / moving / stopping, start instants, the
-grid) is ``reference.Reference``; this module is the ROS adapter.
+and the previous plan stays. ``~/start`` publishes the plan on ``~/plan``
+(``trajectory_msgs/MultiDOFJointTrajectory``, stamped with its start) and
+``~/stop`` asks the stream node to stop. The stream node
+(``stream_node.StreamNode``, ``<name>_stream``: started here as a process of
+its own unless ``stream_node`` names a running one) runs each plan and
+publishes the reference at ``rate_hz``; its ``~/active_plan`` says which
+plan is in force, which this node mirrors (``reference.Mirror``) to re-plan
+from the state really in force and to confirm a start.
 
 Threading and processes
 -----------------------
-* The request thread is whatever spins this node (``main()``: a
-  SingleThreadedExecutor in the main thread; tests: their own executor). It
-  runs every callback: the parameter services (pre-set: canonical types;
-  on-set: ``_validate_parameters`` checks and plans, stores nothing;
-  post-set: ``_commit_parameters`` stores what was accepted), ``~/start``,
-  ``~/stop``, ``/clock`` (rclpy's TimeSource) and the ``~/path`` timer.
-* The stream is a process of its own (``stream.py``, started by
-  ``__init__``, ended by ``stop_stream()`` / ``publish_zero()`` /
-  ``destroy_node()``): a hidden node ``_<name>_stream`` that publishes
-  ``reference_velocity`` and ``reference_pose`` on the names resolved here,
-  on the grid of the same clock, with SCHED_FIFO when the system allows it
-  (its sample loop at ``stream_priority``, its other threads one below).
-  It never plans and never waits for a request:
-  it has an interpreter of its own, so no request holding this process's
-  GIL can delay a sample (BENCHMARKS.md, "Stream timing", has the
-  measurements that rejected a thread in this process). ``Reference``
-  (the same state machine on both sides) hands every new immutable state to
-  it before the state's first instant; the child refuses a state whose
-  first instant it has already sampled, and ``Reference`` plans again.
-* Two helper threads of ``stream.StreamProcess`` read the child's replies
-  and report ended movements (``Reference.settle``). If the child ends
-  unasked, the reader calls ``_on_stream_gone``: requests are refused from
-  then on and ``main()`` exits with status 1.
+* ``main()`` spins this node in a MultiThreadedExecutor. Callback groups:
+  the default one (mutually exclusive) runs the parameter services (they
+  plan), ``~/start`` and the ``~/path`` timer, one at a time; ``~/stop`` has
+  a group of its own, so a stop never waits behind planning; the link group
+  (reentrant) receives ``~/active_plan`` and the stream's replies and never
+  blocks. A start or a stop waits (bounded) for the stream's confirmation,
+  which the link group delivers: a node spun by a SingleThreadedExecutor
+  cannot confirm anything (each wait times out with a refusal).
+* A start publishes its plan with the start instant it has chosen: at rest
+  just after planning, while moving ahead of the predicted planning time
+  (``MARGIN``) and planned from the mirrored state there. The stream takes it
+  only where it continues the reference; refused (the instant has passed),
+  it is planned again from a later instant, ``MAX_ATTEMPTS`` in all.
+* ``_command_lock`` orders what reaches the stream: a stop cancels a start
+  still planning (its reply says so) and waits for a plan already sent to be
+  confirmed before it asks, so a plan never starts after a stop.
+* A daemon thread waits for the stream process; if it ends unasked, requests
+  are refused from then on and ``main()`` exits with status 1.
 """
 
+import json
+import os
 import re
 import signal
+import subprocess
 import sys
+import tempfile
 import threading
 
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
-from minjerk_ros import motion, params, request_plans
-from minjerk_ros.declare import CANONICAL_TYPE, canonical, descriptor
-from minjerk_ros.messages import hold_message, plan_message
-from minjerk_ros.reference import fmt as _fmt, Movement, NS, plan_summary, Reference
-from minjerk_ros.replies import ResendOnTimeout
-from minjerk_ros.stream import StreamGone, StreamProcess
+from minjerk_ros import dds_transport, motion, params, request_plans
+from minjerk_ros.declare import canonical, declare_parameters
+from minjerk_ros.messages import plan_message, stamp_nanoseconds, trajectory_from_message
+from minjerk_ros.reference import fmt as _fmt, Mirror, Movement, NS, plan_summary, \
+    Reference, Rest
+from minjerk_ros.stream_node import PARAMETERS as STREAM_PARAMETERS, PLAN_QOS
 from nav_msgs.msg import Path
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, \
-    SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException, ParameterNotDeclaredException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
+from rclpy.time import Time
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 NODE_NAME = 'minjerk'
 PATH_SAMPLES_MAX = 101  # poses in ~/path, evenly spaced in time
 PATH_PERIOD = 0.05  # s, how soon ~/path follows an accepted plan, at the latest
-# s, longest wait at shutdown for subscribers to acknowledge the final zero. Fast DDS
-# readers acknowledge on the writer's next heartbeat (every 3 s by default), so a
-# longer wait only delays the exit: without one the zero still reached every
-# subscriber in the tests (it is written by publish()); this covers a retransmission.
-ACK_TIMEOUT = 0.1
-def _stamp(nanoseconds):
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+MAX_ATTEMPTS = 5  # plans sent for one start before it is refused
+MARGIN = 1.25  # predicted planning time of a re-plan = MARGIN * the last one measured
+DELIVERY_NS = 2_000_000  # first lead for a plan to reach the stream, beyond one period
+DELIVERY_MAX_NS = 200_000_000
+CONFIRM_TIMEOUT = 2.0  # s, longest wait for the stream to confirm a plan or answer a stop
+STREAM_START_TIMEOUT = 30.0  # s for a started stream to come up
+EXIT_TIMEOUT = 1.5  # s for the stream process to exit when asked, then it is killed
+# Parameters the stream node needs, forwarded to it when they change here.
+FORWARDED = ('frame_id', 'publish_when_idle', 'stop_duration', 'max_velocity',
+             'max_acceleration')
+SWITCH_INTERVAL = 0.001  # s: a stop's thread gets the interpreter soon while one plans
+_STAMP = re.compile(r'~/active_plan stamp (\d+)\.(\d{9}) s')
+
+
+def ros_argument_sections(argv):
+    """Return the tokens of every ``--ros-args`` section of a command line, in order."""
+    tokens, inside = [], False
+    for token in argv:
+        if token == '--ros-args':
+            inside = True
+        elif token == '--':
+            inside = False
+        elif inside:
+            tokens.append(token)
+    return tokens
+
+
+def _yaml(value):
+    """Return a parameter value as the YAML text of a ``-p`` rule (JSON is YAML)."""
+    return json.dumps(list(value) if isinstance(value, tuple) else value)
 
 
 class _UnknownParameters(ParameterNotDeclaredException):
@@ -84,13 +110,22 @@ class _UnknownParameters(ParameterNotDeclaredException):
         Exception.__init__(self, message)
 
 
+class _Sent:
+    """A plan sent to the stream and its confirmation (``result``: True, False, None)."""
+
+    def __init__(self, msg, baseline):
+        self.msg = msg
+        self.baseline = baseline  # the ~/active_plan in force when it was sent
+        self.result = None
+
+
 class MinJerkNode(Node):
-    """Plan minimum-jerk movements on request and publish their reference velocity."""
+    """Plan minimum-jerk movements on request; a stream node runs them."""
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
-        # The command lines this node's parameters come from, read again at start-up
-        # for what ROS 2 changes silently (_check_overrides): its own cli_args and,
-        # as rclpy.init takes them by default, the process's arguments.
+        # The command lines this node's parameters come from: its own cli_args and,
+        # as rclpy.init takes them by default, the process's arguments (the stream
+        # process is given the same ROS arguments; _check_overrides reads them too).
         self._ros_argv = list(kwargs.get('cli_args') or ()) + (
             list(sys.argv) if kwargs.get('use_global_arguments', True) else [])
         try:
@@ -104,7 +139,9 @@ class MinJerkNode(Node):
         self._path_msg = Path()
         self._path_poses = []
         self._staged = {}  # thread id -> what _validate_parameters accepted, to commit
-        self._stream = None
+        self._process = None
+        self._profile = None  # the DDS profile file written for the stream process
+        self._closing = False
         self._stream_lost = False  # the exit status once the stream ended unasked
         try:
             self._setup()
@@ -115,18 +152,7 @@ class MinJerkNode(Node):
     # --- setup ----------------------------------------------------------------
 
     def _setup(self):
-        # Read-only parameters are declared writable, stored with their canonical
-        # type below (-p rate_hz:=100 is stored as 100.0), then made read-only.
-        for name, spec in params.SPECS.items():
-            default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
-            self.declare_parameter(name, default, descriptor(name, spec, read_only=False))
-        self._check_overrides()
-        values = {}
-        for name in params.SPECS:
-            value, reason = params.check_initial(name, self.get_parameter(name).value)
-            if reason:
-                raise ValueError(reason)
-            values[name] = value
+        values = declare_parameters(self, tuple(params.SPECS), check=self._check_overrides)
         # At start-up the values change from the defaults: a goal of another dimension
         # needs its via points from the same files and rules.
         given = set(self._parameter_overrides) & set(params.SPECS)
@@ -136,89 +162,173 @@ class MinJerkNode(Node):
             raise ValueError(reason)
         self._values = values
         self._period_ns = int(round(NS / values['rate_hz']))
-        self._reference = Reference(values['initial_position'], self._period_ns,
-                                    self._now_ns, plan=request_plans.plan_on_grid)
+        self._delivery_ns = self._period_ns + DELIVERY_NS
+        self._planning_ns = 0  # the last re-plan's planning time
+        self._reference = Mirror(values['initial_position'], self._now_ns)
+        self._dim = len(values['initial_position'])
+        self._echo = None  # the last ~/active_plan message
+        self._echoes = 0  # ~/active_plan messages received
+        self._command_lock = threading.Lock()
+        self._generation = 0  # + 1 on every stop: a start planned before it is cancelled
+        self._sent = None  # the last plan sent, until the stream has confirmed it
+
+        own = not values['stream_node']
+        name = f'{self.get_name()}_stream' if own else values['stream_node']
+        self._stream_name = name if name.startswith('/') else \
+            f'{self.get_namespace().rstrip("/")}/{name}'
+        if own:
+            self._start_stream_process(values)
         self._pending = self._plan_next(values)
-        # Store our parameters with their canonical types ([] as double[], 100 as 100.0).
-        self.set_parameters([
-            Parameter(name, CANONICAL_TYPE[spec.kind],
-                      list(values[name]) if isinstance(values[name], tuple) else values[name])
-            for name, spec in params.SPECS.items()])
-        for name, spec in params.SPECS.items():
-            if spec.read_only:
-                self.set_descriptor(name, descriptor(name, spec))
+
         self.add_pre_set_parameters_callback(self._on_pre_set_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._commit_parameters)
 
-        self._stamped = values['stamped']
-        # Published by the stream process, on the names resolved here (remaps apply).
-        self._velocity_topic = self.resolve_topic_name('reference_velocity')
-        self._pose_topic = self.resolve_topic_name('reference_pose')
+        self._link_group = ReentrantCallbackGroup()
+        self._stop_group = MutuallyExclusiveCallbackGroup()
         self._path_pub = self.create_publisher(
             Path, '~/path', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        # ~/plan: the movement that runs, stamped with its start on the node clock;
-        # ~/plan_preview: the accepted plan ~/start would run from rest, stamp zero.
-        plan_qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._plan_pub = self.create_publisher(MultiDOFJointTrajectory, '~/plan', plan_qos)
-        self._plan_last = None  # (build, what, start_ns) of the last ~/plan message
+        # ~/plan: every plan sent to the stream, stamped with its start on the node
+        # clock; ~/plan_preview: the accepted plan ~/start would run from rest, stamp 0.
+        self._plan_pub = self.create_publisher(MultiDOFJointTrajectory, '~/plan', PLAN_QOS)
+        self._plan_last = None  # (trajectory or msg, start_ns) of the last ~/plan message
         self._preview_pub = self.create_publisher(
-            MultiDOFJointTrajectory, '~/plan_preview', plan_qos)
+            MultiDOFJointTrajectory, '~/plan_preview', PLAN_QOS)
+        self._echo_sub = self.create_subscription(
+            MultiDOFJointTrajectory, f'{self._stream_name}/active_plan', self._on_echo,
+            PLAN_QOS, callback_group=self._link_group)
+        self._stream_stop = self.create_client(
+            Trigger, f'{self._stream_name}/stop', callback_group=self._link_group)
+        self._stream_parameters = AsyncParameterClient(
+            self, self._stream_name, callback_group=self._link_group)
         self._trigger_services = [
             self.create_service(Trigger, '~/start', self._on_start),
-            self.create_service(Trigger, '~/stop', self._on_stop)]
+            self.create_service(Trigger, '~/stop', self._on_stop,
+                                callback_group=self._stop_group)]
         # ~/path takes about a millisecond to serialise: sent from its own timer on
-        # the steady clock (so also while a simulated clock is paused), at most
-        # every PATH_PERIOD, never by the stream.
+        # the steady clock (so also while a simulated clock is paused).
         self._path_timer = self.create_timer(
             PATH_PERIOD, self._flush_path, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._publish_path(self._pending, self._now_ns())
         self._flush_path()
         self._preview_pub.publish(plan_message(self._pending, values['frame_id'], 0))
-
-        # Replies that time out in rmw (a client matched late) are sent again (replies.py).
-        self._replies = ResendOnTimeout(self)
-
-        # The stream: a process of its own, fed the Reference's states (stream.py).
-        self._stream = StreamProcess({
-            'name': self.get_name(), 'namespace': self.get_namespace(),
-            'velocity_topic': self._velocity_topic, 'pose_topic': self._pose_topic,
-            'stamped': self._stamped, 'period_ns': self._period_ns,
-            'position': list(values['initial_position']),
-            'use_sim_time': self.get_parameter('use_sim_time').value,
-            'priority': values['stream_priority'],
-            'cpus': values['stream_cpu_affinity'],
-            'values': {'publish_when_idle': values['publish_when_idle'],
-                       'frame_id': values['frame_id']},
-        }, self._reference.settle, self._on_stream_gone, self._on_stream_log)
-        self._reference.attach(self._stream)
-        # A context shut down without destroy_node() ends the publishing process too.
+        # A context shut down without destroy_node() ends the stream process too.
         self.context.on_shutdown(self.stop_stream)
-        if self._stream.scheduling:
-            how = self._stream.scheduling
-            if values['stream_priority'] > 0:
-                self.get_logger().warning(f'the publishing process runs with {how}')
+
+        if own:
+            stream = (f'stream node {self._stream_name} (process {self._process.pid}, '
+                      f'stream_transport {values["stream_transport"]}: '
+                      f'{self._transport})')
         else:
-            how = f'SCHED_FIFO priority {values["stream_priority"]}'
-        where = ''
-        if self._stream.placement:
-            self.get_logger().warning(
-                f'the publishing process runs on {self._stream.placement}')
-        elif values['stream_cpu_affinity']:
-            where = f' on CPUs {list(values["stream_cpu_affinity"])}'
-        kind = 'TwistStamped' if self._stamped else 'Twist'
+            stream = f'stream node {self._stream_name} (running on its own)'
         self.get_logger().info(
-            f'publishing {self._velocity_topic} ({kind}) and '
-            f'{self._pose_topic} at {values["rate_hz"]!r} Hz from process '
-            f'{self._stream.pid} ({how.split(":")[0]}{where}, over '
-            f'{self._stream.transport}), '
-            f'services {", ".join(srv.service_name for srv in self._trigger_services)}, '
-            f'plan on {self._path_pub.topic_name}; reference at rest at '
-            f'{_fmt(values["initial_position"])} m; next movement to '
+            f'plans on {self._plan_pub.topic_name}, run by {stream}; services '
+            f'{", ".join(srv.service_name for srv in self._trigger_services)}; reference '
+            f'at rest at {_fmt(values["initial_position"])} m; next movement to '
             f'{_fmt(values["goal"])} m: {plan_summary(self._pending)}')
+
+    def _start_stream_process(self, values):
+        """Start ``minjerk_stream`` as ``<name>_stream`` with this node's ROS arguments."""
+        namespace, _, name = self._stream_name.rpartition('/')
+        # Ours first (rcl takes the first matching remap), the user's next (their
+        # remaps, params files, --log-level, --enclave), our values last (a later -p
+        # wins): the stream runs with what this node validated.
+        ros_args = ['--ros-args', '-r', f'__node:={name}', '-r', f'__ns:={namespace or "/"}',
+                    '-r', f'plan:={self.resolve_topic_name("~/plan")}']
+        ros_args += ros_argument_sections(self._ros_argv)
+        ros_args.append('--ros-args')
+        for parameter in STREAM_PARAMETERS:
+            ros_args += ['-p', f'{parameter}:={_yaml(values[parameter])}']
+        ros_args += ['-p', f'use_sim_time:={_yaml(self.get_parameter("use_sim_time").value)}']
+        env = dict(os.environ)
+        package_root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        env['PYTHONPATH'] = os.pathsep.join(
+            p for p in (package_root, env.get('PYTHONPATH', '')) if p)
+        self._transport = 'the middleware as configured'
+        if values['stream_transport'] == 'udp':
+            updates, profile, self._transport = dds_transport.stream_environment(env)
+            env.update(updates)
+            if profile is not None:
+                handle, self._profile = tempfile.mkstemp(prefix='minjerk_stream_', suffix='.xml')
+                with os.fdopen(handle, 'w') as file:
+                    file.write(profile)
+                env['FASTRTPS_DEFAULT_PROFILES_FILE'] = self._profile
+        self._process = subprocess.Popen(
+            [sys.executable, '-m', 'minjerk_ros.stream_node', '--exit-with-parent', *ros_args],
+            env=env, stdin=subprocess.DEVNULL)
+        threading.Thread(target=self._watch_stream, name='stream watch', daemon=True).start()
+
+    def _watch_stream(self):
+        status = self._process.wait()
+        if self._profile is not None:
+            try:
+                os.unlink(self._profile)
+            except OSError:
+                pass
+        if not self._closing:
+            # No stream means no reference: say so loudly; main() ends the node.
+            self.get_logger().fatal(
+                f'the stream process {self._stream_name} (pid {self._process.pid}) ended '
+                f'unexpectedly, exit status {status!r}: reference_velocity is no longer '
+                f'published; the node shuts down')
+            self._stream_lost = status
+            with self._command_lock:
+                if self._sent is not None:
+                    self._sent.result = False
+            self._reference.adopt(self._reference.state)  # wakes every waiting request
+
+    def wait_for_stream(self, timeout=STREAM_START_TIMEOUT):
+        """Wait until the stream node's ~/active_plan has been received; return True then."""
+        return self._reference.wait_for(
+            lambda: self._echo is not None or not self.stream_alive, timeout) and \
+            self.stream_alive
 
     def _now_ns(self):
         return self.get_clock().now().nanoseconds
+
+    # --- the stream's plan in force -----------------------------------------------
+
+    def _on_echo(self, msg):
+        """Mirror the stream's ~/active_plan; confirm or refuse the plan sent last."""
+        previous = self._echo
+        try:
+            state = self._state_of(msg, previous)
+        except ValueError as error:
+            self.get_logger().error(f'{self._stream_name}/active_plan unreadable: {error}')
+            return
+        with self._command_lock:
+            sent = self._sent
+            if sent is not None:
+                if msg.header.stamp == sent.msg.header.stamp and msg.points == sent.msg.points:
+                    sent.result = True
+                elif sent.baseline is not None and msg.header.stamp == sent.baseline.header.stamp \
+                        and msg.points == sent.baseline.points:
+                    sent.result = False  # the stream said again what runs: refused
+                if sent.result is not None:
+                    self._sent = None
+            self._echo = msg
+            self._echoes += 1
+        if state is None:  # the same plan again: the state in force is unchanged
+            self._reference.adopt(self._reference._state)
+        else:
+            self._reference.adopt(state)
+
+    def _state_of(self, msg, previous):
+        """Return the Movement or Rest of an ~/active_plan message (None: unchanged)."""
+        if previous is not None and msg.header.stamp == previous.header.stamp and \
+                msg.points == previous.points:
+            return None
+        start_ns = stamp_nanoseconds(msg.header.stamp)
+        current = self._reference.state
+        if len(msg.points) == 1:
+            t = msg.points[0].transforms[0].translation
+            after = current if isinstance(current, Movement) else None
+            return Rest((t.x, t.y, t.z), self._dim, after, start_ns or None, None)
+        trajectory = trajectory_from_message(msg)
+        if trajectory.dim < self._dim:
+            trajectory = trajectory_from_message(msg, self._dim)
+        self._dim = trajectory.dim
+        return Movement(trajectory, start_ns, 'moving', None)
 
     # --- parameters -----------------------------------------------------------
 
@@ -275,8 +385,9 @@ class MinJerkNode(Node):
     def _commit_parameters(self, parameters):
         """Post-set callback: rclpy has stored the values; take what was validated."""
         for parameter in parameters:
-            if parameter.name == 'use_sim_time' and self._stream is not None:
-                self._stream.set_sim_time(parameter.value)
+            if parameter.name == 'use_sim_time' and self.stream_alive and \
+                    self._process is not None:
+                self._stream_parameters.set_parameters([parameter])
         staged = self._staged.pop(threading.get_ident(), None)
         if staged is None or staged[0] != tuple(p.name for p in parameters):
             return  # not ours (declarations, foreign parameters)
@@ -285,14 +396,17 @@ class MinJerkNode(Node):
         if reframed:
             with self._path_lock:
                 self._path_cache = (None, None, None)
+        self._forward(values)
         self._values = values
-        self._stream.set_values(values)
         self._pending = trajectory
         self._preview_pub.publish(plan_message(trajectory, values['frame_id'], 0))
         if reframed and not replan and self._path_last is not None:
             self._publish_path(*self._path_last)  # again, in the new frame
         if reframed and self._plan_last is not None:
-            self._publish_plan(*self._plan_last)  # latched: late joiners get the new frame
+            # Latched: late joiners get the new frame (the stream ignores the plan in force).
+            msg, _ = self._plan_last
+            msg.header.frame_id = values['frame_id']
+            self._plan_pub.publish(msg)
         if replan:
             self._publish_path(trajectory, self._now_ns())
             self.get_logger().info(
@@ -337,136 +451,200 @@ class MinJerkNode(Node):
         return clock.ros_time_is_active and clock.now().nanoseconds == 0
 
     def _refuse_without_stream(self, response, what):
-        """Refuse a request once the publishing process has gone; True if refused."""
+        """Refuse a request once the stream process has gone; True if refused."""
         if self.stream_alive:
             return False
         response.success = False
-        response.message = (f'not {what}: the publishing process has ended (exit status '
+        response.message = (f'not {what}: the stream process has ended (exit status '
                             f'{self._stream_lost!r}); restart the node')
         self.get_logger().error(response.message)
         return True
+
+    def _refused(self, response, message, level='warning'):
+        response.success = False
+        response.message = message
+        getattr(self.get_logger(), level)(message)
+        return response
 
     def _on_start(self, request, response):
         if self._refuse_without_stream(response, 'started'):
             return response
         if self._no_clock_yet():
-            response.success = False
-            response.message = ('not started: use_sim_time is true and no /clock message '
-                                'has been received yet (the node clock reads 0); start the '
-                                'clock source first')
-            self.get_logger().warning(response.message)
-            return response
+            return self._refused(response, (
+                'not started: use_sim_time is true and no /clock message has been received '
+                'yet (the node clock reads 0); start the clock source first'))
+        if self._echo is None and not self.wait_for_stream(CONFIRM_TIMEOUT):
+            return self._refused(response, (
+                f'not started: the stream node {self._stream_name} has not published its '
+                f'~/active_plan yet (is it running, its plan topic remapped to '
+                f'{self._plan_pub.topic_name}?)'))
         values = self._values
-        goal = values['goal']
-
-        def planner(start, velocity, acceleration):
-            return self._plan_within_limits(values, start, velocity, acceleration)
-
+        generation = self._generation
         try:
-            outcome = self._reference.start(
-                len(goal), planner, start=values['start'] or None, ready=self._pending)
-        except (ValueError, StreamGone) as error:  # PlanningError is a ValueError
-            response.success = False
-            response.message = f'not started: {error}'
-            self.get_logger().warning(response.message)
-            return response
-        movement = outcome.state
-        trajectory = movement.trajectory
-        self._publish_path(trajectory, movement.start_ns)
-        stamp = self._publish_plan(plan_message, trajectory, movement.start_ns)
-        how = ', re-planned from the moving reference' if outcome.replanned else ''
+            outcome = self._send_start(values, generation)
+        except ValueError as error:  # PlanningError is a ValueError
+            return self._refused(response, f'not started: {error}')
+        if outcome is None:
+            return self._refused(response, 'not started: cancelled by ~/stop', 'info')
+        trajectory, start_ns, replanned = outcome
+        self._publish_path(trajectory, start_ns)
+        how = ', re-planned from the moving reference' if replanned else ''
         response.success = True
         chosen = request_plans.chosen_duration_note(values)
         response.message = (f'started to {_fmt(trajectory.goal)} m: '
-                            f'{plan_summary(trajectory)}{chosen}{how}; {stamp}')
+                            f'{plan_summary(trajectory)}{chosen}{how}; '
+                            f'~/plan stamp {start_ns // NS}.{start_ns % NS:09d} s')
         self.get_logger().info(response.message)
         return response
+
+    def _send_start(self, values, generation):
+        """
+        Plan, send and confirm a start; return (trajectory, start_ns, replanned).
+
+        None if a stop came meanwhile. Raises ValueError with the reason when it
+        cannot be planned or the stream refused it ``MAX_ATTEMPTS`` times.
+        """
+        dim = len(values['goal'])
+        what = 'moving reference'
+        reasons = []
+        for _ in range(MAX_ATTEMPTS):
+            state = self._reference.state
+            began = self._now_ns()
+            lead = self._delivery_ns
+            moving = isinstance(state, Movement) and not Reference.ends_by(
+                state, began + lead + int(MARGIN * self._planning_ns))
+            if moving:
+                start_ns = began + lead + int(MARGIN * self._planning_ns)
+                p, v, a = Reference.state_at(state, start_ns)
+                trajectory = self._plan_within_limits(
+                    values, motion.project(p, dim, what),
+                    motion.project(v, dim, 'velocity of the ' + what),
+                    motion.project(a, dim, 'acceleration of the ' + what))
+                finished = self._now_ns()
+                self._planning_ns = finished - began
+                if finished + lead > start_ns:
+                    reasons.append(f'planning took {(finished - began) * 1e-6:.1f} ms, '
+                                   f'longer than predicted')
+                    continue  # again from a later instant
+            else:
+                rest = Reference.rest_of(state, began)
+                if values['start']:
+                    origin = np.asarray(values['start'], dtype=float)
+                else:
+                    origin = motion.project(rest.position, dim, 'current reference position')
+                ready = self._pending
+                trajectory = ready if np.array_equal(ready.start, origin) else \
+                    self._plan_within_limits(values, origin)
+                start_ns = self._now_ns() + lead
+            msg = plan_message(trajectory, values['frame_id'], start_ns)
+            with self._command_lock:
+                if self._generation != generation or not self.stream_alive:
+                    return None
+                sent = self._sent = _Sent(msg, self._echo)
+                self._plan_pub.publish(msg)
+                self._plan_last = (msg, start_ns)
+            self._reference.wait_for(lambda: sent.result is not None, CONFIRM_TIMEOUT)
+            if sent.result:
+                self._delivery_ns = max(self._period_ns + DELIVERY_NS,
+                                        self._delivery_ns * 15 // 16)
+                return trajectory, start_ns, moving
+            if sent.result is None:
+                with self._command_lock:
+                    if self._sent is sent:
+                        self._sent = None
+                raise ValueError(f'the stream node {self._stream_name} did not confirm the '
+                                 f'plan within {CONFIRM_TIMEOUT!r} s')
+            if self._generation != generation:
+                return None
+            reasons.append('the stream had passed its start instant')
+            self._delivery_ns = min(DELIVERY_MAX_NS, self._delivery_ns * 2)
+        raise ValueError(f'{MAX_ATTEMPTS} plans in a row came too late for the stream '
+                         f'({reasons[-1]}); the reference goes on unchanged')
 
     def _on_stop(self, request, response):
         if self._refuse_without_stream(response, 'stopped'):
             return response
-        values = self._values
-        limits = request_plans.limits_of(values)
-        reasons = []  # why the stop cannot respect the limits ('' when it does)
-
-        def stopper(p, v, a):
-            trajectory, reason = request_plans.stop_within_limits(
-                p, v, a, limits, values['stop_duration'])
-            reasons.append(reason)
-            return trajectory
-
-        try:
-            outcome = self._reference.stop(values['stop_duration'],
-                                           stopper if limits.active else None)
-        except (ValueError, StreamGone) as error:  # PlanningOverrun: kept overrunning
-            response.success = False
-            response.message = f'not stopped: {error}'
-            self.get_logger().error(response.message)
-            return response
-        state = outcome.state
-        if isinstance(state, Movement):
-            self._publish_path(state.trajectory, state.start_ns)
-            stamp = self._publish_plan(plan_message, state.trajectory, state.start_ns)
-            how = ''
-            if reasons:
-                how = (f' (it cannot keep within the limits: {reasons[-1]})' if reasons[-1] else
-                       f' (the shortest stop within {request_plans.describe_limits(limits)})')
-            response.message = (f'stopping in {state.trajectory.duration!r} s{how}, at rest at '
-                                f'{_fmt(state.trajectory.goal)} m; {stamp}')
-        elif outcome.replanned:
-            stamp = self._publish_plan(hold_message, state.position[:state.dim], state.start_ns)
-            response.message = f'stopped at {_fmt(state.position[:state.dim])} m; {stamp}'
-        else:
-            response.message = f'already at rest at {_fmt(state.position[:state.dim])} m'
-        response.success = True
+        with self._command_lock:
+            self._generation += 1  # a start still planning never sends its plan
+            sent = self._sent
+        if sent is not None:  # sent before this stop: it runs first, then stops
+            self._reference.wait_for(lambda: sent.result is not None, CONFIRM_TIMEOUT)
+        done = threading.Event()
+        future = self._stream_stop.call_async(Trigger.Request())
+        future.add_done_callback(lambda _: done.set())
+        if not (future.done() or done.wait(CONFIRM_TIMEOUT)) or future.result() is None:
+            future.cancel()
+            return self._refused(response, (
+                f'not stopped: the stream node {self._stream_name} did not answer its ~/stop '
+                f'within {CONFIRM_TIMEOUT!r} s'), 'error')
+        reply = future.result()
+        response.success = reply.success
+        response.message = reply.message.replace('~/active_plan stamp', '~/plan stamp')
+        found = _STAMP.search(reply.message)
+        if found:
+            stamp = int(found.group(1)) * NS + int(found.group(2))
+            self._reference.wait_for(
+                lambda: self._echo is not None and
+                stamp_nanoseconds(self._echo.header.stamp) == stamp, CONFIRM_TIMEOUT)
+            state = self._reference.state
+            if isinstance(state, Movement) and state.start_ns == stamp:
+                state = state._replace(kind='stopping')
+                self._reference.adopt(state)
+            with self._command_lock:
+                echo = self._echo
+                if self._sent is None and echo is not None and \
+                        stamp_nanoseconds(echo.header.stamp) == stamp:
+                    # ~/plan shows the stop too (the stream ignores the plan in force).
+                    self._plan_pub.publish(echo)
+                    self._plan_last = (echo, stamp)
+            if isinstance(state, Movement) and state.start_ns == stamp:
+                self._publish_path(state.trajectory, stamp)
         self.get_logger().info(response.message)
         return response
 
-    # --- the stream process -----------------------------------------------------
+    # --- the stream -------------------------------------------------------------
 
-    def _on_stream_log(self, severity, text):
-        # (stream.StreamProcess's thread for movement ends.) What the stream has to say.
-        # One call site per severity: rclpy's logger raises ValueError when one call
-        # site logs at another severity than the first time (an 'info' movement end,
-        # then a 'warning' late resume, ended this thread: a loaded pair at a43dcae).
-        logger = self.get_logger()
-        if severity == 'warning':
-            logger.warning(text)
-        elif severity == 'error':
-            logger.error(text)
-        else:
-            logger.info(text)
-
-    def _on_stream_gone(self, status):
-        # (stream.StreamProcess's reader thread.) No stream means no reference: say so
-        # loudly; main() ends the node, a controller sees the topic stop. The log
-        # first: main() may exit as soon as the flag is set, and this thread (a
-        # daemon) with it - a loaded suite lost the message that way.
-        self.get_logger().fatal(
-            f'the publishing process (pid {self._stream.pid}) ended unexpectedly, exit status '
-            f'{status!r}: reference_velocity is no longer published; the node shuts down')
-        self._stream_lost = status
+    def _forward(self, values):
+        """Give the stream node the changed values it uses; wait (bounded) for its answer."""
+        changed = [Parameter(name, value=values[name]) for name in FORWARDED
+                   if values[name] != self._values[name]]
+        if not changed or not self.stream_alive:
+            return
+        done = threading.Event()
+        future = self._stream_parameters.set_parameters(changed)
+        future.add_done_callback(lambda _: done.set())
+        if not (future.done() or done.wait(CONFIRM_TIMEOUT)):
+            self.get_logger().error(
+                f'{self._stream_name} did not confirm '
+                f'{", ".join(p.name for p in changed)} within {CONFIRM_TIMEOUT!r} s')
+            return
+        for parameter, result in zip(changed, future.result().results):
+            if not result.successful:
+                self.get_logger().error(f'{self._stream_name} refused {parameter.name}: '
+                                        f'{result.reason}')
 
     @property
     def stream_alive(self):
-        """Return False once the publishing process has ended without being asked to."""
+        """Return False once the stream process has ended without being asked to."""
         return self._stream_lost is False
 
-    def stop_stream(self, final_zero=False, acked_timeout=0.0):
-        """End the stream process (idempotent), after one zero velocity if ``final_zero``."""
-        stream = self._stream
-        if stream is not None:
-            stream.close(final_zero, acked_timeout)
+    @property
+    def stream_name(self):
+        """Return the fully qualified name of the stream node that runs the plans."""
+        return self._stream_name
 
-    def publish_zero(self, acked_timeout=0.0):
-        """
-        End the stream with one zero velocity (shutdown).
-
-        With ``acked_timeout`` > 0 (seconds), wait up to that long until every
-        subscriber has acknowledged it: at shutdown the process would otherwise
-        exit before the zero leaves.
-        """
-        self.stop_stream(final_zero=True, acked_timeout=acked_timeout)
+    def stop_stream(self, timeout=EXIT_TIMEOUT):
+        """End the stream process this node started (idempotent); it publishes a final zero."""
+        self._closing = True
+        process = self._process
+        if process is None or process.poll() is not None:
+            return
+        process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(timeout)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout)
 
     def destroy_node(self):
         """End the stream process, then destroy the node."""
@@ -476,13 +654,6 @@ class MinJerkNode(Node):
     def _plan_within_limits(self, values, start, velocity=None, acceleration=None):
         """Plan ``values`` from a state within the limits (request_plans; tests wrap it)."""
         return request_plans.movement_within_limits(values, start, velocity, acceleration)
-
-    def _publish_plan(self, build, what, start_ns):
-        """Publish ``build(what, frame_id, start_ns)`` on ~/plan; return its stamp as text."""
-        self._plan_last = (build, what, start_ns)  # published again on a frame_id change
-        self._plan_pub.publish(build(what, self._values['frame_id'], start_ns))
-        # Exact, so a client can tell this plan from earlier ones (client.py).
-        return f'~/plan stamp {start_ns // NS}.{start_ns % NS:09d} s'
 
     def _publish_path(self, trajectory, start_ns):
         """Queue the sampled plan for ~/path, sent within PATH_PERIOD (_flush_path)."""
@@ -499,9 +670,9 @@ class MinJerkNode(Node):
             if cached is not trajectory:
                 path, offsets = self._build_path(trajectory)
                 self._path_cache = (trajectory, offsets, path)
-            path.header.stamp = _stamp(start_ns)
+            path.header.stamp = Time(nanoseconds=start_ns).to_msg()
             for pose, offset in zip(path.poses, offsets):
-                pose.header.stamp = _stamp(start_ns + offset)
+                pose.header.stamp = Time(nanoseconds=start_ns + offset).to_msg()
             self._path_pub.publish(path)
 
     def _build_path(self, trajectory):
@@ -552,28 +723,8 @@ class MinJerkNode(Node):
 
     @property
     def stream_pid(self):
-        """Return the process id of the publishing process."""
-        return self._stream.pid
-
-    @property
-    def stream_scheduling(self):
-        """Return '' if the publishing process has SCHED_FIFO at stream_priority, else why not."""
-        return self._stream.scheduling
-
-    @property
-    def stream_placement(self):
-        """Return '' if the publishing process runs on stream_cpu_affinity's CPUs, else why not."""
-        return self._stream.placement
-
-    @property
-    def stream_transport(self):
-        """Return the publishing process's DDS transport in words (dds_transport)."""
-        return self._stream.transport
-
-    @property
-    def last_sample_ns(self):
-        """Return the grid instant of the stream's last sample (ns), None before the first."""
-        return self._reference.last_sample_ns
+        """Return the process id of the stream process this node started (None if none)."""
+        return None if self._process is None else self._process.pid
 
 
 def _one_line(error):
@@ -583,19 +734,17 @@ def _one_line(error):
 
 
 def main(args=None):
-    """Run the node until SIGINT or SIGTERM; return the exit status."""
-    # rclpy's own handlers shut the context down from the signal, so the final zero
-    # velocity could not be published (and SIGTERM can surface as an RCLError).
-    # Ours only ask the spin loop to end.
+    """Run the node until SIGINT, SIGTERM or SIGHUP; return the exit status."""
+    # rclpy's own handlers shut the context down from the signal, before the stream
+    # could publish its final zero. Ours only ask the spin loop to end.
     requested = []
-
-    def request_exit(signum, frame):
-        requested.append(signum)
-
-    previous = {sig: signal.signal(sig, request_exit) for sig in (signal.SIGINT, signal.SIGTERM)}
+    signals = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    previous = {sig: signal.signal(sig, lambda signum, frame: requested.append(signum))
+                for sig in signals}
     node = None
     executor = None
     status = 0
+    sys.setswitchinterval(SWITCH_INTERVAL)
     try:
         # rcl logs its own '[ERROR] ... [rcl]: Failed to parse ...' before raising;
         # the one line below says it better.
@@ -605,7 +754,9 @@ def main(args=None):
         finally:
             rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.UNSET)
         node = MinJerkNode()
-        executor = SingleThreadedExecutor()
+        # Threads: one start or parameter set, one stop, and the link group's
+        # confirmations and replies that both wait for.
+        executor = MultiThreadedExecutor(num_threads=6)
         executor.add_node(node)
         while not requested and rclpy.ok() and node.stream_alive:
             executor.spin_once(timeout_sec=0.1)
@@ -622,14 +773,25 @@ def main(args=None):
               file=sys.stderr)
         status = 1
     finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
         if node is not None:
-            node.publish_zero(acked_timeout=ACK_TIMEOUT)
+            with node._command_lock:
+                node._generation += 1  # a plan being computed never starts
+            node.stop_stream()  # its final zero first
+        if executor is not None:
+            executor.shutdown(timeout_sec=0.5)
+        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+    busy = [t for t in threading.enumerate() if t is not threading.main_thread() and
+            not t.daemon and t.is_alive()]
+    if busy:
+        # An executor thread still planning (concurrent.futures joins its threads at
+        # exit): its plan is cancelled, so leave without it.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
     return status
 
 

@@ -77,6 +77,16 @@ SPECS = {
         'CPUs (indices from 0) the process that publishes reference_velocity and '
         'reference_pose may run on; empty = any CPU. Where one of them is not available to '
         'the node the node warns and streams on any CPU.'),
+    'stream_node': Spec(
+        'node_name', '', True, '', None,
+        'Name of the stream node that runs the plans: empty = start one, <node>_stream, as '
+        'a process of its own; otherwise a minjerk_stream already running (e.g. on the '
+        "robot's computer), its plan topic remapped to this node's ~/plan."),
+    'stream_transport': Spec(
+        'choice', 'udp', True, '', ('udp', 'default'),
+        'DDS transport of the stream process this node starts: udp = Fast DDS over UDP '
+        'only (no shared memory: opening its port can stall a publisher 333 ms, Fast-DDS '
+        'issue 6535); default = the middleware as configured.'),
 }
 
 # Shortest duration a movement may be given (duration 0 asks for the shortest
@@ -218,6 +228,16 @@ def check_value(name, value):
     if spec.kind == 'bool':
         if not isinstance(value, bool):
             return None, f'{name}: expected true or false, got {value!r}'
+        return value, ''
+    if spec.kind == 'choice':
+        if value not in spec.limits:
+            return None, (f'{name}={value!r}: must be one of '
+                          f'{", ".join(map(repr, spec.limits))}')
+        return value, ''
+    if spec.kind == 'node_name':
+        if not isinstance(value, str) or not re.fullmatch(r'(/?[A-Za-z_][A-Za-z0-9_]*)*', value):
+            return None, (f'{name}={value!r}: must be empty or a node name (letters, digits '
+                          f'and underscores, namespaces separated by /)')
         return value, ''
     if spec.kind == 'frame':
         if not isinstance(value, str) or not value:

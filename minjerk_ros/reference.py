@@ -409,3 +409,54 @@ class Reference:
         raise PlanningOverrun(
             f'planning took {max(0, finished - began) * 1e-6!r} ms, longer than '
             f'predicted {MAX_ATTEMPTS} times in a row; the reference goes on unchanged')
+
+
+class Mirror:
+    """
+    The planner's copy of the state in force at the stream (``~/active_plan``); ROS-free.
+
+    The stream node owns the Reference that runs and publishes every change;
+    the planner adopts each as it arrives (``adopt``) and reads ``state``:
+    a Movement stays the state until its end has passed on ``clock_ns``, then
+    its Rest (``Rest.after`` is the movement), the same object on every read.
+    Thread-safe: ``adopt`` and ``wait_for`` take a Condition.
+    """
+
+    def __init__(self, position, clock_ns):
+        self._clock_ns = clock_ns
+        self._state = Rest(_tuple3(position), len(position), None, None, None)
+        self._changes = 0  # how many states were adopted
+        self._condition = threading.Condition()
+
+    @property
+    def changes(self):
+        """Get how many states have been adopted so far."""
+        return self._changes
+
+    @property
+    def state(self):
+        """Get the Movement in force, or the Rest it came to (or the Rest held)."""
+        state = self._state
+        if isinstance(state, Movement) and Reference.ends_by(state, self._clock_ns()):
+            with self._condition:
+                if self._state is state:
+                    self._state = Reference.rest_of(state)
+                return self._state
+        return state
+
+    def adopt(self, state):
+        """Make ``state`` (a Movement or a Rest, ``before`` None) the state in force."""
+        with self._condition:
+            self._state = state
+            self._changes += 1
+            self._condition.notify_all()
+
+    def wait_for(self, predicate, timeout):
+        """Wait up to ``timeout`` s until ``predicate()``; return its last value."""
+        with self._condition:
+            return self._condition.wait_for(predicate, timeout)
+
+    def running(self):
+        """Return the Movement in force, None at rest or once its end has passed."""
+        state = self.state
+        return state if isinstance(state, Movement) else None
