@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'minjerk_node = minjerk_ros.node:main',
+            'minjerk_stream = minjerk_ros.stream_node:main',
             'minjerk_plot = minjerk_ros.plot_cli:main',
             'minjerk_record = minjerk_ros.record:main',
             'minjerk_admittance_sim = minjerk_ros.admittance_sim:main',

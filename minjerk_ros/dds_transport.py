@@ -117,3 +117,23 @@ def localhost_udp_profile(static_peers=()):
   </profiles>
 </dds>
 """
+
+
+def use_udp(env):
+    """
+    Set ``env`` (a dict) for a process's DDS over UDP only; return ``(how, profile_path)``.
+
+    ``profile_path`` is the XML profile written for it (the caller removes it
+    once the process has created its participant), or None.
+    """
+    import os
+    import tempfile
+    updates, profile, how = stream_environment(env)
+    env.update(updates)
+    if profile is None:
+        return how, None
+    handle, path = tempfile.mkstemp(prefix='minjerk_stream_', suffix='.xml')
+    with os.fdopen(handle, 'w') as file:
+        file.write(profile)
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = path
+    return how, path

@@ -40,7 +40,6 @@ import re
 import signal
 import subprocess
 import sys
-import tempfile
 import threading
 
 from geometry_msgs.msg import PoseStamped
@@ -113,10 +112,17 @@ class _UnknownParameters(ParameterNotDeclaredException):
 class _Sent:
     """A plan sent to the stream and its confirmation (``result``: True, False, None)."""
 
-    def __init__(self, msg, baseline):
+    def __init__(self, msg, baseline, slack_ns):
         self.msg = msg
         self.baseline = baseline  # the ~/active_plan in force when it was sent
+        self.slack_ns = slack_ns  # from rest the stream starts it on its next sample instant
         self.result = None
+        self.start_ns = None  # the start instant the stream confirmed
+
+    def confirmed_by(self, msg):
+        """Return True if ``msg`` (an ~/active_plan) is this plan, running."""
+        delay = stamp_nanoseconds(msg.header.stamp) - stamp_nanoseconds(self.msg.header.stamp)
+        return 0 <= delay <= self.slack_ns and msg.points == self.msg.points
 
 
 class MinJerkNode(Node):
@@ -246,13 +252,7 @@ class MinJerkNode(Node):
             p for p in (package_root, env.get('PYTHONPATH', '')) if p)
         self._transport = 'the middleware as configured'
         if values['stream_transport'] == 'udp':
-            updates, profile, self._transport = dds_transport.stream_environment(env)
-            env.update(updates)
-            if profile is not None:
-                handle, self._profile = tempfile.mkstemp(prefix='minjerk_stream_', suffix='.xml')
-                with os.fdopen(handle, 'w') as file:
-                    file.write(profile)
-                env['FASTRTPS_DEFAULT_PROFILES_FILE'] = self._profile
+            self._transport, self._profile = dds_transport.use_udp(env)
         self._process = subprocess.Popen(
             [sys.executable, '-m', 'minjerk_ros.stream_node', '--exit-with-parent', *ros_args],
             env=env, stdin=subprocess.DEVNULL)
@@ -299,7 +299,8 @@ class MinJerkNode(Node):
         with self._command_lock:
             sent = self._sent
             if sent is not None:
-                if msg.header.stamp == sent.msg.header.stamp and msg.points == sent.msg.points:
+                if sent.confirmed_by(msg):
+                    sent.start_ns = stamp_nanoseconds(msg.header.stamp)
                     sent.result = True
                 elif sent.baseline is not None and msg.header.stamp == sent.baseline.header.stamp \
                         and msg.points == sent.baseline.points:
@@ -514,7 +515,9 @@ class MinJerkNode(Node):
             moving = isinstance(state, Movement) and not Reference.ends_by(
                 state, began + lead + int(MARGIN * self._planning_ns))
             if moving:
+                # On the movement's sample grid, so that a sample is the start state.
                 start_ns = began + lead + int(MARGIN * self._planning_ns)
+                start_ns += -(start_ns - state.start_ns) % self._period_ns
                 p, v, a = Reference.state_at(state, start_ns)
                 trajectory = self._plan_within_limits(
                     values, motion.project(p, dim, what),
@@ -540,14 +543,20 @@ class MinJerkNode(Node):
             with self._command_lock:
                 if self._generation != generation or not self.stream_alive:
                     return None
-                sent = self._sent = _Sent(msg, self._echo)
+                sent = self._sent = _Sent(msg, self._echo, 0 if moving else self._period_ns)
                 self._plan_pub.publish(msg)
                 self._plan_last = (msg, start_ns)
             self._reference.wait_for(lambda: sent.result is not None, CONFIRM_TIMEOUT)
             if sent.result:
                 self._delivery_ns = max(self._period_ns + DELIVERY_NS,
                                         self._delivery_ns * 15 // 16)
-                return trajectory, start_ns, moving
+                if sent.start_ns != start_ns:  # moved onto the stream's sample grid
+                    msg.header.stamp = Time(nanoseconds=sent.start_ns).to_msg()
+                    with self._command_lock:
+                        if self._plan_last is not None and self._plan_last[0] is msg:
+                            self._plan_pub.publish(msg)  # the start instant that runs
+                            self._plan_last = (msg, sent.start_ns)
+                return trajectory, sent.start_ns, moving
             if sent.result is None:
                 with self._command_lock:
                     if self._sent is sent:

@@ -244,7 +244,10 @@ class Reference:
 
         Taken only if its start instant is not sampled yet and its start
         position and velocity are those of the reference at that instant
-        (within ``tolerance``: metres, metres per second): then ``state`` is
+        (within ``tolerance``: metres, metres per second; from rest only the
+        velocity, zero, must match, and it starts at the first sample instant
+        at or after ``start_ns``, so that its first sample is its start state):
+        then ``state`` is
         the new Movement and ``reason`` ''. Otherwise nothing changes,
         ``state`` is None and ``reason`` says why.
         """
@@ -257,10 +260,14 @@ class Reference:
                               f'{(last - start_ns) * 1e-6:.3f} ms before the last sample '
                               f'already published ({last / NS!r} s)')
             current = self._state
+            if self.ends_by(current, start_ns) and not np.any(trajectory.start_velocity):
+                start_ns = self.due_after(start_ns)  # from rest: its first sample is its start
             p, v, _ = self.state_at(current, start_ns)
             start = motion.pad3(trajectory.start)
             velocity = motion.pad3(trajectory.start_velocity)
-            jump = float(np.max(np.abs(start - p)))
+            # From rest a plan may start elsewhere (``start``): the pose jumps, the
+            # velocity does not.
+            jump = 0.0 if self.ends_by(current, start_ns) else float(np.max(np.abs(start - p)))
             step = float(np.max(np.abs(velocity - v)))
             if jump > tolerance[0] or step > tolerance[1]:
                 return None, (f'it starts at {fmt(start[:trajectory.dim])} m moving at '

@@ -152,7 +152,7 @@ class NodeHarness:
         from minjerk_ros.node import MinJerkNode
         from nav_msgs.msg import Path
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
         from rclpy.parameter import Parameter
         from rclpy.parameter_client import AsyncParameterClient
         from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -179,14 +179,19 @@ class NodeHarness:
         self.stop_client = self.client.create_client(Trigger, f'{node_name}/stop')
         self.parameters = AsyncParameterClient(self.client, node_name)
         self._trigger_type = Trigger
+        # The node as main() spins it (its stop and confirmations need threads of
+        # their own); the client apart.
+        self.node_executor = MultiThreadedExecutor(num_threads=6, context=context)
+        self.node_executor.add_node(self.node)
+        self.node_thread = spin_thread(self.node_executor)
         self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
         self.executor.add_node(self.client)
         self.thread = spin_thread(self.executor)
+        assert self.node.wait_for_stream(30.0), 'the stream node did not come up'
         assert self.start_client.wait_for_service(timeout_sec=20.0)
         assert self.stop_client.wait_for_service(timeout_sec=20.0)
         assert self.parameters.wait_for_services(timeout_sec=20.0)
-        # The stream comes from the node's publishing process, discovered on its own.
+        # The stream comes from the stream node's process, discovered on its own.
         assert wait_until(lambda: velocity_subscription.get_publisher_count() > 0,
                           timeout=20.0), 'reference_velocity not discovered'
         assert wait_until(lambda: self.velocities or not self.node.get_parameter(
@@ -234,7 +239,9 @@ class NodeHarness:
 
     def close(self):
         self.thread.stop()
+        self.node_thread.stop()
         self.executor.shutdown(timeout_sec=2.0)
+        self.node_executor.shutdown(timeout_sec=2.0)
         self.node.destroy_node()
         self.client.destroy_node()
 

@@ -394,7 +394,12 @@ def test_explicit_start_position(harness):
     assert h.set_params(start=[0.05, 0.0])[0].successful
     assert h.node.pending_trajectory.start.tolist() == [0.05, 0.0]
     response, motion, _ = _run_movement(h)
-    assert motion.trajectory is h.node.pending_trajectory
+    # What runs is the plan rebuilt from its message: the pending plan to round-off.
+    pending = h.node.pending_trajectory
+    times = np.linspace(0.0, pending.duration, 101)
+    np.testing.assert_allclose(motion.trajectory.position(times), pending.position(times),
+                               rtol=0.0, atol=1e-12)
+    assert motion.trajectory.start.tolist() == [0.05, 0.0]
     assert h.set_params(start=[])[0].successful
     assert h.node.get_parameter('start').type_ == Parameter.Type.DOUBLE_ARRAY
 

@@ -287,7 +287,6 @@ def test_empty_lists_mean_what_the_readme_says(running, tmp_path, args):
                        ('stream_cpu_affinity', 'INTEGER_ARRAY')):
         stored = h.node.get_parameter(name)
         assert (stored.type_.name, list(stored.value)) == (kind, [])
-    assert h.node.stream_placement == ''
     trajectory = h.node.pending_trajectory
     assert trajectory.via_times.size == 0  # straight
     assert trajectory.start.tolist() == [0.0, 0.0]  # from the reference position
