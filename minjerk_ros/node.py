@@ -71,9 +71,10 @@ PATH_SAMPLES_MAX = 101  # poses in ~/path, evenly spaced in time
 PATH_PERIOD = 0.05  # s, how soon ~/path follows an accepted plan, at the latest
 MAX_ATTEMPTS = 5  # plans sent for one start before it is refused
 MARGIN = 1.25  # predicted planning time of a re-plan = MARGIN * the last one measured
-DELIVERY_NS = 2_000_000  # first lead for a plan to reach the stream, beyond one period
+DELIVERY_NS = 2_000_000  # shortest lead for a re-plan to reach the stream
 DELIVERY_MAX_NS = 200_000_000
 CONFIRM_TIMEOUT = 2.0  # s, longest wait for the stream to confirm a plan or answer a stop
+CONFIRM_NS = int(CONFIRM_TIMEOUT * NS)
 STREAM_START_TIMEOUT = 30.0  # s for a started stream to come up
 EXIT_TIMEOUT = 1.5  # s for the stream process to exit when asked, then it is killed
 # Parameters the stream node needs, forwarded to it when they change here.
@@ -168,7 +169,7 @@ class MinJerkNode(Node):
             raise ValueError(reason)
         self._values = values
         self._period_ns = int(round(NS / values['rate_hz']))
-        self._delivery_ns = self._period_ns + DELIVERY_NS
+        self._delivery_ns = DELIVERY_NS
         self._planning_ns = 0  # the last re-plan's planning time
         self._reference = Mirror(values['initial_position'], self._now_ns)
         self._dim = len(values['initial_position'])
@@ -464,7 +465,14 @@ class MinJerkNode(Node):
     def _refused(self, response, message, level='warning'):
         response.success = False
         response.message = message
-        getattr(self.get_logger(), level)(message)
+        # One call site per severity: rclpy's logger refuses a call site that logs at
+        # another severity than it did the first time.
+        if level == 'error':
+            self.get_logger().error(message)
+        elif level == 'info':
+            self.get_logger().info(message)
+        else:
+            self.get_logger().warning(message)
         return response
 
     def _on_start(self, request, response):
@@ -538,18 +546,19 @@ class MinJerkNode(Node):
                 ready = self._pending
                 trajectory = ready if np.array_equal(ready.start, origin) else \
                     self._plan_within_limits(values, origin)
-                start_ns = self._now_ns() + lead
+                # The stream starts it at its first sample instant after planning ended
+                # (the first one not yet taken from this instant on).
+                start_ns = self._now_ns() + 1
             msg = plan_message(trajectory, values['frame_id'], start_ns)
             with self._command_lock:
                 if self._generation != generation or not self.stream_alive:
                     return None
-                sent = self._sent = _Sent(msg, self._echo, 0 if moving else self._period_ns)
+                sent = self._sent = _Sent(msg, self._echo, 0 if moving else CONFIRM_NS)
                 self._plan_pub.publish(msg)
                 self._plan_last = (msg, start_ns)
             self._reference.wait_for(lambda: sent.result is not None, CONFIRM_TIMEOUT)
             if sent.result:
-                self._delivery_ns = max(self._period_ns + DELIVERY_NS,
-                                        self._delivery_ns * 15 // 16)
+                self._delivery_ns = max(DELIVERY_NS, self._delivery_ns * 15 // 16)
                 if sent.start_ns != start_ns:  # moved onto the stream's sample grid
                     msg.header.stamp = Time(nanoseconds=sent.start_ns).to_msg()
                     with self._command_lock:

@@ -245,8 +245,9 @@ class Reference:
         Taken only if its start instant is not sampled yet and its start
         position and velocity are those of the reference at that instant
         (within ``tolerance``: metres, metres per second; from rest only the
-        velocity, zero, must match, and it starts at the first sample instant
-        at or after ``start_ns``, so that its first sample is its start state):
+        velocity, zero, must match, and it starts at the first instant not
+        yet sampled at or after ``start_ns``, so that its first sample is its
+        start state):
         then ``state`` is
         the new Movement and ``reason`` ''. Otherwise nothing changes,
         ``state`` is None and ``reason`` says why.
@@ -255,13 +256,14 @@ class Reference:
             last = self._last_ns
             if start_ns is None:
                 start_ns = self.due_after(self._clock_ns())
+            current = self._state
+            due = self.due_after(start_ns)
+            if self.ends_by(current, due) and not np.any(trajectory.start_velocity):
+                start_ns = due  # from rest: its first sample is its start
             if last is not None and start_ns <= last:
                 return None, (f'it starts at {start_ns / NS!r} s, '
                               f'{(last - start_ns) * 1e-6:.3f} ms before the last sample '
                               f'already published ({last / NS!r} s)')
-            current = self._state
-            if self.ends_by(current, start_ns) and not np.any(trajectory.start_velocity):
-                start_ns = self.due_after(start_ns)  # from rest: its first sample is its start
             p, v, _ = self.state_at(current, start_ns)
             start = motion.pad3(trajectory.start)
             velocity = motion.pad3(trajectory.start_velocity)

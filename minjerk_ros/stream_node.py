@@ -178,7 +178,8 @@ class StreamNode(Node):
             return
         if self._active is not None and msg.points == self._active.points and \
                 msg.header.stamp == self._active.header.stamp:
-            return  # the plan in force, sent again
+            self._active_pub.publish(self._active)  # the plan in force, sent again: runs on
+            return
         try:
             trajectory = self._trajectory(msg)
         except ValueError as error:

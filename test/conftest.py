@@ -195,7 +195,8 @@ class NodeHarness:
         assert wait_until(lambda: velocity_subscription.get_publisher_count() > 0,
                           timeout=20.0), 'reference_velocity not discovered'
         assert wait_until(lambda: self.velocities or not self.node.get_parameter(
-            'publish_when_idle').value, timeout=15.0), 'no reference_velocity received'
+            'publish_when_idle').value or self.node.get_parameter('use_sim_time').value,
+            timeout=15.0), 'no reference_velocity received'
         self.round_trips = []
 
     def trigger(self, which='start', timeout=20.0):

@@ -67,15 +67,22 @@ class SimClock:
         clock = node.get_clock()
         deadline = time.monotonic() + timeout
 
-        def reached():
-            return clock.now().nanoseconds == t_ns and node.last_sample_ns == t_ns
+        def sampled():  # the stream node's sample of t_ns has arrived (or is not sent)
+            if self.h.poses and stamp_ns(self.h.poses[-1]) == t_ns:
+                return True
+            return not node.get_parameter('publish_when_idle').value and \
+                node.running_motion is None
 
-        # Both the node and its publishing process subscribe to /clock (best effort):
+        def reached():
+            return clock.now().nanoseconds == t_ns and sampled()
+
+        # Both the node and its stream node subscribe to /clock (best effort):
         # publish again until both have it.
         while not reached():
             assert time.monotonic() < deadline, \
                 f'node clock or stream did not reach {t_ns} ns (clock ' \
-                f'{clock.now().nanoseconds}, last sample {node.last_sample_ns})'
+                f'{clock.now().nanoseconds}, last pose ' \
+                f'{stamp_ns(self.h.poses[-1]) if self.h.poses else None})'
             self.publisher.publish(msg)
             wait_until(reached, timeout=0.2, step=0.0005)
         self.now_ns = t_ns

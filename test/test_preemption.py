@@ -131,10 +131,12 @@ def test_starts_at_random_moments_keep_the_stream_smooth(harness):
             start_ns = running.start_ns
         assert h.node.running_motion is None
 
-        # The stream is the chain of plans, bit for bit.
+        # The stream is the chain of plans, to round-off (it runs each plan rebuilt
+        # from its ~/plan message: quintic Hermite through the knots' p, v, a).
         assert [s for s, _ in samples] == [s for s, _, _ in expected]
         for (stamp, got), (_, want, _) in zip(samples, expected):
-            assert np.array_equal(got, want), (stamp - samples[0][0]) / NS
+            np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-9,
+                                       err_msg=f'{(stamp - samples[0][0]) / NS} s')
         velocities = np.array([v[:2] for _, v in samples])
         acc, jerk = _bounds(trajectories)
         steps = np.abs(np.diff(velocities, axis=0))

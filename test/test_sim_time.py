@@ -90,11 +90,11 @@ def test_stream_pauses_when_the_clock_pauses(harness):
     assert np.all(linear(clock.tick()) == 0.0)
 
 
-def test_a_clock_jump_past_the_end_lands_at_the_goal_at_rest(harness, capfd):
+def test_a_clock_jump_past_the_end_lands_at_the_goal_at_rest(harness):
     h, clock = sim_harness(harness, RATE)
-    logged = []  # what the stream had the node log, once logged
-    log = h.node._stream._on_log
-    h.node._stream._on_log = lambda *line: (log(*line), logged.append(line))
+    from rcl_interfaces.msg import Log
+    logged = []  # what the stream node logged, from /rosout
+    h.client.create_subscription(Log, '/rosout', lambda msg: logged.append(msg), 100)
     assert h.trigger('start').success
     start_ns = h.node.running_motion.start_ns
     clock.tick()  # the first sample, at start_ns
@@ -106,13 +106,10 @@ def test_a_clock_jump_past_the_end_lands_at_the_goal_at_rest(harness, capfd):
     # ... with a warning that names the jump.
     jump = f'the clock jumped forward by {10.0!r} s (from {start_ns / NS!r} s to ' \
         f'{clock.now_ns / NS!r} s), past the end of the movement'
-    # The node logs it when the publishing process reports it, from its thread for the
-    # stream's messages: waited for there, then read from stderr once. (Polling capfd
-    # loses what another thread writes between its read and its truncation: a loaded
-    # suite missed this line twice, at e783546 and dccf808.)
-    assert wait_until(lambda: any(jump in text for _, text in logged), 20.0), logged
-    err = capfd.readouterr().err
-    assert jump in err and '[WARN]' in err, err
+    # Logged by the stream node, a warning: waited for on /rosout.
+    assert wait_until(lambda: any(jump in msg.msg and msg.level == Log.WARN and
+                                  msg.name == 'minjerk_stream' for msg in logged), 20.0), \
+        [msg.msg for msg in logged]
     # A new movement back to the origin starts from there, at the new sim time.
     assert h.set_params_atomically(goal=[0.0, 0.0], via_points=[]).successful
     assert h.trigger('start').success
