@@ -137,9 +137,17 @@ def plan_stop(position, velocity, acceleration, stop_duration, max_velocity=0.0,
     speed = math.sqrt(math.fsum(x * x for x in v))
     if not math.isfinite(speed):
         raise PlanningError(f'the speed {speed!r} m/s of velocity {v} is not finite')
+    allowed = 0.0
     if a_max and speed:
-        # The shortest stop within max_acceleration (k = 1).
-        shortest = PEAK_FACTOR_MIN * speed / (a_max * (1.0 - _MARGIN))
+        # Planned for a little less than max_acceleration, so that the plan's
+        # exact peak never exceeds it: the goal is known to the coordinates'
+        # resolution only, and the quintic through a goal off by e
+        # accelerates up to 5.8 |e| / T^2 more (the shape 10 u^3 - 15 u^4 +
+        # 6 u^5), on top of round-off.
+        first = max(stop_duration, PEAK_FACTOR_MIN * speed / (a_max * (1.0 - _MARGIN)))
+        resolution = 2.0 * math.ulp(max(abs(x) for x in p) + speed * first)
+        allowed = max(a_max * (1.0 - _MARGIN) - 6.0 * resolution / first ** 2, 0.5 * a_max)
+        shortest = PEAK_FACTOR_MIN * speed / allowed
     else:
         shortest = 0.0
     if stop_duration == 0.0:
@@ -156,13 +164,18 @@ def plan_stop(position, velocity, acceleration, stop_duration, max_velocity=0.0,
     if speed == 0.0:
         # At rest: any start acceleration would speed up. The stop holds p.
         return Stop(plan(p, p, duration), note + ', at rest at the request', '')
-    if a_max:
-        k = braking(a_max * (1.0 - _MARGIN) * duration / speed)
-    else:
-        k = BRAKING_MAX
+    k = braking(allowed * duration / speed) if allowed else BRAKING_MAX
     travel = duration * (6.0 - k) / 12.0
-    trajectory = plan(p, [x + y * travel for x, y in zip(p, v)], duration,
-                      start_velocity=v, start_acceleration=[y * (-k / duration) for y in v])
+    goal = []
+    for x, y in zip(p, v):
+        end = x + y * travel
+        # Rounded short of the travel, the plan would turn back by an ulp
+        # just before the end: one ulp further instead.
+        if (end - x) * math.copysign(1.0, y) < abs(y * travel):
+            end = math.nextafter(end, math.copysign(math.inf, y))
+        goal.append(end)
+    trajectory = plan(p, goal, duration, start_velocity=v,
+                      start_acceleration=[y * (-k / duration) for y in v])
     reason = ''
     if v_max and speed > v_max:
         back = duration * _speed_fraction_time(k, v_max / speed)
