@@ -15,9 +15,10 @@ reasons for the rule are in ``docs/stopping.md``. In short:
   back exactly when ``0 <= k <= 3``. Its travel is ``|v| T (6 - k) / 12`` and
   its peak acceleration ``|v| / T * P(k)``, with ``P(k) = (3 - k)^2 / (3 (2 -
   k))`` for ``k <= 3/2`` and ``P(k) = k`` above (least, 4/3, at ``k = 1``).
-  Any start acceleration with a component across ``v`` travels further and
-  accelerates harder for the same ``k``, so the least travel among all
-  admissible stops of duration T is in this family.
+  A start acceleration with a component across ``v`` travels as far along
+  ``v`` for the same ``k``, and off the line besides, and accelerates no
+  less: the least travel among all admissible stops of duration T is in
+  this family (along ``v``).
 * T is ``stop_duration`` unless ``max_acceleration`` needs longer: then the
   shortest within it, ``4 |v| / (3 max_acceleration)`` (``k = 1``). Both are
   placed on whole nanoseconds (rounded up).
@@ -134,7 +135,7 @@ def plan_stop(position, velocity, acceleration, stop_duration, max_velocity=0.0,
     stop_duration = _non_negative('stop_duration', stop_duration, 's')
     v_max = _non_negative('max_velocity', max_velocity, 'm/s')
     a_max = _non_negative('max_acceleration', max_acceleration, 'm/s^2')
-    speed = math.sqrt(math.fsum(x * x for x in v))
+    speed = math.hypot(*v)
     if not math.isfinite(speed):
         raise PlanningError(f'the speed {speed!r} m/s of velocity {v} is not finite')
     allowed = 0.0
@@ -143,7 +144,8 @@ def plan_stop(position, velocity, acceleration, stop_duration, max_velocity=0.0,
         # exact peak never exceeds it: the goal is known to the coordinates'
         # resolution only, and the quintic through a goal off by e
         # accelerates up to 5.8 |e| / T^2 more (the shape 10 u^3 - 15 u^4 +
-        # 6 u^5), on top of round-off.
+        # 6 u^5), on top of round-off. (Half the limit is kept only where the
+        # travel is a few ulps of the coordinates; there the guard lapses.)
         first = max(stop_duration, PEAK_FACTOR_MIN * speed / (a_max * (1.0 - _MARGIN)))
         resolution = 2.0 * math.ulp(max(abs(x) for x in p) + speed * first)
         allowed = max(a_max * (1.0 - _MARGIN) - 6.0 * resolution / first ** 2, 0.5 * a_max)

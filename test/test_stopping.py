@@ -12,7 +12,8 @@ boundary conditions by a linear solve and searched by brute force.
 import math
 import re
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import event, given, settings, strategies as st
+from hypothesis.errors import InvalidArgument
 from minjerk_ros.stopping import braking, peak_factor, plan_stop, Stop
 from minjerk_ros.timegrid import ceil_nanoseconds, nanoseconds, seconds
 from minjerk_ros.trajectory import plan, PlanningError
@@ -27,6 +28,14 @@ DEFAULTS = {'max_velocity': 1.0, 'max_acceleration': 6.0}   # config/minjerk.yam
 
 
 # --- the independent check ---------------------------------------------------
+
+def _event(text):
+    """Count ``text`` in Hypothesis' statistics (outside a Hypothesis test: nothing)."""
+    try:
+        event(text)
+    except InvalidArgument:
+        pass
+
 
 def _velocity_polynomials(trajectory):
     """Return per axis the velocity's coefficients in u = t / T (degree 4, exact)."""
@@ -132,8 +141,10 @@ def check_stop(p, v, a, stop_duration, max_velocity, max_acceleration):
     assert seconds(nanoseconds(duration)) == duration
     assert duration >= stop_duration
     if nanoseconds(duration) == ceil_nanoseconds(stop_duration):
+        _event('stop_duration used')
         assert note.startswith(f'stop_duration {duration!r} s'), note
     else:
+        _event('longer: the shortest within max_acceleration')
         assert max_acceleration and speed
         assert note == (f'{duration!r} s, the shortest within max_acceleration='
                         f'{float(max_acceleration)!r} m/s^2 (stop_duration '
@@ -178,6 +189,7 @@ def check_stop(p, v, a, stop_duration, max_velocity, max_acceleration):
         direction = (trajectory.goal - np.asarray(p, dtype=float)) / max(travel, 1e-300)
         np.testing.assert_allclose(direction, v0 / speed, atol=1e-9 + slack / travel)
         k = -float(trajectory.start_acceleration @ v0) * duration / speed ** 2
+        _event('k = 3' if k == 3.0 else 'k in [1.5, 3)' if k >= 1.5 else 'k in [1, 1.5)')
         ks = np.concatenate([np.linspace(0.0, 3.3, 661), k + np.linspace(-1e-3, 1e-3, 201)])
         coefficients, travels = _family(speed, duration, ks)
         ok = _admissible(coefficients, speed, duration, max_acceleration)
@@ -196,11 +208,13 @@ def check_stop(p, v, a, stop_duration, max_velocity, max_acceleration):
         assert travel == 0.0
     # A limit exceeded anyway: only max_velocity, only when the request is above it.
     if max_velocity and speed > max_velocity:
-        match = re.fullmatch(rf'the speed at the request, {speed!r} m/s, already exceeds '
+        _event('above max_velocity at the request')
+        match = re.fullmatch(r'the speed at the request, (\S+) m/s, already exceeds '
                              rf'max_velocity={float(max_velocity)!r} m/s; the stop never '
                              r'speeds up and is within it from t=(\S+) s on', reason)
         assert match, reason
-        back = float(match.group(1))
+        assert float(match.group(1)) == pytest.approx(speed, rel=1e-15)
+        back = float(match.group(2))
         assert 0.0 < back <= duration
         later = np.linspace(back, duration, 201)
         # (The plan's velocity is known to round-off of the start speed and
@@ -263,7 +277,8 @@ def test_the_least_peak_is_four_thirds_at_k_one():
 def test_peak_factor_is_the_peak_of_the_family(k):
     coefficients, travels = _family(1.0, 1.0, [k])
     t = np.linspace(0.0, 1.0, 200001)
-    slope = coefficients[0, 1, 0] + 2 * coefficients[0, 2, 0] * t + 3 * coefficients[0, 3, 0] * t * t
+    c1, c2, c3 = coefficients[0, 1:, 0]
+    slope = c1 + 2 * c2 * t + 3 * c3 * t * t
     assert np.abs(slope).max() == pytest.approx(peak_factor(k), rel=1e-9)
     assert travels[0] == pytest.approx((6.0 - k) / 12.0, rel=1e-12)
 
