@@ -215,6 +215,12 @@ def _speed_fraction_time(k, fraction):
 
 def _vector(name, value):
     """Return ``value`` as a list of 1 to 3 finite floats, or raise PlanningError."""
+    if type(value) in (list, tuple) and 1 <= len(value) <= 3 and all(
+            type(x) in (float, int) for x in value):
+        values = [float(x) for x in value]   # (the common case, without numpy)
+        if all(math.isfinite(x) for x in values):
+            return values
+        raise PlanningError(f'{name} must be finite, got {values}')
     if isinstance(value, (str, bytes)) or np.iscomplexobj(value):
         raise PlanningError(f'{name} must be 1 to 3 real numbers, got {value!r}')
     try:

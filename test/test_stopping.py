@@ -388,6 +388,8 @@ def test_durations_are_whole_nanoseconds():
     (([0.0], [1.0], [0.0], math.nan), 'stop_duration must be finite'),
     (([0.0], [1.0], [0.0], True), 'stop_duration must be a number'),
     (([0.0], [math.inf], [0.0], 0.2), 'velocity must be finite'),
+    ((np.zeros(1), np.array([math.nan]), np.zeros(1), 0.2), 'velocity must be finite'),
+    (([0.0], [1.0], np.zeros((1, 1)), 0.2), 'acceleration must be 1 to 3 numbers'),
     (([0.0] * 4, [1.0] * 4, [0.0] * 4, 0.2), 'position must be 1 to 3 numbers'),
     (([0.0], [1j], [0.0], 0.2), 'velocity must be 1 to 3 real numbers'),
     (([0.0], [1.0], [0.0], 0.2, -1.0), 'max_velocity must be finite and >= 0'),
@@ -396,3 +398,14 @@ def test_durations_are_whole_nanoseconds():
 def test_malformed_arguments_are_refused(arguments, match):
     with pytest.raises(PlanningError, match=match):
         plan_stop(*arguments)
+
+
+def test_lists_and_arrays_give_the_same_stop():
+    state = ([0.1, 2, -0.3], [0.5, -0.2, 1], [-1.0, 0.4, -0.2])
+    from_lists = plan_stop(*state, 0.2, 1.0, 6.0)
+    from_arrays = plan_stop(*(np.array(x, dtype=float) for x in state), np.float64(0.2),
+                            1, np.float64(6.0))
+    assert from_lists.duration_note == from_arrays.duration_note
+    assert from_lists.reason == from_arrays.reason
+    np.testing.assert_array_equal(from_lists.trajectory.coefficients,
+                                  from_arrays.trajectory.coefficients)
