@@ -52,6 +52,7 @@ from minjerk_ros.messages import hold_message, JOINT_NAME, plan_message, stamp_n
     trajectory_from_message
 from minjerk_ros.realtime import helper_priority, use_cpus, use_fifo, use_normal
 from minjerk_ros.reference import fmt, Movement, NS, Reference, Rest
+from minjerk_ros.stopping import plan_stop
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType, JumpThreshold
@@ -217,29 +218,27 @@ class StreamNode(Node):
     def stop(self):
         """Stop from the state in force; return (Outcome, text saying what happens)."""
         values = self._values
-        limits = request_plans.limits_of(values)
-        reasons = []
+        stops = []
 
         def stopper(p, v, a):
-            trajectory, reason = request_plans.stop_within_limits(
-                p, v, a, limits, values['stop_duration'])
-            reasons.append(reason)
-            return trajectory
+            stop = plan_stop(p, v, a, values['stop_duration'], values['max_velocity'],
+                             values['max_acceleration'])
+            stops.append(stop)
+            return stop.trajectory  # None: rest at once
 
-        outcome = self.reference.stop(values['stop_duration'],
-                                      stopper if limits.active else None)
+        outcome = self.reference.stop(values['stop_duration'], stopper)
         state = outcome.state
+        how = ''
+        if stops:
+            how = f' ({stops[-1].duration_note}' + (
+                f'; {stops[-1].reason})' if stops[-1].reason else ')')
         if isinstance(state, Movement):
             self._echo(state)
-            how = ''
-            if reasons:
-                how = (f' (it cannot keep within the limits: {reasons[-1]})' if reasons[-1] else
-                       f' (the shortest stop within {request_plans.describe_limits(limits)})')
             text = (f'stopping in {state.trajectory.duration!r} s{how}, at rest at '
                     f'{fmt(state.trajectory.goal)} m')
         elif outcome.replanned:
             self._echo(state)
-            text = f'stopped at {fmt(state.position[:state.dim])} m'
+            text = f'stopped at {fmt(state.position[:state.dim])} m{how}'
         else:
             return outcome, f'already at rest at {fmt(state.position[:state.dim])} m'
         stamp = self._active.header.stamp

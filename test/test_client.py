@@ -162,9 +162,10 @@ def test_stop_returns_where_it_comes_to_rest(harness):
     _assert_same_curve(running.trajectory, stopped.trajectory)
     assert stopped.start_time.nanoseconds == running.start_ns
     np.testing.assert_array_equal(stopped.position, stopped.trajectory.goal)
-    # It continues the movement from the state at its start instant.
+    # It continues the movement's position and velocity from its start instant
+    # (its acceleration brakes at once: stopping.plan_stop).
     t = (stopped.start_time.nanoseconds - moved.start_time.nanoseconds) * 1e-9
-    for a, b in zip(moved.trajectory.state(t), stopped.trajectory.state(0.0)):
+    for a, b in zip(moved.trajectory.state(t)[:2], stopped.trajectory.state(0.0)[:2]):
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
     assert client.wait_until_done(timeout=15.0)
     again = client.stop()

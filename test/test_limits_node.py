@@ -6,6 +6,7 @@ import time
 from conftest import wait_until
 from minjerk_ros import messages, motion
 from minjerk_ros.client import MinJerkClient, MinJerkError
+from minjerk_ros.stopping import plan_stop
 from minjerk_ros.trajectory import plan
 import numpy as np
 import pytest
@@ -161,17 +162,31 @@ def test_start_while_moving_beyond_the_limits_is_refused(harness):
     _stream_matches(h, running, count)
 
 
-def test_bounded_stop_is_the_shortest_within_the_limits(harness):
-    h = harness(stop_duration=2.0, duration=3.0, **LIMITS)
+def _check_stop(stopped, v0, max_velocity, max_acceleration):
+    """A stop never speeds up, never turns back, ends at rest, keeps max_acceleration."""
+    times = np.linspace(0.0, stopped.duration, 4001)
+    velocity = stopped.velocity(times)
+    speed0 = float(np.linalg.norm(v0))
+    assert np.all(np.linalg.norm(velocity, axis=1) <= speed0 * (1 + 1e-12))
+    assert np.all(velocity @ v0 >= -1e-15)
+    np.testing.assert_array_equal(stopped.velocity(stopped.duration), 0.0)
+    if max_acceleration:
+        assert _independent_peak(stopped, 2) <= max_acceleration
+
+
+@pytest.mark.parametrize('stop_duration, chosen', [
+    (2.0, 'stop_duration 2.0 s'),  # within the limits: as asked
+    (0.02, 'the shortest within max_acceleration=6.0 m/s^2'),  # the limit needs longer
+])
+def test_stop_takes_stop_duration_unless_the_limits_need_longer(harness, stop_duration, chosen):
+    h = harness(stop_duration=stop_duration, duration=3.0, **LIMITS)
     listener = PlanListener(h.client)
     assert h.trigger('start').success
     moving = h.started()
     time.sleep(0.6)
     response = h.trigger('stop')
     assert response.success
-    assert 'the shortest stop within max_velocity=1.0 m/s and max_acceleration=6.0 m/s^2' \
-        in response.message, (response.message, h.round_trips[-1])
-    # The stop is short (tens of ms): it may have ended already; its Rest keeps it.
+    assert chosen in response.message, (response.message, h.round_trips[-1])
     state = h.node._reference.state
     stop = state if state is not moving and hasattr(state, 'trajectory') else state.after
     assert stop.kind == 'stopping'
@@ -179,42 +194,39 @@ def test_bounded_stop_is_the_shortest_within_the_limits(harness):
     stopped = messages.trajectory_from_message(msg, dim=2)
     t = (stop.start_ns - moving.start_ns) * 1e-9
     p, v, a = moving.trajectory.state(t)
-    duration = stopped.duration
-    assert duration < 2.0  # not stop_duration: the limits decide
-    np.testing.assert_allclose(stopped.goal, motion.stop_goal(p, v, a, duration), atol=1e-15)
     assert f'at rest at {stopped.goal.tolist()!r} m' in response.message
-    # Within the limits, and the shortest: 1 % shorter exceeds one.
-    assert _independent_peak(stopped, 1) <= 1.0 and _independent_peak(stopped, 2) <= 6.0
+    # What stopping.plan_stop makes of the state at the stop's start instant.
+    expected = plan_stop(p, v, a, stop_duration, **LIMITS).trajectory
+    assert stopped.duration == expected.duration
+    times = np.linspace(0.0, expected.duration, 201)
+    np.testing.assert_allclose(stopped.position(times), expected.position(times),
+                               rtol=0.0, atol=1e-12)
+    if stop_duration == 2.0:
+        assert stopped.duration == 2.0
+    else:  # the shortest within the limit: 4 |v| / (3 max_acceleration), on the ns grid
+        assert stopped.duration == pytest.approx(4 * np.linalg.norm(v) / 18.0, abs=2e-9)
+    _check_stop(stopped, v, **LIMITS)
 
-    def exceeds(duration):
-        shorter = plan(p, motion.stop_goal(p, v, a, duration), duration,
-                       start_velocity=v, start_acceleration=a)
-        return _independent_peak(shorter, 1) > 1.0 or _independent_peak(shorter, 2) > 6.0
 
-    assert exceeds(duration * 0.99)
-
-
-def test_stop_that_cannot_respect_the_limits_says_why(harness):
-    # A long movement: the least-excess stop takes a search (~0.4 s under load, maybe
-    # planned again from a later instant), and the movement must still run by then.
+def test_stop_above_a_lowered_limit_never_speeds_up_and_says_why(harness):
     h = harness(duration=10.0, **LIMITS)
     assert h.trigger('start').success
-    time.sleep(0.2)
-    # A limit below what the reference does now (its acceleration is above 0.005 m/s^2
-    # from t = 0.14 s to 9.859 s; the next movement is a zero-length one, within any
-    # limit, so the parameters are accepted).
-    assert h.set_params_atomically(via_points=[], max_acceleration=0.005).successful
+    time.sleep(0.5)
+    # A limit below the reference's speed now (the next movement is a zero-length one,
+    # within any limit, so the parameters are accepted).
+    assert h.set_params_atomically(via_points=[], max_velocity=0.001).successful
     moving = h.started()
     response = h.trigger('stop')
     assert response.success
     stop = h.started()
     assert stop is not moving and stop.kind == 'stopping', response.message
     t = (stop.start_ns - moving.start_ns) * 1e-9
-    magnitude = float(np.linalg.norm(moving.trajectory.acceleration(t)))
-    assert magnitude > 0.005
-    assert 'cannot keep within the limits' in response.message, response.message
-    assert f'the reference acceleration {magnitude!r} m/s^2 already exceeds ' \
-        'max_acceleration=0.005 m/s^2' in response.message, response.message
+    v = moving.trajectory.velocity(t)
+    speed = float(np.linalg.norm(v))
+    assert speed > 0.001
+    assert f'the speed at the request, {speed!r} m/s, already exceeds' in response.message, \
+        response.message
+    _check_stop(stop.trajectory, v, 0.001, LIMITS['max_acceleration'])
 
 
 def test_client_duration_zero_and_refusal(harness):

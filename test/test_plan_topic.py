@@ -5,6 +5,7 @@ import time
 
 from conftest import wait_until
 from minjerk_ros import messages, motion
+from minjerk_ros.stopping import plan_stop
 from minjerk_ros.trajectory import plan
 import numpy as np
 import pytest
@@ -126,12 +127,9 @@ def test_replan_while_moving_and_smooth_stop(harness):
     assert f'{stop.start_ns % 10 ** 9:09d} s' in response.message
     t = (stop.start_ns - second.start_ns) * 1e-9
     p, v, a = rebuilt.state(t)
-    duration = stop.trajectory.duration
-    goal = motion.stop_goal(p, v, a, duration)
     stopped = messages.trajectory_from_message(stop_msg, dim=2)
     _assert_same_curve(stop.trajectory, stopped)
-    expected = plan(p, goal, duration, start_velocity=v, start_acceleration=a)
-    _assert_same_curve(expected, stopped)
+    _assert_same_curve(plan_stop(p, v, a, 0.2).trajectory, stopped)
     assert len(stop_msg.points) == 2
 
 
