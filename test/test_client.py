@@ -1,5 +1,6 @@
-"""MinJerkClient against the real node: with and without an executor thread, refusals, limits."""
+"""MinJerkClient against the real node: who spins the caller's node, refusals, limits, a vanished node."""
 
+import signal
 import threading
 import time
 
@@ -171,9 +172,10 @@ def test_stop_returns_where_it_comes_to_rest(harness):
     assert again.trajectory is None and 'rest' in again.message
 
 
-def test_single_threaded_executor_owner_can_use_the_client_between_spins(harness, ros_context):
-    # A node in a SingleThreadedExecutor that nobody spins while move() waits:
-    # the client must not hang forever; it reports the timeout.
+def test_node_left_in_an_idle_executor_raises_saying_so(harness, ros_context):
+    # A node in a SingleThreadedExecutor that nobody spins while move() waits: the
+    # client must not spin someone else's executor, nor hang; it reports the timeout
+    # and why.
     h = harness()
     idle = rclpy.create_node('idle_caller', context=ros_context)
     executor = SingleThreadedExecutor(context=ros_context)
@@ -181,13 +183,150 @@ def test_single_threaded_executor_owner_can_use_the_client_between_spins(harness
     try:
         client = MinJerkClient(idle, 'minjerk')
         began = time.monotonic()
-        with pytest.raises(MinJerkError, match='no answer'):
+        with pytest.raises(MinJerkError, match=r"no answer.*'idle_caller'.*nobody spun"):
             client.move([0.0, 0.3], [[0.1, 0.2]], 1.0, timeout=1.0)
         assert time.monotonic() - began < 5.0
-        del h
+        assert _running(h) is None
+        assert executor.get_nodes() == [idle]
     finally:
         executor.shutdown(timeout_sec=1.0)
         idle.destroy_node()
+
+
+@pytest.mark.parametrize('spun_by', ['rclpy.spin_once', 'spin_until_future_complete',
+                                     'an executor it was removed from'])
+def test_move_after_the_caller_spun_its_node_itself(harness, ros_context, spun_by):
+    # rclpy leaves node.executor set after spinning a node that was in no
+    # executor: nobody spins it afterwards, so the client must.
+    h = harness()
+    caller = rclpy.create_node('spun_caller', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    try:
+        client = MinJerkClient(caller, 'minjerk')
+        if spun_by == 'rclpy.spin_once':
+            rclpy.spin_once(caller, executor=executor, timeout_sec=0.0)
+        elif spun_by == 'spin_until_future_complete':
+            ready = rclpy.task.Future()
+            ready.set_result(None)
+            rclpy.spin_until_future_complete(caller, ready, executor=executor, timeout_sec=1.0)
+        else:
+            executor.add_node(caller)
+            executor.spin_once(timeout_sec=0.0)
+            executor.remove_node(caller)
+        assert caller.executor is executor and caller not in executor.get_nodes()
+        result = client.move([0.0, 0.3], [[0.1, 0.2]], 1.0, timeout=20.0)
+        _check_chapter_result(h, result)
+        assert client.wait_until_done(timeout=20.0)
+        # ... and the caller can spin it again in between.
+        rclpy.spin_once(caller, executor=executor, timeout_sec=0.0)
+        again = client.move([0.3, 0.0], (), 1.0, timeout=20.0)
+        np.testing.assert_array_equal(again.trajectory.start, [0.0, 0.3])
+        client.destroy()
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        caller.destroy_node()
+
+
+def test_several_clients_on_one_node_nobody_spins(harness, ros_context):
+    h = harness(stop_duration=0.2)
+    caller = rclpy.create_node('shared_caller', context=ros_context)
+    try:
+        first, second = MinJerkClient(caller, 'minjerk'), MinJerkClient(caller, 'minjerk')
+        _check_chapter_result(h, first.move([0.0, 0.3], [[0.1, 0.2]], 1.0, timeout=20.0))
+        assert first.wait_until_done(timeout=20.0)
+        back = second.move([0.0, 0.0], (), 1.0, timeout=20.0)
+        np.testing.assert_array_equal(back.trajectory.start, [0.0, 0.3])
+        assert second.wait_until_done(timeout=20.0)
+        # From two threads at once: one waits for a long movement to end while the
+        # other stops it; whichever spins the node serves both.
+        first.move([0.0, 0.3], (), 30.0, timeout=20.0)
+        outcome = {}
+
+        def wait():
+            try:
+                outcome['done'] = first.wait_until_done(timeout=60.0)
+            except Exception as error:  # reported below
+                outcome['error'] = error
+
+        waiter = threading.Thread(target=wait, daemon=True)
+        waiter.start()
+        stopped = second.stop(timeout=20.0)
+        assert stopped.trajectory is not None
+        waiter.join(70.0)
+        assert not waiter.is_alive()
+        assert outcome == {'done': True}
+        assert first.latest_plan == stopped.plan
+        first.destroy()
+        second.destroy()
+    finally:
+        caller.destroy_node()
+
+
+def test_several_clients_on_a_node_spun_in_another_thread(harness):
+    h = harness()
+    first, second = MinJerkClient(h.client, 'minjerk'), MinJerkClient(h.client, 'minjerk')
+    _check_chapter_result(h, first.move([0.0, 0.3], [[0.1, 0.2]], 1.0, timeout=20.0))
+    assert second.wait_until_done(timeout=20.0)
+    assert second.latest_plan == first.latest_plan
+    back = second.move([0.0, 0.0], (), 1.0, timeout=20.0)
+    np.testing.assert_array_equal(back.trajectory.start, [0.0, 0.3])
+    assert h.client.executor is h.executor and h.client in h.executor.get_nodes()
+
+
+@pytest.mark.parametrize('call, name', [
+    (lambda c: c.move([0.0, 0.3], duration='abc'), 'duration'),
+    (lambda c: c.move([0.0, 0.3], duration=True), 'duration'),
+    (lambda c: c.move([0.0, 0.3], duration=[1.0]), 'duration'),
+    (lambda c: c.move('abc'), 'goal'),
+    (lambda c: c.move(['0.1', '0.2']), 'goal'),
+    (lambda c: c.move([[0.0, 0.3]]), 'goal'),
+    (lambda c: c.move(None), 'goal'),
+    (lambda c: c.move([0.0, 0.3], [[0.1, 'x']]), 'via_points'),
+    (lambda c: c.move([0.0, 0.3], [[0.1, 0.2], [0.1]]), 'via_points'),
+    (lambda c: c.move([0.0, 0.3], [[0.1, 0.2, 0.3]]), 'via_points'),
+    (lambda c: c.move([0.0, 0.3], start='here'), 'start'),
+    (lambda c: c.move([0.0, 0.3], via_times='soon'), 'via_times'),
+    (lambda c: c.move([0.0, 0.3], timeout='5'), 'timeout'),
+    (lambda c: c.move([0.0, 0.3], timeout=-1.0), 'timeout'),
+    (lambda c: c.move([0.0, 0.3], timeout=float('nan')), 'timeout'),
+    (lambda c: c.stop(timeout=None), 'timeout'),
+    (lambda c: c.wait_until_done('soon'), 'timeout'),
+])
+def test_bad_arguments_raise_naming_the_argument(ros_context, call, name):
+    lonely = rclpy.create_node('argument_caller', context=ros_context)
+    try:
+        client = MinJerkClient(lonely, 'nobody_here')
+        with pytest.raises(ValueError, match=rf'^{name} must be') as raised:
+            call(client)
+        assert not isinstance(raised.value, MinJerkError)
+    finally:
+        lonely.destroy_node()
+
+
+def test_bad_constructor_arguments_raise_naming_the_argument(ros_context):
+    lonely = rclpy.create_node('constructor_caller', context=ros_context)
+    try:
+        with pytest.raises(ValueError, match='^node must be'):
+            MinJerkClient('my_node')
+        with pytest.raises(ValueError, match='^name must be'):
+            MinJerkClient(lonely, 5)
+        with pytest.raises(ValueError, match='^name must be'):
+            MinJerkClient(lonely, '')
+    finally:
+        lonely.destroy_node()
+
+
+def test_a_refusal_reads_once(harness):
+    h = harness()
+    client = MinJerkClient(h.client, 'minjerk')
+    with pytest.raises(MinJerkError) as raised:
+        client.move([0.0, 0.3], (), -1.0, timeout=20.0)
+    text = str(raised.value)
+    assert text == raised.value.reason
+    assert 'duration' in text and not text.lower().startswith('refused')
+    # The README's handler prints it behind its own 'refused: '.
+    assert f'refused: {raised.value}'.count('refused') == 1 + text.count('refused')
+    assert _running(h) is None
 
 
 def test_readme_client_snippet_runs_as_shown(node_process, installed, tmp_path):
@@ -207,4 +346,39 @@ def test_readme_client_snippet_runs_as_shown(node_process, installed, tmp_path):
     np.testing.assert_allclose(printed, expected, rtol=1e-6)
     assert lines[2] == 'back in 0.5625 s', lines  # straight 0.3 m at 1 m/s: 1.875 * 0.3
     assert lines[3].startswith('refused: ') and 'exceeds max_velocity=1.0 m/s' in lines[3]
+    assert not lines[3].startswith('refused: refused'), lines[3]
     assert 'Traceback' not in result.stderr
+
+
+def test_wait_until_done_reports_a_node_that_shut_down_mid_movement(node_process):
+    proc = node_process()
+    client = MinJerkClient(proc.client, 'minjerk')  # spun by the fixture's thread
+    client.move([0.0, 0.3], (), 20.0, timeout=20.0)
+    status, stderr = proc.finish(signal.SIGTERM)
+    assert status == 0, stderr
+    with pytest.raises(MinJerkError, match=r"'minjerk' has disappeared.*no publisher"):
+        client.wait_until_done(timeout=60.0)
+    with pytest.raises(MinJerkError, match='not available'):
+        client.move([0.0, 0.0], timeout=1.0)
+
+
+def test_wait_until_done_is_not_true_for_a_killed_node(node_process, ros_context):
+    # Killed outright, the node stays in the graph until DDS drops it (Fast DDS:
+    # its 20 s participant lease); the plan ends on the clock meanwhile, and only
+    # the node's silence tells it did not go on running.
+    proc = node_process()
+    caller = rclpy.create_node('killed_caller', context=ros_context)  # in no executor
+    try:
+        client = MinJerkClient(caller, 'minjerk')
+        client.move([0.0, 0.3], (), 1.0, timeout=20.0)
+        proc.process.kill()
+        proc.process.wait(timeout=10.0)
+        try:
+            done = client.wait_until_done(timeout=10.0)
+        except MinJerkError as error:  # DDS dropped it within the 10 s
+            assert 'disappeared' in str(error)
+        else:
+            assert done is False
+        client.destroy()
+    finally:
+        caller.destroy_node()
