@@ -1,4 +1,4 @@
-"""MinJerkClient against the real node: who spins the caller's node, refusals, limits, a vanished node."""
+"""MinJerkClient against the real node: who spins the caller's node, refusals, a vanished node."""
 
 import signal
 import threading
