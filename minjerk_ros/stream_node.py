@@ -47,7 +47,7 @@ import threading
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from minjerk_ros import params, request_plans
-from minjerk_ros.declare import CANONICAL_TYPE, canonical, descriptor
+from minjerk_ros.declare import canonical, declare_parameters
 from minjerk_ros.messages import hold_message, JOINT_NAME, plan_message, stamp_nanoseconds, \
     trajectory_from_message
 from minjerk_ros.realtime import helper_priority, use_cpus, use_fifo, use_normal
@@ -59,7 +59,6 @@ from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
@@ -88,22 +87,7 @@ class StreamNode(Node):
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
-        values = {}
-        for name in PARAMETERS:
-            spec = params.SPECS[name]
-            default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
-            self.declare_parameter(name, default, descriptor(name, spec, read_only=False))
-            value, reason = params.check_initial(name, self.get_parameter(name).value)
-            if reason:
-                raise ValueError(reason)
-            values[name] = value
-        self.set_parameters([
-            Parameter(name, CANONICAL_TYPE[params.SPECS[name].kind],
-                      list(values[name]) if isinstance(values[name], tuple) else values[name])
-            for name in PARAMETERS])
-        for name in PARAMETERS:
-            if params.SPECS[name].read_only:
-                self.set_descriptor(name, descriptor(name, params.SPECS[name]))
+        values = declare_parameters(self, PARAMETERS)
         self.add_pre_set_parameters_callback(
             lambda parameters: [canonical(p) for p in parameters])
         self.add_on_set_parameters_callback(self._validate_parameters)

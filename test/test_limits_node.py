@@ -4,7 +4,7 @@ import re
 import time
 
 from conftest import wait_until
-from minjerk_ros import messages, motion
+from minjerk_ros import messages
 from minjerk_ros.client import MinJerkClient, MinJerkError
 from minjerk_ros.stopping import plan_stop
 from minjerk_ros.trajectory import plan
@@ -163,7 +163,7 @@ def test_start_while_moving_beyond_the_limits_is_refused(harness):
 
 
 def _check_stop(stopped, v0, max_velocity, max_acceleration):
-    """A stop never speeds up, never turns back, ends at rest, keeps max_acceleration."""
+    """Assert the stop never speeds up or turns back, ends at rest, keeps max_acceleration."""
     times = np.linspace(0.0, stopped.duration, 4001)
     velocity = stopped.velocity(times)
     speed0 = float(np.linalg.norm(v0))
