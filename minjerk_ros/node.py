@@ -229,7 +229,8 @@ class MinJerkNode(Node):
         else:
             stream = f'stream node {self._stream_name} (running on its own)'
         self.get_logger().info(
-            f'plans on {self._plan_pub.topic_name}, run by {stream}; services '
+            f'plans on {self._plan_pub.topic_name} (path on {self._path_pub.topic_name}), '
+            f'run by {stream}; services '
             f'{", ".join(srv.service_name for srv in self._trigger_services)}; reference '
             f'at rest at {_fmt(values["initial_position"])} m; next movement to '
             f'{_fmt(values["goal"])} m: {plan_summary(self._pending)}')

@@ -311,9 +311,15 @@ def test_the_start_up_log_names_resolved_topics_and_services(node_process):
                         '-r', 'reference_velocity:=/arm/reference_twist',
                         '-r', 'reference_pose:=arm/reference_pose')
     assert wait_until(lambda: 'publishing' in proc.stderr(), DISCOVERY_TIMEOUT)
+    # The stream node names what it publishes (the remaps reached it) and its plan
+    # topic; the planner its services, topics and stream node.
     (line,) = [line for line in proc.stderr().splitlines() if 'publishing' in line]
-    for name in ('/arm/reference_twist (Twist)', '/arm/reference_pose',
-                 '/minjerk/start', '/minjerk/stop', '/minjerk/path'):
+    for name in ('[minjerk_stream]', '/arm/reference_twist (Twist)', '/arm/reference_pose',
+                 'running plans from /minjerk/plan', '/minjerk_stream/stop'):
+        assert name in line, line
+    (line,) = [line for line in proc.stderr().splitlines() if 'plans on' in line]
+    for name in ('[minjerk]', '/minjerk/plan', '/minjerk/path', 'stream node /minjerk_stream',
+                 '/minjerk/start', '/minjerk/stop', 'stream_transport udp'):
         assert name in line, line
     status, stderr = proc.finish(signal.SIGINT)
     assert status == 0 and 'Traceback' not in stderr, stderr

@@ -19,6 +19,7 @@ EXECUTABLES = ('minjerk_node', 'minjerk_plot', 'minjerk_record')
 ROSDEP_KEYS = {
     'ament_index_python': 'ament_index_python',
     'builtin_interfaces': 'builtin_interfaces',
+    'diagnostic_msgs': 'diagnostic_msgs',
     'geometry_msgs': 'geometry_msgs',
     'matplotlib': 'python3-matplotlib',
     'nav_msgs': 'nav_msgs',
