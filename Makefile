@@ -14,7 +14,7 @@ SOURCES := package.xml setup.py setup.cfg resource/minjerk_ros \
 	$(wildcard config/*.yaml) $(wildcard minjerk_ros/*.py)
 PYTEST_ARGS ?=
 
-.PHONY: all venv build demo loop test lint clean
+.PHONY: all venv build demo loop test bench lint clean
 
 all: test
 
@@ -47,6 +47,14 @@ test: $(VENV_STAMP)
 	@status=0; $(BIN)/python -m pytest $(PYTEST_ARGS) || status=$$?; \
 	if [ $$status -eq 5 ]; then echo 'make test: pytest collected no tests' >&2; fi; \
 	exit $$status
+
+# Timing, never in `make test`: the planning and evaluation tables, then the 500 Hz
+# burst beside a bare publisher (benchmarks/test_burst.py: real-time canaries and
+# recorders, minutes; it uses the suite's fixtures). Figures go to BENCHMARKS.md.
+bench: $(VENV_STAMP)
+	$(BIN)/python benchmarks/bench_plan.py
+	$(BIN)/python benchmarks/bench_eval.py
+	PYTHONPATH=test $(BIN)/python -m pytest -p conftest -p no:cacheprovider -s benchmarks/test_burst.py
 
 lint: $(VENV_STAMP)
 	$(BIN)/python -m pytest -m linter $(PYTEST_ARGS)
