@@ -59,14 +59,14 @@ SPECS = {
         'Length in seconds of the minimum-jerk stop that ~/stop performs; '
         '0 = set the velocity to zero at once.'),
     'max_velocity': Spec(
-        'seconds', 0.0, False, 'm/s', (0.0, 1000.0),
+        'seconds', 1.0, False, 'm/s', (0.0, 1000.0),
         'Limit on the reference speed |v| in m/s: a movement whose exact peak speed '
         'exceeds it is refused (the reason gives the shortest duration within all limits); '
-        '0 = no limit (config/minjerk.yaml sets 1.0).'),
+        '0 = no limit.'),
     'max_acceleration': Spec(
-        'seconds', 0.0, False, 'm/s^2', (0.0, 100000.0),
+        'seconds', 6.0, False, 'm/s^2', (0.0, 100000.0),
         'Limit on the reference acceleration |a| in m/s^2: a movement whose exact peak '
-        'exceeds it is refused; 0 = no limit (config/minjerk.yaml sets 6.0).'),
+        'exceeds it is refused; 0 = no limit.'),
     'stream_priority': Spec(
         'priority', 50, True, '', (0, 99),
         'SCHED_FIFO priority (1 to 99) of the process that publishes reference_velocity '
@@ -282,6 +282,11 @@ def check_snapshot(values):
     if start and len(start) != dim:
         return (f'start={_show(start)}: has {len(start)} coordinates but goal has {dim}; '
                 f'give {dim} values or [] to continue from the current reference position')
+    duration, rate = values['duration'], values['rate_hz']
+    if 0.0 < duration < 2.0 / rate:
+        return (f'duration={duration!r} s: shorter than two sample periods at '
+                f'rate_hz={rate!r} Hz ({2.0 / rate!r} s), it cannot be streamed; give at least '
+                f'{2.0 / rate!r} s, or 0.0 for the shortest duration within the limits')
     if values['duration'] == 0.0 and not any(values[name] for name in LIMITS):
         return ('duration=0.0 s asks for the shortest duration within max_velocity and '
                 'max_acceleration, but both are 0.0 (no limit); set a limit, or a duration '
@@ -423,7 +428,8 @@ def scan_arguments(args, node_fqn, names=None):
 
     Looks in the params files and ``-p`` rules of ``args`` that apply to the
     node ``node_fqn`` for nested lists and control characters in the
-    parameters ``names`` (default: ours).
+    parameters ``names`` (default: ours), and checks every ``-p`` value as
+    the node checks its own.
 
     Return a list of one-line reasons, each naming where the value comes from.
     A file PyYAML cannot read is left to rcl, which reads it first.
@@ -454,6 +460,10 @@ def scan_arguments(args, node_fqn, names=None):
             except yaml.YAMLError:
                 continue
             problem = name in names and _raw_problem(name, value)
+            if not problem and name in names and name in SPECS:
+                # rcl drops a -p value whose type differs from a params file's value of
+                # the same name (Jazzy), so the node would never see it: checked here.
+                problem = check_initial(name, value)[1]
             if problem:
                 reasons.append(f'-p {text}: {problem}')
     return reasons

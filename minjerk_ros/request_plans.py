@@ -1,5 +1,5 @@
 """
-The plans a request asks for: a snapshot's movement within the limits, and the stop.
+The plan a request asks for: a snapshot's movement within the limits.
 
 ROS-free (floor 1): the node hands a parameter snapshot (``params``) and a
 state here, and runs what comes back. Every plan the node runs has its
@@ -7,15 +7,14 @@ breakpoints on whole nanoseconds, the resolution of ROS time, so that
 ``~/plan`` carries it exactly (``timegrid``, ``messages``).
 """
 
-from minjerk_ros import motion, params
-from minjerk_ros.limits import bounded_stop, Limits, MIN_DURATION, shortest_duration, \
-    violation
+from minjerk_ros import params
+from minjerk_ros.limits import Limits, shortest_duration, violation
 from minjerk_ros.timegrid import ceil_nanoseconds, on_nanosecond_grid, seconds, \
     shortest_on_grid
 from minjerk_ros.trajectory import plan
 
 __all__ = ['chosen_duration_note', 'describe_limits', 'limits_of', 'movement_within_limits',
-           'plan_on_grid', 'stop_within_limits']
+           'plan_on_grid']
 
 
 def plan_on_grid(*args, **kwargs):
@@ -57,7 +56,10 @@ def movement_within_limits(values, start, velocity=None, acceleration=None):
             start_acceleration=acceleration), limits)
 
     if values['duration'] == 0.0:
-        return shortest()
+        trajectory = shortest()
+        floor = 2.0 / values['rate_hz']  # the shortest movement that can be streamed
+        return trajectory if trajectory.duration >= floor else make(
+            seconds(ceil_nanoseconds(floor)))
     trajectory = make(values['duration'])
     reason = violation(trajectory, limits) if limits.active else ''
     if reason:
@@ -77,30 +79,3 @@ def chosen_duration_note(values):
     if values['duration'] != 0.0:
         return ''
     return f' (duration 0: the shortest within {describe_limits(limits_of(values))})'
-
-
-def stop_within_limits(p, v, a, limits, stop_duration):
-    """
-    Return ``(trajectory, reason)``: the stop from state (p, v, a) on the nanosecond grid.
-
-    The shortest minimum-jerk stop within ``limits`` (``limits.bounded_stop``),
-    or, when none keeps within them, the least-excess one and the reason.
-    Without ``max_acceleration`` nothing bounds the braking, and the shortest
-    stop would be a near step of the velocity (0.01 s): then the stop lasts
-    at least ``stop_duration``, as without limits, and only ``max_velocity``
-    is checked. (With no limit at all the node does not come here.)
-    """
-    floor = MIN_DURATION if limits.max_acceleration else max(MIN_DURATION, stop_duration)
-    stop = bounded_stop(p, v, a, limits, stop_duration, min_duration=floor)
-
-    def make(duration):
-        return plan_on_grid(p, motion.stop_goal(p, v, a, duration), duration,
-                            start_velocity=v, start_acceleration=a)
-
-    reason = stop.reason
-    if not reason:
-        try:
-            return shortest_on_grid(make, stop.trajectory.duration, limits), ''
-        except ValueError as error:  # PlanningError
-            reason = str(error)
-    return make(seconds(ceil_nanoseconds(stop.trajectory.duration))), reason

@@ -92,6 +92,7 @@ class StreamNode(Node):
             lambda parameters: [canonical(p) for p in parameters])
         self.add_on_set_parameters_callback(self._validate_parameters)
         self._values = values
+        self.get_logger().debug(f'parameters: {values}')
         self.period_ns = int(round(NS / values['rate_hz']))
         self._clock = self.get_clock()
         self.reference = Reference(values['initial_position'], self.period_ns,

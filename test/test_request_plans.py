@@ -26,38 +26,32 @@ def _moving_state():
     return running.state(0.3)
 
 
-def test_stop_without_an_acceleration_limit_lasts_stop_duration():
-    p, v, a = _moving_state()
-    trajectory, reason = request_plans.stop_within_limits(
-        p, v, a, Limits(max_velocity=1.0), stop_duration=0.4)
-    assert reason == ''
-    assert trajectory.duration == pytest.approx(0.4, abs=1e-9)
-    assert trajectory.peak_speed() <= 1.0
+def test_a_movement_shorter_than_two_sample_periods_is_refused():
+    # 0.3 m in 0.015 s at 100 Hz: one sample between zeros; refused with the reason.
+    reason = params.check_snapshot(_snapshot(goal=(0.3, 0.0), via_points=(), duration=0.015))
+    assert 'shorter than two sample periods at rate_hz=100.0 Hz (0.02 s)' in reason, reason
+    assert params.check_snapshot(_snapshot(duration=0.02)) == ''
+    assert 'two sample periods' in params.check_snapshot(_snapshot(duration=0.0019,
+                                                                   rate_hz=1000.0))
+    assert params.check_snapshot(_snapshot(duration=0.002, rate_hz=1000.0)) == ''
+
+
+def test_the_shortest_duration_is_never_below_two_sample_periods():
+    # A 1 um movement: within the limits in microseconds, streamed in two periods.
+    trajectory = request_plans.movement_within_limits(
+        _snapshot(goal=(1e-6, 0.0), via_points=(), duration=0.0), [0.0, 0.0])
+    assert trajectory.duration == 0.02
     assert _on_grid(trajectory)
-    np.testing.assert_allclose(trajectory.state(0.0), (p, v, a), rtol=1e-12, atol=1e-15)
+    assert trajectory.peak_speed() <= 1.0 and trajectory.peak_acceleration() <= 6.0
 
 
-def test_stop_with_an_acceleration_limit_is_the_shortest_within_it():
-    p, v, a = _moving_state()
-    limits = Limits(max_velocity=1.0, max_acceleration=6.0)
-    trajectory, reason = request_plans.stop_within_limits(p, v, a, limits, stop_duration=5.0)
-    assert reason == ''
-    assert _on_grid(trajectory)
-    assert trajectory.peak_acceleration() <= 6.0 and trajectory.peak_speed() <= 1.0
-    # Independent check: the stop of a slightly shorter duration brakes harder than allowed.
-    shorter = trajectory.duration * (1.0 - 1e-6)
-    rest = p + v * shorter / 2.0 + a * shorter ** 2 / 12.0
-    faster = plan(p, rest, shorter, start_velocity=v, start_acceleration=a)
-    dense = np.linspace(0.0, shorter, 20001)
-    assert np.linalg.norm(faster.acceleration(dense), axis=1).max() > 6.0 * (1.0 - 1e-9)
-
-
-def test_stop_that_cannot_keep_within_the_limits_says_why():
-    p, v, a = _moving_state()
-    trajectory, reason = request_plans.stop_within_limits(
-        p, v, a, Limits(max_velocity=0.01, max_acceleration=6.0), stop_duration=0.2)
-    assert 'max_velocity' in reason, reason
-    np.testing.assert_allclose(trajectory.velocity(0.0), v, rtol=1e-12)
+def test_the_defaults_limit_the_movement():
+    # No params file: the limits of config/minjerk.yaml, so 0.3 m in 0.1 s is refused.
+    values = params.defaults()
+    assert (values['max_velocity'], values['max_acceleration']) == (1.0, 6.0)
+    with pytest.raises(ValueError, match='max_velocity'):
+        request_plans.movement_within_limits(
+            _snapshot(goal=(0.3, 0.0), via_points=(), duration=0.1), [0.0, 0.0])
 
 
 def test_refusal_names_the_shortest_duration_that_the_limits_allow():
