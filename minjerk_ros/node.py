@@ -72,7 +72,7 @@ PATH_PERIOD = 0.05  # s, how soon ~/path follows an accepted plan, at the latest
 MAX_ATTEMPTS = 5  # plans sent for one start before it is refused
 MARGIN = 1.25  # predicted planning time of a re-plan = MARGIN * the last one measured
 DELIVERY_NS = 2_000_000  # shortest lead for a re-plan to reach the stream
-DELIVERY_MAX_NS = 200_000_000
+DELIVERY_MAX_NS = 500_000_000  # (a loaded machine: each refusal triples the lead)
 CONFIRM_TIMEOUT = 2.0  # s, longest wait for the stream to confirm a plan or answer a stop
 CONFIRM_NS = int(CONFIRM_TIMEOUT * NS)
 STREAM_START_TIMEOUT = 30.0  # s for a started stream to come up
@@ -576,7 +576,7 @@ class MinJerkNode(Node):
             if self._generation != generation:
                 return None
             reasons.append('the stream had passed its start instant')
-            self._delivery_ns = min(DELIVERY_MAX_NS, self._delivery_ns * 2)
+            self._delivery_ns = min(DELIVERY_MAX_NS, self._delivery_ns * 3)
         raise ValueError(f'{MAX_ATTEMPTS} plans in a row came too late for the stream '
                          f'({reasons[-1]}); the reference goes on unchanged')
 

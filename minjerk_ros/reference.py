@@ -22,7 +22,8 @@ Samples are taken on a fixed time grid of the node clock: instants
 ``last + k * period_ns``, where ``last`` is the instant of the previous
 sample. ``sample(now_ns)`` takes the latest grid instant not after ``now_ns``
 (skipping missed ones, which keeps the grid); a clock that went backwards
-(``use_sim_time`` restarted) restarts the grid at ``now_ns``.
+(``use_sim_time`` restarted) ends any movement at rest where the last sample
+was and restarts the grid at ``now_ns``: nothing replays.
 
 Movement timing: a movement starts at the grid instant of the first sample
 due after its planning has finished, so its first sample is its start
@@ -60,7 +61,10 @@ Movement = namedtuple('Movement', 'trajectory start_ns kind before')
 # One published sample: grid instant, 3-vectors, the state it came from, and
 # whether it ended a movement (``ended`` is that Movement, else None);
 # ``skipped_ns`` is the time skipped since the previous sample beyond one period.
-Sample = namedtuple('Sample', 't_ns velocity position state ended skipped_ns')
+# ``back_ns``: how far the clock went back since the previous sample (0 if it did not):
+# the reference then rests where it was, nothing replays.
+Sample = namedtuple('Sample', 't_ns velocity position state ended skipped_ns back_ns',
+                    defaults=(0,))
 # What ~/start or ~/stop did: the new state (or the unchanged one), whether the
 # movement was re-planned from a moving reference, and how many plans it took.
 Outcome = namedtuple('Outcome', 'state replanned attempts')
@@ -211,8 +215,19 @@ class Reference:
         period = self.period_ns
         with self._lock:
             last = self._last_ns
-            if last is None or now_ns < last:
-                t_ns, skipped = now_ns, 0  # first sample, or the clock went back
+            back = 0
+            if last is not None and now_ns < last:
+                # The clock went back (sim time reset, a bag looped): rest where the
+                # reference was at its last sample, on the new time.
+                back = last - now_ns
+                current = self._state
+                position = self.state_at(current, last)[0]
+                held = self.in_effect(current, last)
+                dim = held.trajectory.dim if isinstance(held, Movement) else held.dim
+                self._state = Rest(_tuple3(position), dim, None, None, None)
+                t_ns, skipped = now_ns, 0
+            elif last is None:
+                t_ns, skipped = now_ns, 0  # the first sample
             else:
                 periods = (now_ns - last) // period
                 if periods == 0:
@@ -229,7 +244,8 @@ class Reference:
                     self._state = self.rest_of(state)
                     ended = state
                     return Sample(t_ns, velocity, position, self._state, ended, skipped)
-        return Sample(t_ns, velocity, position, self.in_effect(state, t_ns), ended, skipped)
+        return Sample(t_ns, velocity, position, self.in_effect(state, t_ns), ended, skipped,
+                      back)
 
     def next_due_ns(self):
         """Return the grid instant of the next sample (None before the first)."""
@@ -281,24 +297,6 @@ class Reference:
             new = Movement(trajectory, start_ns, 'moving', self._pruned(current, last))
             self._state = new
             return new, ''
-
-    def hold(self, position=None):
-        """
-        Rest at once where the reference is at the next instant (or at ``position``).
-
-        Used after a backwards clock jump: any movement ends where the
-        reference is, nothing replays. Return the new Rest.
-        """
-        with self._lock:
-            current = self._state
-            if position is None:
-                t_ns = self.due_after(self._clock_ns())
-                position = self.state_at(current, t_ns)[0]
-            in_effect = self.in_effect(current, self._last_ns or 0)
-            dim = in_effect.trajectory.dim if isinstance(in_effect, Movement) else in_effect.dim
-            self._state = Rest(_tuple3(position), dim, None, None, None)
-            self._last_ns = None
-            return self._state
 
     def running(self):
         """Return the Movement in force, None at rest or once its end sample is taken."""

@@ -236,18 +236,8 @@ class StreamNode(Node):
         return response
 
     def _on_jump(self, jump):
-        # A clock that went back (sim time reset, a bag looped): rest where the
-        # reference is, nothing replays.
-        if jump.clock_change == 0 and jump.delta.nanoseconds < 0:
-            last = self.reference.last_sample_ns
-            if last is not None:
-                position = Reference.state_at(self.reference.state, last)[0]
-                rest = self.reference.hold(position)
-                self._events.append((
-                    'warning', f'the clock jumped back by {-jump.delta.nanoseconds / NS!r} s '
-                    f'(to {self._clock.now().nanoseconds / NS!r} s): the reference rests at '
-                    f'{fmt(rest.position[:rest.dim])} m'))
-                self._echo(rest)
+        # Every /clock message (sim time) and every jump: the loop looks again at once.
+        # A clock that went back is handled by the next sample (Reference.sample).
         self._wake.set()
 
     # --- the sample loop ------------------------------------------------------
@@ -277,6 +267,12 @@ class StreamNode(Node):
 
     def _emit(self, sample, sim):
         state = sample.state
+        if sample.back_ns:
+            self._events.append(('echo', state))
+            self._events.append((
+                'warning', f'the clock jumped back by {sample.back_ns / NS!r} s (to '
+                f'{sample.t_ns / NS!r} s): the reference rests at '
+                f'{fmt(state.position[:state.dim])} m; nothing replays'))
         if isinstance(state, Rest) and sample.ended is None:
             first = state is not self._announced and state.after is not None
             self._announced = state
@@ -333,6 +329,9 @@ class StreamNode(Node):
         logger = self.get_logger()
         while self._events:
             severity, text = self._events.popleft()
+            if severity == 'echo':  # a state the loop swapped in (a clock jump back)
+                self._echo(text)
+                continue
             # One call site per severity: rclpy's logger refuses a call site that
             # logs at another severity than it did the first time.
             if severity == 'warning':

@@ -22,6 +22,9 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = 'minjerk_ros'
 
+# The limits switched off (the node's defaults are config/minjerk.yaml's 1 m/s, 6 m/s^2).
+NO_LIMITS = {'max_velocity': 0.0, 'max_acceleration': 0.0}
+
 # A colcon workspace holding this package, built as a user would build it.
 Installed = namedtuple('Installed', 'workspace prefix env')
 
@@ -252,7 +255,11 @@ def harness(ros_context, spin_thread):
     """Yield a factory of NodeHarness taking parameter overrides; always cleaned up."""
     made = []
 
-    def make(**overrides):
+    def make(code_defaults=False, **overrides):
+        # Without limits unless asked (most tests plan freely); ``code_defaults``:
+        # the node's own defaults, the limits of config/minjerk.yaml.
+        if not code_defaults:
+            overrides = {**NO_LIMITS, **overrides}
         made.append(NodeHarness(ros_context, spin_thread, overrides))
         return made[-1]
 

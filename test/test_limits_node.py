@@ -224,8 +224,9 @@ def test_stop_above_a_lowered_limit_never_speeds_up_and_says_why(harness):
     v = moving.trajectory.velocity(t)
     speed = float(np.linalg.norm(v))
     assert speed > 0.001
-    assert f'the speed at the request, {speed!r} m/s, already exceeds' in response.message, \
-        response.message
+    said = _number(r'the speed at the request, (\S+) m/s, already exceeds max_velocity=0\.001',
+                   response.message)
+    assert said == pytest.approx(speed, rel=1e-12)
     _check_stop(stop.trajectory, v, 0.001, LIMITS['max_acceleration'])
 
 

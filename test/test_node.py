@@ -119,7 +119,8 @@ def test_params_file_reproduces_the_chapter_example(ros_context):
 @pytest.mark.parametrize('overrides, match', [
     ({'goal': [0.1, 0.2, 0.3, 0.4]}, 'goal'),
     ({'via_points': [0.1, 0.2, 0.3]}, 'via_points'),
-    ({'duration': 0.0}, 'duration'),
+    ({'duration': 0.0, 'max_velocity': 0.0, 'max_acceleration': 0.0}, 'duration'),
+    ({'duration': 0.015}, 'two sample periods'),
     ({'rate_hz': 50000.0}, 'rate_hz'),
     ({'initial_position': [0.1, 0.2]}, 'via_points'),
 ])

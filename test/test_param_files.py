@@ -295,9 +295,10 @@ def test_empty_lists_mean_what_the_readme_says(running, tmp_path, args):
 @pytest.mark.parametrize('args', [
     ['--params-file', 'FILE:minjerk:\n  ros__parameters:\n    rate_hz: 100\n    duration: 2\n'
      '    stop_duration: 0\n    goal: [0, 1]\n    initial_position: [0, 0]\n'
-     '    via_points: [0, 2]\n    max_velocity: 10\n'],
+     '    via_points: [0, 2]\n    max_velocity: 10\n    max_acceleration: 0\n'],
     ['-p', 'rate_hz:=100', '-p', 'duration:=2', '-p', 'stop_duration:=0', '-p', 'goal:=[0, 1]',
-     '-p', 'initial_position:=[0, 0]', '-p', 'via_points:=[0, 2]', '-p', 'max_velocity:=10'],
+     '-p', 'initial_position:=[0, 0]', '-p', 'via_points:=[0, 2]', '-p', 'max_velocity:=10',
+     '-p', 'max_acceleration:=0'],
 ])
 def test_integers_are_stored_as_doubles(running, tmp_path, args):
     if args[1].startswith('FILE:'):

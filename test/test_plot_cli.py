@@ -105,7 +105,7 @@ def test_recorded_overlay(tmp_path):
     (['--goal', '0', '0.3', '--duration', '-1'], 'cannot plan the movement: duration'),
     (['--goal', '0', '0.3', '--duration', '0'], 'cannot plan the movement: duration'),
     (['--goal', '0', '0.3', '--via', '0', '0', '--duration', '1'],
-     'cannot plan the movement: via_points[0]'),
+     'cannot plan the movement: via points must differ'),
     (['--example', '1', '--via', '0.1', '0.2'], 'go with --goal, not --example'),
     (['--example', '1', '2', '--recorded', 'x.csv'], '--recorded overlays one movement'),
     (['--example', '1', '--time-offset', '3'], '--time-offset goes with --recorded'),

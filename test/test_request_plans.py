@@ -6,7 +6,6 @@ from minjerk_ros import params, request_plans
 from minjerk_ros.limits import Limits
 from minjerk_ros.timegrid import nanoseconds, seconds
 from minjerk_ros.trajectory import plan
-import numpy as np
 import pytest
 
 

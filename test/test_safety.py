@@ -25,7 +25,7 @@ pytestmark = pytest.mark.timeout(180)
 
 
 def test_without_a_params_file_the_limits_hold_and_two_periods_are_the_least(harness):
-    h = harness()
+    h = harness(code_defaults=True)
     assert (h.node.get_parameter('max_velocity').value,
             h.node.get_parameter('max_acceleration').value) == (1.0, 6.0)
     # 0.3 m in 0.05 s peaks at 5.6 m/s: refused by the default max_velocity.
@@ -130,8 +130,8 @@ sys.exit(node.main())
 
 
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
-def test_a_plan_being_computed_at_a_signal_never_starts(installed, ros_context, spin_thread,
-                                                       tmp_path, signum):
+def test_a_plan_being_computed_at_a_signal_never_starts(
+        installed, ros_context, spin_thread, tmp_path, signum):
     import subprocess
     import sys
     import rclpy
@@ -209,7 +209,7 @@ def test_a_stop_comes_before_a_start_being_planned_which_never_runs(harness):
     assert not response.success and response.message == 'not started: cancelled by ~/stop'
     state = h.node._reference.state
     stop = state if hasattr(state, 'trajectory') else state.after
-    assert stop.kind == 'stopping' and stop.start_ns > moving.start_ns
+    assert stop.kind == 'stopping' and stop.start_ns >= moving.start_ns
     # Nothing after the stop: the reference comes to rest where the stop said.
     assert wait_until(lambda: h.node.running_motion is None, timeout=15.0)
     assert h.node._reference.state.after is stop

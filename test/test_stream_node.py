@@ -105,8 +105,10 @@ def test_minjerk_stream_alone_runs_a_trajectory_from_another_planner_exactly(str
         np.testing.assert_array_equal(linear(m)[:2], curve.velocity(t))
     pose = [p for p in s.poses if stamp_ns(p) == end_ns]
     assert pose and np.array_equal(position(pose[0])[:2], [0.2, 0.1])
-    # A plan that does not continue the reference is refused; the reference stays.
-    jump = plan_message(on_nanosecond_grid(plan([1.0, 1.0], [0.0, 0.0], 1.0)), 'world', 0)
+    # A plan that does not continue the reference (it starts moving) is refused; the
+    # reference stays.
+    jump = plan_message(on_nanosecond_grid(plan([0.2, 0.1], [0.0, 0.0], 1.0,
+                                                start_velocity=[0.1, 0.0])), 'world', 0)
     count = len(s.active)
     s.plans.publish(jump)
     assert wait_until(lambda: len(s.active) > count, 20.0)
