@@ -336,7 +336,7 @@ def test_readme_client_snippet_runs_as_shown(node_process, installed, tmp_path):
     from test_readme_snippets import snippet
 
     node_process()  # the installed node with config/minjerk.yaml (limits 1 m/s, 6 m/s^2)
-    (tmp_path / 'program.py').write_text(snippet('### With MinJerkClient'))
+    (tmp_path / 'program.py').write_text(snippet('### Move from Python with MinJerkClient'))
     result = subprocess.run([sys.executable, 'program.py'], env=installed.env, cwd=tmp_path,
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr

@@ -1,13 +1,16 @@
 """
-The README's Python snippets run exactly as shown, taken from README.md.
+The README's and docs/interface.md's snippets run exactly as shown, taken from the files.
 
-* "From Python": against the installed node (a subprocess), in the
-  environment ``source install/setup.bash`` gives, from a directory outside
-  the repository; it prints the ``~/start`` answer the README shows and the
-  stream, and Ctrl-C (SIGINT) ends it with exit status 0 and no traceback.
-* "Python API": runs with the installed package and prints what its
-  comment says; without the installed package on the path, its import fails
-  (why the README says what to source).
+* "From Python with rclpy alone" (docs/interface.md): against the installed
+  node (a subprocess), in the environment ``source install/setup.bash``
+  gives, from a directory outside the repository; it prints the ``~/start``
+  answer its comment shows and the stream, and Ctrl-C (SIGINT) ends it with
+  exit status 0 and no traceback.
+* "The planning core" (docs/interface.md): runs with the installed package
+  and prints what its comment says; without the installed package on the
+  path, its import fails (why the text says what to source).
+* The README's command-line tasks, replayed in order with ``ros2 param
+  set``'s typing against the installed node.
 """
 
 import os
@@ -23,11 +26,14 @@ import pytest
 pytestmark = pytest.mark.timeout(120)
 
 README = REPO / 'README.md'
+INTERFACE = REPO / 'docs' / 'interface.md'
+RCLPY_ALONE = '## From Python with rclpy alone'
+PLANNING_CORE = '## The planning core (`minjerk_ros.trajectory`, no ROS)'
 
 
-def snippet(heading):
-    """Return the first ```python block after the README heading ``heading``."""
-    text = README.read_text()
+def snippet(heading, path=README):
+    """Return the first ```python block after the heading ``heading`` of ``path``."""
+    text = path.read_text()
     start = text.index(f'\n{heading}\n')
     match = re.compile(r'^```python\n(.*?)^```$', re.S | re.M).search(text, start)
     assert match, f'no python block after {heading!r}'
@@ -42,7 +48,7 @@ def _run_until(command, env, cwd, stdout_path, stderr_path):
 def test_from_python_runs_as_shown_and_ends_cleanly_on_ctrl_c(
         node_process, installed, tmp_path):
     node_process()  # the installed node with config/minjerk.yaml, streaming
-    code = snippet('## From Python')
+    code = snippet(RCLPY_ALONE, INTERFACE)
     (tmp_path / 'controller.py').write_text(code)
     comment = re.search(r'^    # (started to .*), \.\.\.$', code, re.M).group(1)
     expected = comment.split(':')[0]  # 'started to [0.3, 0.0] m'
@@ -91,7 +97,7 @@ def test_from_python_runs_as_shown_and_ends_cleanly_on_ctrl_c(
 
 
 def test_python_api_runs_as_shown(installed, tmp_path):
-    code = snippet('## Python API')
+    code = snippet(PLANNING_CORE, INTERFACE)
     (tmp_path / 'api.py').write_text(code)
     result = subprocess.run([sys.executable, 'api.py'], env=installed.env, cwd=tmp_path,
                             capture_output=True, text=True, timeout=60)
@@ -134,9 +140,10 @@ def _ros2cli_value(text):
 
 
 def _bash_blocks(heading):
+    """Return the ```bash blocks of the README section ``heading`` (to the next heading)."""
     text = README.read_text()
     start = text.index(f'\n{heading}\n')
-    end = text.index('\n## ', start + 1)
+    end = text.index('\n#', start + 1)
     return re.findall(r'^```bash\n(.*?)^```$', text[start:end], re.S | re.M)
 
 
@@ -147,7 +154,8 @@ def test_the_command_line_sequence_works_when_pasted_in_order(node_process):
     from rcl_interfaces.srv import SetParameters, SetParametersAtomically
     from std_srvs.srv import Trigger
     from conftest import call_future
-    run, echo, sequence, atomic = _bash_blocks('## From the command line (ROS 2 Jazzy)')
+    run, echo = _bash_blocks('### Run the planner and watch the reference')
+    sequence, atomic = _bash_blocks('### Move and stop from the command line')
     assert 'config/minjerk.yaml' in run  # what node_process starts (the installed copy)
     assert echo.split()[:4] == ['ros2', 'topic', 'echo', '/reference_velocity']
     proc = node_process()  # terminal 1; its subscription is terminal 2, started before
