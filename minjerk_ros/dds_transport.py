@@ -10,7 +10,7 @@ until the listener's next timed wake-up, and the opening thread sleeps
 default, set by the process that created the port (the reader's). That
 thread is a DDS thread of the writer's process matching a new reader, and it
 holds the writer's lock, which ``publish()`` waits for: the reference stream
-stops for a third of a second (BENCHMARKS.md, "The 334 ms stall", traced
+stops for a third of a second (docs/design.md, "Transport"; traced
 with strace: the 333 000 000 ns sleep after ``fastrtps_port<N>`` is opened,
 during the blocked ``publish()``). Over UDP nothing sleeps.
 
