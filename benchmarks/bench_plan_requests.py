@@ -10,7 +10,7 @@ ROS-free: the same calls node.py makes, on the chapter's first example
 (timegrid.on_nanosecond_grid: one fixed-time solve more); the limit check
 of an accepted plan (limits.violation); duration 0 from rest and from a
 moving state (limits.shortest_duration + timegrid.shortest_on_grid);
-a bounded stop on the grid (limits.bounded_stop + shortest_on_grid);
+the stop (stopping.plan_stop, as the stream node computes it);
 plan_message and trajectory_from_message. Median and 95th percentile.
 """
 
@@ -24,9 +24,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from minjerk_ros import motion  # noqa: E402, I100
-from minjerk_ros.limits import bounded_stop, Limits, shortest_duration, violation  # noqa: E402
+from minjerk_ros.limits import Limits, shortest_duration, violation  # noqa: E402, I100
 from minjerk_ros.messages import plan_message, trajectory_from_message  # noqa: E402
+from minjerk_ros.stopping import plan_stop  # noqa: E402
 from minjerk_ros.timegrid import on_nanosecond_grid, shortest_on_grid  # noqa: E402
 from minjerk_ros.trajectory import plan  # noqa: E402
 
@@ -70,14 +70,9 @@ def rows(repeats):
                 p, goal, via, limits=LIMITS, start_velocity=v, start_acceleration=a),
                 LIMITS), repeats)
 
-        def stop_on_grid():
-            stop = bounded_stop(p, v, a, LIMITS, 0.2)
-            return shortest_on_grid(
-                lambda d: on_nanosecond_grid(plan(p, motion.stop_goal(p, v, a, d), d,
-                                                  start_velocity=v, start_acceleration=a)),
-                stop.trajectory.duration, LIMITS)
-
-        yield name, 'bounded stop on the grid', *_timed(stop_on_grid, repeats)
+        yield name, 'the stop (plan_stop)', *_timed(
+            lambda: plan_stop(p, v, a, 0.2, LIMITS.max_velocity, LIMITS.max_acceleration),
+            repeats)
         yield name, 'plan_message()', *_timed(
             lambda: plan_message(accepted, 'world', 1), repeats)
         msg = plan_message(accepted, 'world', 1)

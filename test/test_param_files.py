@@ -457,6 +457,12 @@ def test_path_is_republished_in_the_new_frame(harness):
     ('goal: [[0.0, 0.3]]', [], ('goal', 'nested list', 'goal: [0.0, 0.3]')),
     ('durration: 5.0', [], ("'durration'", "did you mean 'duration'")),
     ('duration: 1.0', ['-p', 'goal:=[0, 1.0]'], ('-p goal:=[0, 1.0]', '-p goal:=[0.0, 1.0]')),
+    # -p over the file's value of the same name: checked as without the file (rcl
+    # would drop a value of another type and keep the file's).
+    ('max_velocity: 1.0', ['-p', 'max_velocity:=0,5'],
+     ('-p max_velocity:=0,5', "max_velocity: expected a number (m/s), got '0,5'")),
+    ('stop_duration: 0.2', ['-p', 'stop_duration:=0.1s'],
+     ('-p stop_duration:=0.1s', "stop_duration: expected a number (s), got '0.1s'")),
     # Malformed YAML and an unknown ROS argument.
     ('goal: [0.0, 0.3', [], ('--params-file', 'malformed YAML', 'line 3')),
     ('duration: 1.0', ['--bogus'], ("unknown ROS argument(s) ['--bogus']",)),
