@@ -11,7 +11,7 @@ BIN := $(VENV)/bin
 VENV_STAMP := $(VENV)/.minjerk-requirements.stamp
 BUILD_STAMP := install/.minjerk-build.stamp
 SOURCES := package.xml setup.py setup.cfg resource/minjerk_ros \
-	$(wildcard config/*.yaml) $(wildcard minjerk_ros/*.py)
+	$(wildcard config/*.yaml) $(wildcard minjerk_ros/*.py) $(wildcard minjerk_ros/*/*.py)
 PYTEST_ARGS ?=
 
 .PHONY: all venv build demo loop test bench lint clean
@@ -34,12 +34,12 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SOURCES)
 
 # The node plus a scripted client on the default config (config/minjerk.yaml).
 demo: $(BUILD_STAMP)
-	. install/setup.sh && $(BIN)/python -m minjerk_ros.demo
+	. install/setup.sh && $(BIN)/python -m minjerk_ros.tools.demo
 
 # The closed loop: the node, two virtual admittance robots (fixed and adaptive damping),
 # a recorder beside each, then out/loop/loop.png and the metrics of both trials.
 loop: $(BUILD_STAMP)
-	. install/setup.sh && $(BIN)/python -m minjerk_ros.loop --output out/loop
+	. install/setup.sh && $(BIN)/python -m minjerk_ros.tools.loop --output out/loop
 
 # The whole suite; the tests build their own colcon workspace in a temporary directory.
 # pytest exit status 5 (no tests collected) fails like any other.

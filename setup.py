@@ -22,11 +22,11 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'minjerk_node = minjerk_ros.node:main',
-            'minjerk_stream = minjerk_ros.stream_node:main',
-            'minjerk_plot = minjerk_ros.plot_cli:main',
-            'minjerk_record = minjerk_ros.record:main',
-            'minjerk_admittance_sim = minjerk_ros.admittance_sim:main',
+            'minjerk_node = minjerk_ros.ros.node:main',
+            'minjerk_stream = minjerk_ros.ros.stream_node:main',
+            'minjerk_plot = minjerk_ros.tools.plot_cli:main',
+            'minjerk_record = minjerk_ros.tools.record:main',
+            'minjerk_admittance_sim = minjerk_ros.tools.admittance_sim:main',
         ],
     },
 )

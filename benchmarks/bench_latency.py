@@ -61,7 +61,7 @@ class Rig:
     def __init__(self, rate_hz):
         import rclpy
         from geometry_msgs.msg import PoseStamped
-        from minjerk_ros.node import MinJerkNode
+        from minjerk_ros.ros.node import MinJerkNode
         from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
         from rclpy.parameter import Parameter
         from rclpy.parameter_client import AsyncParameterClient

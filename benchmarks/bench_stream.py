@@ -8,7 +8,7 @@ Run from the repository root (one command, about two minutes)::
 For each rate (100, 500, 1000 Hz by default) it starts, at the same time and
 each as its own process, the bare baseline (benchmarks/baseline_publisher.py,
 a timer publishing a constant Twist, remapped to ``baseline_velocity``) and
-the node (``python -m minjerk_ros.node``, its real ``main()``, running one
+the node (``python -m minjerk_ros.ros.node``, its real ``main()``, running one
 long movement so that every sample is an evaluation of the plan). One
 subscriber in this process receives both streams at the same time and
 records arrival times, over two windows of ``--seconds`` (10) each:
@@ -220,7 +220,7 @@ def node_command(rate, priority=None):
                 '-p', 'max_velocity:=0.0', '-p', 'max_acceleration:=0.0']
     if priority is not None:
         ros_args += ['-p', f'stream_priority:={priority:d}']
-    return [sys.executable, '-m', 'minjerk_ros.node', *ros_args]
+    return [sys.executable, '-m', 'minjerk_ros.ros.node', *ros_args]
 
 
 def run_rate(sub, rate, seconds, in_flight, command):

@@ -34,7 +34,7 @@ def publisher(seconds, udp):
     """Publish at 500 Hz for ``seconds``; print 'slow <s>' per slow publish(), then totals."""
     profile = None
     if udp:  # what the node's publishing process does before its participant
-        from minjerk_ros.dds_transport import use_udp
+        from minjerk_ros.ros.dds_transport import use_udp
         how, profile = use_udp(os.environ)
         print(f'transport {how}', flush=True)
     import rclpy

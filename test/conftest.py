@@ -152,7 +152,7 @@ class NodeHarness:
 
     def __init__(self, context, spin_thread, overrides=None, node_name='minjerk'):
         from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-        from minjerk_ros.node import MinJerkNode
+        from minjerk_ros.ros.node import MinJerkNode
         from nav_msgs.msg import Path
         import rclpy
         from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
@@ -217,7 +217,7 @@ class NodeHarness:
         Not ``node.running_motion``, which is None once the movement has ended:
         on a loaded machine a reply can arrive after a 1 s movement is over.
         """
-        from minjerk_ros.reference import Movement
+        from minjerk_ros.motion.reference import Movement
         state = self.node._reference.state
         movement = state if isinstance(state, Movement) else state.after
         assert isinstance(movement, Movement), f'no movement started: {state}'

@@ -6,7 +6,7 @@ Run as its own process by test_burst.py::
     python stamp_recorder.py OUT PRIORITY TOPIC [TOPIC ...]
 
 Once set up it asks for SCHED_FIFO at PRIORITY for all its threads
-(minjerk_ros.realtime.use_fifo; 0 = the normal scheduler), as a real-time
+(minjerk_ros.ros.realtime.use_fifo; 0 = the normal scheduler), as a real-time
 controller runs, so that its reliable
 subscriptions never hold the publishers back: a reliable subscriber that is
 starved of CPU makes every DDS writer matched to it wait, and so does another
@@ -29,7 +29,7 @@ def main(argv):
     """Record until SIGINT/SIGTERM; return the exit status."""
     out, priority, topics = argv[0], int(argv[1]), argv[2:]
     from geometry_msgs.msg import TwistStamped
-    from minjerk_ros.realtime import use_fifo
+    from minjerk_ros.ros.realtime import use_fifo
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.qos import QoSProfile

@@ -8,7 +8,7 @@ the same linear system.
 """
 
 from hypothesis import given, settings, strategies as st
-from minjerk_ros.admittance import AdaptationLaw, AdmittanceError, OperatorModel, \
+from minjerk_ros.tools.admittance import AdaptationLaw, AdmittanceError, OperatorModel, \
     VirtualRobot, zoh_step
 from minjerk_ros.trajectory import plan
 import mpmath

@@ -9,8 +9,8 @@ import time
 
 from conftest import wait_until
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped, WrenchStamped
-from minjerk_ros.admittance import AdmittanceError
-from minjerk_ros.admittance_sim import AdmittanceSim, build_robot, PARAMETERS
+from minjerk_ros.tools.admittance import AdmittanceError
+from minjerk_ros.tools.admittance_sim import AdmittanceSim, build_robot, PARAMETERS
 import numpy as np
 import pytest
 import rclpy

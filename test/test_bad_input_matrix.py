@@ -13,7 +13,7 @@ same movement and with ``trajectory.plan`` at the same times.
 import math
 
 from conftest import call_future
-from minjerk_ros import params
+from minjerk_ros.motion import params
 from minjerk_ros.trajectory import plan
 import numpy as np
 import pytest

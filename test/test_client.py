@@ -5,7 +5,7 @@ import threading
 import time
 
 from conftest import wait_until
-from minjerk_ros.client import MinJerkClient, MinJerkError
+from minjerk_ros.ros.client import MinJerkClient, MinJerkError
 from minjerk_ros.trajectory import plan
 import numpy as np
 import pytest

@@ -2,7 +2,8 @@
 
 import xml.etree.ElementTree as ET
 
-from minjerk_ros.dds_transport import discovery_range, localhost_udp_profile, stream_environment
+from minjerk_ros.ros.dds_transport import discovery_range, localhost_udp_profile, \
+    stream_environment
 import pytest
 
 NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'

@@ -11,7 +11,7 @@ pytestmark = pytest.mark.timeout(180)
 
 def test_demo_runs_through_the_client(installed, tmp_path):
     result = subprocess.run(
-        [sys.executable, '-m', 'minjerk_ros.demo', '--output', str(tmp_path)],
+        [sys.executable, '-m', 'minjerk_ros.tools.demo', '--output', str(tmp_path)],
         env=installed.env, cwd=REPO, capture_output=True, text=True, timeout=150)
     output = result.stdout + result.stderr
     print(result.stdout)

@@ -92,7 +92,7 @@ def _shown(value):
 
 
 def test_readme_parameter_table_is_the_code():
-    from minjerk_ros.params import SPECS
+    from minjerk_ros.motion.params import SPECS
     text = README.read_text()
     section = text[text.index('\n### Planner `/minjerk` parameters\n'):]
     section = section[:section.index('\n#', 1)]

@@ -1,9 +1,9 @@
 """
 The whole loop through real processes: installed node, virtual robots, recorders, plot.
 
-``python -m minjerk_ros.loop`` runs against the colcon-installed package (the
+``python -m minjerk_ros.tools.loop`` runs against the colcon-installed package (the
 ``installed`` fixture) on this test session's DDS domain. The fixed-damping
-trial is then replayed offline with :class:`minjerk_ros.admittance.VirtualRobot`
+trial is then replayed offline with :class:`minjerk_ros.tools.admittance.VirtualRobot`
 from what the sim logged (its clock origin, the step and time at which the
 operator started): every recorded robot sample must equal the model's.
 """
@@ -17,11 +17,11 @@ import time
 
 from conftest import PACKAGE
 from matplotlib import image as mpimg
-from minjerk_ros import plotting
-from minjerk_ros.admittance_sim import build_robot, PARAMETERS
-from minjerk_ros.loop import ADAPTATION, DURATION, GOAL, ROBOT, VIA
+from minjerk_ros.tools import plotting
+from minjerk_ros.tools.admittance_sim import build_robot, PARAMETERS
+from minjerk_ros.tools.loop import ADAPTATION, DURATION, GOAL, ROBOT, VIA
+from minjerk_ros.tools.trial_metrics import trial_metrics
 from minjerk_ros.trajectory import plan
-from minjerk_ros.trial_metrics import trial_metrics
 import numpy as np
 import pytest
 
@@ -45,7 +45,7 @@ def _sim_values(adaptive):
 def test_make_loop_runs_both_trials_through_real_processes(installed, tmp_path):
     out = tmp_path / 'loop'
     result = subprocess.run(
-        [sys.executable, '-m', 'minjerk_ros.loop', '--output', str(out), '--timeout', '40',
+        [sys.executable, '-m', 'minjerk_ros.tools.loop', '--output', str(out), '--timeout', '40',
          '--domain-id', os.environ['ROS_DOMAIN_ID']],
         env=installed.env, cwd=installed.workspace, capture_output=True, text=True,
         timeout=200)

@@ -24,7 +24,7 @@ CONFIG = REPO / 'config' / 'minjerk.yaml'
 @pytest.fixture
 def instances(spin_thread):
     """Yield a factory: start MinJerkNodes from global ROS args; {namespace: client}."""
-    from minjerk_ros.node import MinJerkNode
+    from minjerk_ros.ros.node import MinJerkNode
     contexts = []
     nodes = []
     threads = []

@@ -5,7 +5,7 @@ import os
 import time
 
 from conftest import wait_until
-from minjerk_ros import params
+from minjerk_ros.motion import params
 import numpy as np
 import pytest
 from rcl_interfaces.msg import ParameterType
@@ -100,7 +100,7 @@ def test_parameters_declared_with_descriptors(harness):
 
 
 def test_params_file_reproduces_the_chapter_example(ros_context):
-    from minjerk_ros.node import MinJerkNode
+    from minjerk_ros.ros.node import MinJerkNode
     with open(CONFIG) as stream:
         config = yaml.safe_load(stream)['/**']['ros__parameters']
     node = MinJerkNode(context=ros_context, cli_args=['--ros-args', '--params-file', CONFIG])
@@ -125,7 +125,7 @@ def test_params_file_reproduces_the_chapter_example(ros_context):
     ({'initial_position': [0.1, 0.2]}, 'via_points'),
 ])
 def test_invalid_startup_configuration_is_refused(ros_context, overrides, match):
-    from minjerk_ros.node import MinJerkNode
+    from minjerk_ros.ros.node import MinJerkNode
     with pytest.raises((ValueError, InvalidParameterValueException), match=match):
         MinJerkNode(context=ros_context,
                     parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])

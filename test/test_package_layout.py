@@ -164,3 +164,71 @@ def test_params_file_is_under_the_node_name():
     # '/**': applies to the node under any name and in any namespace (test_namespaces.py).
     assert list(config) == ['/**']
     assert set(config['/**']) == {'ros__parameters'}
+
+
+# Floors: a part imports only from the floors below it (ARCHITECTURE: planning core
+# and trajectory.py, then the movement logic, then the ROS adapters, then the tools).
+FLOORS = {'planning': 1, 'motion': 2, 'ros': 3, 'tools': 4}
+ROS_FREE = ('planning', 'motion')
+
+
+def _part(module):
+    """Return the part of ``minjerk_ros`` a module belongs to ('planning' at the top level)."""
+    parts = module.split('.')
+    return parts[1] if len(parts) > 2 and parts[1] in FLOORS else 'planning'
+
+
+def _package_imports():
+    """Yield (module, imported module) for every minjerk_ros import in the package."""
+    root = REPO / PACKAGE
+    for path in sorted(root.rglob('*.py')):
+        module = '.'.join(path.relative_to(REPO).with_suffix('').parts)
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and \
+                    node.module.startswith(PACKAGE):
+                names = [f'{node.module}.{a.name}' for a in node.names]
+                yield module, node.module, names
+            elif isinstance(node, ast.Import):
+                for alias in node.names:
+                    yield module, alias.name, []
+
+
+def test_every_part_imports_only_from_the_floors_below():
+    upward = []
+    for module, imported, names in _package_imports():
+        if not imported.startswith(PACKAGE):
+            continue
+        targets = [imported] if imported != PACKAGE else names
+        for target in targets:
+            part = target.split('.')[1] if target.count('.') >= 1 else ''
+            floor = FLOORS.get(part, 1) if target != PACKAGE else 1
+            if floor > FLOORS[_part(module)]:
+                upward.append(f'{module} imports {target}')
+    assert not upward, upward
+
+
+def test_the_ros_free_parts_import_and_run_without_rclpy():
+    # rclpy and every ROS message package made unimportable: the core and the
+    # movement logic still import, and plan a movement.
+    modules = sorted(
+        '.'.join(path.relative_to(REPO).with_suffix('').parts)
+        for path in (REPO / PACKAGE).rglob('*.py')
+        if _part('.'.join(path.relative_to(REPO).with_suffix('').parts)) in ROS_FREE)
+    code = (
+        'import importlib, sys\n'
+        'class Block:\n'
+        '    def find_spec(self, name, path=None, target=None):\n'
+        '        if name.split(".")[0] in {"rclpy", "rcl_interfaces", "geometry_msgs",\n'
+        '                "trajectory_msgs", "std_srvs", "nav_msgs", "builtin_interfaces",\n'
+        '                "diagnostic_msgs", "std_msgs"}:\n'
+        '            raise ImportError("blocked: " + name)\n'
+        'sys.meta_path.insert(0, Block())\n'
+        f'for name in {modules!r}:\n'
+        '    importlib.import_module(name)\n'
+        'from minjerk_ros.trajectory import plan\n'
+        'print(plan([0.0], [1.0], 1.0).duration)\n')
+    result = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == '1.0'
+    assert len(modules) > 10, modules

@@ -10,7 +10,7 @@ Parameter files and -p rules as rclpy really reads them, and the node's answers.
 import re
 
 from conftest import call_future, wait_until
-from minjerk_ros import params
+from minjerk_ros.motion import params
 import numpy as np
 import pytest
 import rclpy
@@ -140,7 +140,7 @@ class Running:
     """A MinJerkNode from command-line style arguments, a client, and a spinning executor."""
 
     def __init__(self, context, spin_thread, cli_args, namespace=''):
-        from minjerk_ros.node import MinJerkNode
+        from minjerk_ros.ros.node import MinJerkNode
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter_client import AsyncParameterClient
         self.node = MinJerkNode(context=context, cli_args=['--ros-args', *cli_args])
@@ -342,7 +342,7 @@ def test_integers_are_stored_as_doubles(running, tmp_path, args):
                         r'via_points=\[0\.1, 0\.2\] were not given'),
 ])
 def test_start_up_refusals_name_the_cause(ros_context, tmp_path, text, rules, match):
-    from minjerk_ros.node import MinJerkNode
+    from minjerk_ros.ros.node import MinJerkNode
     args = ['--ros-args', *rules]
     if text:
         args += ['--params-file', _write(tmp_path, HEAD + '    ' + text + '\n')]
@@ -353,7 +353,7 @@ def test_start_up_refusals_name_the_cause(ros_context, tmp_path, text, rules, ma
 
 
 def test_cli_args_rcl_refuses_are_explained_in_one_line(ros_context, tmp_path):
-    from minjerk_ros.node import MinJerkNode
+    from minjerk_ros.ros.node import MinJerkNode
     path = _write(tmp_path, HEAD + '    goal: [0, 0.3]\n')
     with pytest.raises(ValueError) as refused:
         MinJerkNode(context=ros_context, cli_args=['--ros-args', '--params-file', path])

@@ -3,7 +3,7 @@
 import math
 import re
 
-from minjerk_ros import motion, params
+from minjerk_ros.motion import params, vectors
 from minjerk_ros.trajectory import plan
 import numpy as np
 import pytest
@@ -221,16 +221,16 @@ def test_defaults_are_valid_and_split_into_points():
 
 
 def test_project_refuses_to_drop_a_nonzero_axis():
-    assert motion.project(np.array([0.1, 0.2, 0.0]), 2, 'x').tolist() == [0.1, 0.2]
+    assert vectors.project(np.array([0.1, 0.2, 0.0]), 2, 'x').tolist() == [0.1, 0.2]
     with pytest.raises(ValueError, match='z=0.3 of the reference'):
-        motion.project(np.array([0.1, 0.2, 0.3]), 2, 'reference')
-    assert motion.pad3([0.5]).tolist() == [0.5, 0.0, 0.0]
+        vectors.project(np.array([0.1, 0.2, 0.3]), 2, 'reference')
+    assert vectors.pad3([0.5]).tolist() == [0.5, 0.0, 0.0]
 
 
 @pytest.mark.parametrize('v, a', [([0.4, -0.2], [1.5, 0.3]), ([0.0, 0.6], [-2.0, 0.0])])
 def test_stop_goal_gives_the_free_end_minimum_jerk_stop(v, a):
     p, duration = np.array([0.05, 0.1]), 0.2
-    goal = motion.stop_goal(p, v, a, duration)
+    goal = vectors.stop_goal(p, v, a, duration)
     stop = plan(p, goal, duration, start_velocity=v, start_acceleration=a)
     t = np.linspace(0.0, duration, 51)
     assert stop.velocity(t[-1]) == pytest.approx([0.0, 0.0], abs=1e-12)

@@ -7,7 +7,7 @@ import sys
 
 from matplotlib import image as mpimg
 import minjerk_ros
-from minjerk_ros import plot_cli, plotting
+from minjerk_ros.tools import plot_cli, plotting
 import numpy as np
 import pytest
 
@@ -24,7 +24,7 @@ def run_cli(*args, cwd=None):
     env['PYTHONPATH'] = os.pathsep.join(
         p for p in (PACKAGE_ROOT, env.get('PYTHONPATH')) if p)
     return subprocess.run(
-        [sys.executable, '-m', 'minjerk_ros.plot_cli', *args], cwd=cwd, env=env,
+        [sys.executable, '-m', 'minjerk_ros.tools.plot_cli', *args], cwd=cwd, env=env,
         capture_output=True, text=True, timeout=120)
 
 
@@ -193,7 +193,7 @@ def _trial_csv(path, lag, gain=1.0):
 
 
 def test_trials_with_the_robot_velocity_print_metrics_and_one_figure(tmp_path, capsys):
-    from minjerk_ros.trial_metrics import trial_metrics
+    from minjerk_ros.tools.trial_metrics import trial_metrics
     traj = _trial_csv(tmp_path / 'fixed.csv', 0.08)
     _trial_csv(tmp_path / 'adaptive.csv', 0.03, gain=0.95)
     status = plot_cli.main(['--example', '1', '--recorded', str(tmp_path / 'fixed.csv'),
@@ -211,7 +211,7 @@ def test_trials_with_the_robot_velocity_print_metrics_and_one_figure(tmp_path, c
 
 
 def test_draw_trials_shows_reference_robot_and_error(tmp_path):
-    from minjerk_ros.trial_metrics import trial_metrics
+    from minjerk_ros.tools.trial_metrics import trial_metrics
     traj = _trial_csv(tmp_path / 'a.csv', 0.05)
     rec = plotting.load_recorded(tmp_path / 'a.csv')
     metrics = trial_metrics(rec, traj)

@@ -3,8 +3,8 @@
 import csv
 
 from matplotlib import image as mpimg
-from minjerk_ros import plotting
-from minjerk_ros.plot_cli import EXAMPLES
+from minjerk_ros.tools import plotting
+from minjerk_ros.tools.plot_cli import EXAMPLES
 from minjerk_ros.trajectory import plan
 import numpy as np
 import pytest

@@ -20,8 +20,8 @@ import time
 from conftest import wait_until
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 import minjerk_ros
-from minjerk_ros import plotting
-from minjerk_ros.plot_cli import EXAMPLES
+from minjerk_ros.tools import plotting
+from minjerk_ros.tools.plot_cli import EXAMPLES
 from minjerk_ros.trajectory import plan
 import numpy as np
 import pytest
@@ -173,7 +173,7 @@ def start_recorder(*args):
     env = dict(os.environ)
     env['PYTHONPATH'] = os.pathsep.join(p for p in (PACKAGE_ROOT, env.get('PYTHONPATH')) if p)
     return subprocess.Popen(
-        [sys.executable, '-m', 'minjerk_ros.record', *args], env=env,
+        [sys.executable, '-m', 'minjerk_ros.tools.record', *args], env=env,
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

@@ -6,8 +6,8 @@ take every sample that comes due meanwhile, as the publishing thread does
 while a request plans; the properties are checked on what it took.
 """
 
-from minjerk_ros import motion
-from minjerk_ros.reference import (
+from minjerk_ros.motion import vectors
+from minjerk_ros.motion.reference import (
     fmt, Movement, plan_summary, PlanningOverrun, Reference, Rest)
 from minjerk_ros.trajectory import plan
 import numpy as np
@@ -118,7 +118,7 @@ def test_a_slow_replan_starts_from_the_moving_state_at_its_start_instant(delay_p
             want = old.trajectory.velocity((sample.t_ns - old.start_ns) * 1e-9)
         else:
             want = new.trajectory.velocity((sample.t_ns - new.start_ns) * 1e-9)
-        assert sample.velocity == tuple(motion.pad3(want))
+        assert sample.velocity == tuple(vectors.pad3(want))
     # No velocity step: each change within what the plans' accelerations allow.
     velocities, stamps = _velocities(world.samples[before - 5:])
     times = np.linspace(0.0, 1.5, 6001)
@@ -188,14 +188,14 @@ def test_stop_from_the_moving_state_at_its_instant(stop_duration):
     assert outcome.replanned
     state = outcome.state
     at = state.start_ns
-    p, v, a = (motion.pad3(x) for x in
+    p, v, a = (vectors.pad3(x) for x in
                moving.trajectory.state((at - moving.start_ns) * 1e-9))
     if stop_duration == 0.0:
         assert isinstance(state, Rest) and state.position == tuple(p) and state.dim == 2
     else:
         assert state.kind == 'stopping'
         assert state.trajectory.goal.tolist() == \
-            motion.stop_goal(p, v, a, stop_duration)[:2].tolist()
+            vectors.stop_goal(p, v, a, stop_duration)[:2].tolist()
     count = len(world.samples)
     world.run(NS)
     assert world.samples[count].t_ns == at  # the stop starts at the next sample

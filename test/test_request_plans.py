@@ -2,8 +2,8 @@
 
 import re
 
-from minjerk_ros import params, request_plans
 from minjerk_ros.limits import Limits
+from minjerk_ros.motion import params, request_plans
 from minjerk_ros.timegrid import nanoseconds, seconds
 from minjerk_ros.trajectory import plan
 import pytest

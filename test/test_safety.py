@@ -115,7 +115,7 @@ def test_signals_end_the_node_and_its_stream_with_a_final_zero(node_process, sig
 # The real main(), its planner wrapped to say when it plans and then take a minute.
 SLOW_MAIN = """
 import sys, threading, time
-from minjerk_ros import node
+from minjerk_ros.ros import node
 plain = node.MinJerkNode._plan_within_limits
 
 def slow(self, values, start, velocity=None, acceleration=None):

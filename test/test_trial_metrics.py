@@ -2,10 +2,10 @@
 
 import math
 
-from minjerk_ros import plotting
-from minjerk_ros.trajectory import plan
-from minjerk_ros.trial_metrics import error_statistics, jerk_cost, time_to_goal, \
+from minjerk_ros.tools import plotting
+from minjerk_ros.tools.trial_metrics import error_statistics, jerk_cost, time_to_goal, \
     trial_metrics, velocity_error
+from minjerk_ros.trajectory import plan
 import numpy as np
 import pytest
 

@@ -9,7 +9,7 @@ from there; the demo plans nothing itself). It records the
 ``reference_velocity`` stream, prints a summary of what arrived against that
 plan, then stops the node with SIGINT. Exit status 0 when every check holds.
 
-Run ``python -m minjerk_ros.demo`` in an environment where the package is
+Run ``python -m minjerk_ros.tools.demo`` in an environment where the package is
 installed (``make demo`` does that).
 """
 
@@ -24,7 +24,7 @@ import sys
 import threading
 import time
 
-from minjerk_ros import plot_cli
+from minjerk_ros.tools import plot_cli
 import numpy as np
 
 PACKAGE = 'minjerk_ros'
@@ -67,7 +67,7 @@ def record_path(log_path):
 def run_demo(executable, params_file, log_path, timeout=20.0):
     """Run the node and the scripted client; return a DemoResult."""
     from geometry_msgs.msg import PoseStamped, Twist
-    from minjerk_ros.client import MinJerkClient, MinJerkError
+    from minjerk_ros.ros.client import MinJerkClient, MinJerkError
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import parameter_value_to_python

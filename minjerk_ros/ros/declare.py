@@ -5,7 +5,7 @@ One mechanism for every node of the package: a descriptor per spec (its
 description, unit and range) and the canonical type a value is stored with.
 """
 
-from minjerk_ros import params
+from minjerk_ros.motion import params
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.parameter import Parameter
 

@@ -12,7 +12,7 @@ Examples::
 
 A ``--recorded`` file with the robot's velocity (``minjerk_record --actual``)
 is drawn as reference against robot per axis with the error ``e(t)``, and its
-trial metrics are printed (:mod:`minjerk_ros.trial_metrics`); several such
+trial metrics are printed (:mod:`minjerk_ros.tools.trial_metrics`); several such
 files become the columns of one figure.
 """
 
@@ -21,7 +21,7 @@ import math
 import os
 import sys
 
-from minjerk_ros import plotting, trial_metrics
+from minjerk_ros.tools import plotting, trial_metrics
 
 PROG = 'minjerk_plot'
 

@@ -46,12 +46,12 @@ import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-from minjerk_ros import params, request_plans
-from minjerk_ros.declare import canonical, declare_parameters
-from minjerk_ros.messages import hold_message, JOINT_NAME, plan_message, stamp_nanoseconds, \
+from minjerk_ros.motion import params, request_plans
+from minjerk_ros.motion.reference import fmt, Movement, NS, Reference, Rest
+from minjerk_ros.ros.declare import canonical, declare_parameters
+from minjerk_ros.ros.messages import hold_message, JOINT_NAME, plan_message, stamp_nanoseconds, \
     trajectory_from_message
-from minjerk_ros.realtime import helper_priority, use_cpus, use_fifo, use_normal
-from minjerk_ros.reference import fmt, Movement, NS, Reference, Rest
+from minjerk_ros.ros.realtime import helper_priority, use_cpus, use_fifo, use_normal
 from minjerk_ros.stopping import plan_stop
 from rcl_interfaces.msg import SetParametersResult
 import rclpy

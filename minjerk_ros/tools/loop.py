@@ -16,7 +16,7 @@ All of it runs on a DDS domain of its own (``--domain-id``, default a random
 one from 0 to 101) with discovery limited to this machine, so another
 ``/reference_velocity`` on the network cannot start the robots.
 
-Run ``python -m minjerk_ros.loop [--output DIR]`` where the package is
+Run ``python -m minjerk_ros.tools.loop [--output DIR]`` where the package is
 installed (``make loop`` does that). Exit status 0 when every process ended
 cleanly and both trials were recorded.
 """
@@ -31,7 +31,7 @@ import subprocess
 import sys
 import time
 
-from minjerk_ros import plot_cli
+from minjerk_ros.tools import plot_cli
 
 PACKAGE = 'minjerk_ros'
 GOAL = (0.0, 0.3)
@@ -194,7 +194,7 @@ def run_loop(output, lib, params_file, timeout=30.0):
 
 def main(argv=None):
     """Run the loop and draw its figure; return the exit status."""
-    parser = argparse.ArgumentParser(prog='python -m minjerk_ros.loop', description=__doc__)
+    parser = argparse.ArgumentParser(prog='python -m minjerk_ros.tools.loop', description=__doc__)
     parser.add_argument('--output', default='out/loop', help='directory for CSVs, logs, PNG')
     parser.add_argument('--timeout', type=float, default=30.0,
                         help='longest wait for each step, s (default 30)')

@@ -35,7 +35,7 @@ import re
 import threading
 import time
 
-from minjerk_ros.messages import stamp_nanoseconds, trajectory_from_message
+from minjerk_ros.ros.messages import stamp_nanoseconds, trajectory_from_message
 import numpy as np
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, SetParametersAtomically

@@ -1,7 +1,7 @@
 """
 ``minjerk_admittance_sim``: a virtual admittance robot guided by a simulated operator.
 
-The ROS adapter around :mod:`minjerk_ros.admittance` (the dynamics, the
+The ROS adapter around :mod:`minjerk_ros.tools.admittance` (the dynamics, the
 operator and the damping adaptation live there, without ROS). The robot
 ``M dv/dt + D v = F`` (1 to 3 axes) is stepped exactly at ``rate_hz`` on the
 node clock. The operator intends the minimum-jerk movement given by this
@@ -30,7 +30,7 @@ import signal
 import sys
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped, WrenchStamped
-from minjerk_ros.admittance import AdaptationLaw, AdmittanceError, OperatorModel, \
+from minjerk_ros.tools.admittance import AdaptationLaw, AdmittanceError, OperatorModel, \
     VirtualRobot
 from minjerk_ros.trajectory import plan, PlanningError
 import numpy as np

@@ -43,12 +43,13 @@ import sys
 import threading
 
 from geometry_msgs.msg import PoseStamped
-from minjerk_ros import dds_transport, motion, params, request_plans
-from minjerk_ros.declare import canonical, declare_parameters
-from minjerk_ros.messages import plan_message, stamp_nanoseconds, trajectory_from_message
-from minjerk_ros.reference import fmt as _fmt, Mirror, Movement, NS, plan_summary, \
+from minjerk_ros.motion import params, request_plans, vectors
+from minjerk_ros.motion.reference import fmt as _fmt, Mirror, Movement, NS, plan_summary, \
     Reference, Rest
-from minjerk_ros.stream_node import PARAMETERS as STREAM_PARAMETERS, PLAN_QOS
+from minjerk_ros.ros import dds_transport
+from minjerk_ros.ros.declare import canonical, declare_parameters
+from minjerk_ros.ros.messages import plan_message, stamp_nanoseconds, trajectory_from_message
+from minjerk_ros.ros.stream_node import PARAMETERS as STREAM_PARAMETERS, PLAN_QOS
 from nav_msgs.msg import Path
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -249,14 +250,15 @@ class MinJerkNode(Node):
             ros_args += ['-p', f'{parameter}:={_yaml(values[parameter])}']
         ros_args += ['-p', f'use_sim_time:={_yaml(self.get_parameter("use_sim_time").value)}']
         env = dict(os.environ)
-        package_root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        package_root = os.path.dirname(os.path.dirname(os.path.dirname(
+            os.path.abspath(__file__))))
         env['PYTHONPATH'] = os.pathsep.join(
             p for p in (package_root, env.get('PYTHONPATH', '')) if p)
         self._transport = 'the middleware as configured'
         if values['stream_transport'] == 'udp':
             self._transport, self._profile = dds_transport.use_udp(env)
         self._process = subprocess.Popen(
-            [sys.executable, '-m', 'minjerk_ros.stream_node', '--exit-with-parent', *ros_args],
+            [sys.executable, '-m', 'minjerk_ros.ros.stream_node', '--exit-with-parent', *ros_args],
             env=env, stdin=subprocess.DEVNULL)
         threading.Thread(target=self._watch_stream, name='stream watch', daemon=True).start()
 
@@ -429,11 +431,11 @@ class MinJerkNode(Node):
         else:
             state = self._reference.state
             if isinstance(state, Movement):
-                base, origin = motion.pad3(state.trajectory.goal), 'goal of the running movement'
+                base, origin = vectors.pad3(state.trajectory.goal), 'goal of the running movement'
             else:
                 base, origin = state.position, 'current reference position'
             try:
-                start = motion.project(base, dim, origin)
+                start = vectors.project(base, dim, origin)
             except ValueError as error:
                 raise ValueError(f'goal={_fmt(values["goal"])}: {error}; give start with '
                                  f'{dim} values to change dimension') from None
@@ -529,9 +531,9 @@ class MinJerkNode(Node):
                 start_ns += -(start_ns - state.start_ns) % self._period_ns
                 p, v, a = Reference.state_at(state, start_ns)
                 trajectory = self._plan_within_limits(
-                    values, motion.project(p, dim, what),
-                    motion.project(v, dim, 'velocity of the ' + what),
-                    motion.project(a, dim, 'acceleration of the ' + what))
+                    values, vectors.project(p, dim, what),
+                    vectors.project(v, dim, 'velocity of the ' + what),
+                    vectors.project(a, dim, 'acceleration of the ' + what))
                 finished = self._now_ns()
                 self._planning_ns = finished - began
                 if finished + lead > start_ns:
@@ -543,7 +545,7 @@ class MinJerkNode(Node):
                 if values['start']:
                     origin = np.asarray(values['start'], dtype=float)
                 else:
-                    origin = motion.project(rest.position, dim, 'current reference position')
+                    origin = vectors.project(rest.position, dim, 'current reference position')
                 ready = self._pending
                 trajectory = ready if np.array_equal(ready.start, origin) else \
                     self._plan_within_limits(values, origin)

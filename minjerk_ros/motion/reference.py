@@ -48,7 +48,7 @@ from the state in force the moment it is asked for.
 from collections import namedtuple
 import threading
 
-from minjerk_ros import motion
+from minjerk_ros.motion import vectors
 from minjerk_ros.trajectory import plan as _plan
 import numpy as np
 
@@ -76,7 +76,7 @@ _PAD = {1: (0.0, 0.0), 2: (0.0,), 3: ()}  # unused axes of a 1-3 axis tuple, as 
 
 
 def _tuple3(vector):
-    return tuple(float(v) for v in motion.pad3(vector))
+    return tuple(float(v) for v in vectors.pad3(vector))
 
 
 def fmt(vector):
@@ -173,7 +173,7 @@ class Reference:
             return np.array(state.position), np.zeros(3), np.zeros(3)
         trajectory = state.trajectory
         p, v, a = trajectory.state((t_ns - state.start_ns) * 1e-9)
-        return motion.pad3(p), motion.pad3(v), motion.pad3(a)
+        return vectors.pad3(p), vectors.pad3(v), vectors.pad3(a)
 
     @classmethod
     def ends_by(cls, state, t_ns):
@@ -281,8 +281,8 @@ class Reference:
                               f'{(last - start_ns) * 1e-6:.3f} ms before the last sample '
                               f'already published ({last / NS!r} s)')
             p, v, _ = self.state_at(current, start_ns)
-            start = motion.pad3(trajectory.start)
-            velocity = motion.pad3(trajectory.start_velocity)
+            start = vectors.pad3(trajectory.start)
+            velocity = vectors.pad3(trajectory.start_velocity)
             # From rest a plan may start elsewhere (``start``): the pose jumps, the
             # velocity does not.
             jump = 0.0 if self.ends_by(current, start_ns) else float(np.max(np.abs(start - p)))
@@ -326,15 +326,15 @@ class Reference:
 
         def make(state, t_ns):
             if self.ends_by(state, t_ns):
-                origin = np.asarray(start, dtype=float) if start else motion.project(
+                origin = np.asarray(start, dtype=float) if start else vectors.project(
                     self.rest_of(state, t_ns).position, dim, 'current reference position')
                 if ready is not None and np.array_equal(ready.start, origin):
                     return ready, False
                 return planner(origin, None, None), False
             p, v, a = self.state_at(state, t_ns)
-            return planner(motion.project(p, dim, what),
-                           motion.project(v, dim, 'velocity of the ' + what),
-                           motion.project(a, dim, 'acceleration of the ' + what)), True
+            return planner(vectors.project(p, dim, what),
+                           vectors.project(v, dim, 'velocity of the ' + what),
+                           vectors.project(a, dim, 'acceleration of the ' + what)), True
 
         return self._replace(make, 'moving', predict=True)
 
@@ -344,7 +344,7 @@ class Reference:
 
         At rest nothing changes (``Outcome.state`` is the Rest). With
         ``stop_duration`` > 0 the minimum-jerk stop from the state at the
-        stop's start instant (motion.stop_goal); with 0, or if that stop
+        stop's start instant (vectors.stop_goal); with 0, or if that stop
         cannot be planned, rest at the position of that instant (velocity
         zero at once). Never raises for a valid ``stop_duration``.
         ``stopper(p, v, a)`` (``dim`` values each), if given, makes the stop
@@ -361,7 +361,7 @@ class Reference:
                 if trajectory is not None:
                     return trajectory, True
             elif stop_duration > 0.0:
-                goal = motion.stop_goal(p, v, a, stop_duration)
+                goal = vectors.stop_goal(p, v, a, stop_duration)
                 try:
                     return self._plan(p[:dim], goal[:dim], stop_duration,
                                       start_velocity=v[:dim],

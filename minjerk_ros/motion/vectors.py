@@ -7,12 +7,7 @@ published in Twist and PoseStamped). A plan of ``dim`` axes uses the first
 at rest at zero, so the published stream never jumps.
 """
 
-from collections import namedtuple
-
 import numpy as np
-
-# A running movement: the trajectory and its start time on the node clock (ns).
-Motion = namedtuple('Motion', 'trajectory start_ns')
 
 # Coordinates (m, m/s, m/s^2) closer to zero than this count as zero.
 ZERO_TOLERANCE = 1e-12

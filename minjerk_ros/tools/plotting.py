@@ -531,7 +531,7 @@ def draw_trials(traj, trials, *, labels=None, caption='', figsize=TRIAL_FIGSIZE,
     Draw recorded trials of ``traj`` side by side; return a matplotlib Figure.
 
     ``trials`` is a list of ``(RecordedStream, TrialMetrics)`` (the recording
-    and :func:`minjerk_ros.trial_metrics.trial_metrics` of it), one column
+    and :func:`minjerk_ros.tools.trial_metrics.trial_metrics` of it), one column
     each. Top: per axis the planned reference velocity (solid) and the
     robot's (dashed), in the plan's time. Bottom: the velocity error ``e``
     per axis and ``|e|`` (black), with the statistics window shaded. Each

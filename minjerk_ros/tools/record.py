@@ -36,7 +36,7 @@ import sys
 import time
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-from minjerk_ros.plotting import ACTUAL_COLUMNS, RECORD_COLUMNS
+from minjerk_ros.tools.plotting import ACTUAL_COLUMNS, RECORD_COLUMNS
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node

@@ -1,7 +1,7 @@
 """
 Metrics of a recorded trial: the robot's velocity against the minimum-jerk reference.
 
-Plain numpy, no ROS: the input is a :class:`minjerk_ros.plotting.RecordedStream`
+Plain numpy, no ROS: the input is a :class:`minjerk_ros.tools.plotting.RecordedStream`
 read from a ``minjerk_record --actual`` CSV (or arrays), the output numbers a
 notebook or ``minjerk_plot`` prints. Definitions (all in the plan's time,
 ``t = recorded time - offset``, the offset being where the recorded reference
@@ -155,7 +155,7 @@ def trial_metrics(recorded, traj, *, offset=None, window=None,
 
     Parameters
     ----------
-    recorded : minjerk_ros.plotting.RecordedStream
+    recorded : minjerk_ros.tools.plotting.RecordedStream
         Read with ``load_recorded`` from a ``minjerk_record --actual`` CSV.
     traj : minjerk_ros.trajectory.Trajectory
         The planned movement the reference followed.
@@ -168,7 +168,7 @@ def trial_metrics(recorded, traj, *, offset=None, window=None,
         Distance (m) from the goal that counts as reached.
 
     """
-    from minjerk_ros.plotting import align_recorded
+    from minjerk_ros.tools.plotting import align_recorded
 
     if not recorded.has_actual:
         raise ValueError('the recording has no actual velocity (minjerk_record --actual)')
