@@ -15,7 +15,6 @@ import time
 
 from conftest import call_future, PACKAGE, REPO, wait_until
 from geometry_msgs.msg import Twist, TwistStamped
-from minjerk_ros import replies
 from minjerk_ros.timegrid import on_nanosecond_grid
 from minjerk_ros.trajectory import plan
 from nav_msgs.msg import Path
@@ -242,7 +241,7 @@ def test_five_concurrent_clients_get_every_reply(node_process, ros_context):
     # Five clients at once, each with its own node and executor thread, calling
     # ~/start, ~/stop and set_parameters one after the other; every second
     # Trigger call comes from a client created just before it (a client that has
-    # just appeared is what rmw may not have matched yet: replies.py).
+    # just appeared is what rmw may not have matched yet when the reply is sent).
     proc = node_process('-p', 'stop_duration:=0.05')
     lost, answered, errors = [], [], []
 
@@ -273,8 +272,8 @@ def test_five_concurrent_clients_get_every_reply(node_process, ros_context):
                     future = trigger.call_async(Trigger.Request())
                 done = threading.Event()
                 future.add_done_callback(lambda _: done.set())
-                # Late is not lost: the node resends for up to replies.RETRY_FOR.
-                if future.done() or done.wait(replies.RETRY_FOR + 5.0):
+                # Late is not lost: a generous bound for a loaded machine.
+                if future.done() or done.wait(15.0):
                     answered.append(kind)
                 else:
                     lost.append((k, i, kind))
@@ -295,9 +294,8 @@ def test_five_concurrent_clients_get_every_reply(node_process, ros_context):
         thread.join(timeout=120.0)
     assert not any(thread.is_alive() for thread in threads)
     assert errors == []
-    resent = proc.stderr().count('reply sent again')
     print(f'\n[minjerk] {CLIENTS} concurrent clients: {len(answered)} replies, '
-          f'{len(lost)} lost, {resent} sent again after an rmw timeout')
+          f'{len(lost)} lost')
     assert lost == [], lost
     assert len(answered) == CLIENTS * CALLS_PER_CLIENT
     assert proc.process.poll() is None, proc.stderr()
