@@ -77,9 +77,9 @@ def test_a_clock_jump_back_rests_where_the_reference_is_and_nothing_replays(harn
 
 
 def _stream_pid(proc):
-    found = re.search(r'run by stream node \S+ \(process (\d+)', proc.stderr())
-    assert found, proc.stderr()
-    return int(found.group(1))
+    pattern = re.compile(r'run by stream node \S+ \(process (\d+)')
+    assert wait_until(lambda: pattern.search(proc.stderr()), 20.0), proc.stderr()
+    return int(pattern.search(proc.stderr()).group(1))
 
 
 def _gone(pid):

@@ -41,6 +41,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 
 from geometry_msgs.msg import PoseStamped
 from minjerk_ros.motion import params, request_plans, vectors
@@ -281,11 +282,29 @@ class MinJerkNode(Node):
                     self._sent.result = False
             self._reference.adopt(self._reference.state)  # wakes every waiting request
 
+    def stream_connected(self):
+        """
+        Return True once the stream node is seen both ways.
+
+        Its ~/active_plan received, this node's ~/plan matched to its
+        subscription, its ~/stop available.
+        """
+        if self._echo is None or not self._stream_stop.service_is_ready() or \
+                self._plan_pub.get_subscription_count() == 0:
+            return False
+        namespace, _, name = self._stream_name.rpartition('/')
+        return any(info.node_name == name and info.node_namespace == (namespace or '/')
+                   for info in self.get_subscriptions_info_by_topic(self._plan_pub.topic_name))
+
     def wait_for_stream(self, timeout=STREAM_START_TIMEOUT):
-        """Wait until the stream node's ~/active_plan has been received; return True then."""
-        return self._reference.wait_for(
-            lambda: self._echo is not None or not self.stream_alive, timeout) and \
-            self.stream_alive
+        """Wait until the stream node is connected (``stream_connected``); return True then."""
+        deadline = time.monotonic() + timeout
+        # The echo wakes the wait; discovery of this node's ~/plan reader is polled.
+        while not self.stream_connected():
+            if not self.stream_alive or time.monotonic() > deadline:
+                return False
+            self._reference.wait_for(lambda: not self.stream_alive, 0.01)
+        return True
 
     def _now_ns(self):
         return self.get_clock().now().nanoseconds
@@ -485,11 +504,10 @@ class MinJerkNode(Node):
             return self._refused(response, (
                 'not started: use_sim_time is true and no /clock message has been received '
                 'yet (the node clock reads 0); start the clock source first'))
-        if self._echo is None and not self.wait_for_stream(CONFIRM_TIMEOUT):
+        if not self.stream_connected() and not self.wait_for_stream(CONFIRM_TIMEOUT):
             return self._refused(response, (
-                f'not started: the stream node {self._stream_name} has not published its '
-                f'~/active_plan yet (is it running, its plan topic remapped to '
-                f'{self._plan_pub.topic_name}?)'))
+                f'not started: the stream node {self._stream_name} is not connected yet '
+                f'(is it running, its plan topic remapped to {self._plan_pub.topic_name}?)'))
         values = self._values
         generation = self._generation
         try:
@@ -590,6 +608,11 @@ class MinJerkNode(Node):
             sent = self._sent
         if sent is not None:  # sent before this stop: it runs first, then stops
             self._reference.wait_for(lambda: sent.result is not None, CONFIRM_TIMEOUT)
+        if not self._stream_stop.service_is_ready() and \
+                not self._stream_stop.wait_for_service(CONFIRM_TIMEOUT):
+            return self._refused(response, (
+                f'not stopped: the stream node {self._stream_name} offers no ~/stop (is it '
+                f'running?)'), 'error')
         done = threading.Event()
         future = self._stream_stop.call_async(Trigger.Request())
         future.add_done_callback(lambda _: done.set())
