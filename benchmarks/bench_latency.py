@@ -173,7 +173,10 @@ def measure_stop(rig, situation):
     if load is not None:
         load[1].wait(30.0)
         rig.set_params(via_points=[0.1, 0.2])[1].wait(30.0)
-    assert _wait(rig.at_rest, 10.0)
+    if situation == 'burst':
+        time.sleep(0.3)  # the burst starts movements of its own: no rest to wait for
+    else:
+        assert _wait(rig.at_rest, 10.0)
     return stamp - sent, received - sent
 
 
