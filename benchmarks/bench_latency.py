@@ -152,7 +152,10 @@ def _stamp_of(message):
 
 def measure_stop(rig, situation):
     """Run one movement, stop it in ``situation``; return (stamp latency, receipt latency) ns."""
-    assert rig.call(rig.start_client).success
+    started = rig.call(rig.start_client)
+    if not started.success:
+        print(f'  (start refused: {started.message})')
+        return None
     time.sleep(0.15)
     load = None
     if situation == 'planning':
@@ -188,7 +191,11 @@ def measure_start(rig, moving):
     before = len(rig.finished)
     began = time.time_ns()
     reply = rig.call(rig.start_client)
-    assert reply.success, reply.message
+    if not reply.success:
+        print(f'  (start refused: {reply.message})')
+        rig.call(rig.stop_client)
+        assert _wait(rig.at_rest, 10.0)
+        return None
     finished = rig.finished[-1] if len(rig.finished) > before else began
     stamp = _stamp_of(reply.message)
     received = rig.first_sample_after(stamp)
@@ -261,8 +268,9 @@ def main():
                 stamped, received = [], []
                 for _ in range(args.repeats):
                     got = measure_start(rig, moving)
-                    stamped.append(got[0])
-                    received.append(got[1])
+                    if got is not None:
+                        stamped.append(got[0])
+                        received.append(got[1])
                 what = 'moving' if moving else 'at rest'
                 print(_row(f'{rate:g} Hz start, {what} (first sample received, from '
                            f'planning done)', received, bound))

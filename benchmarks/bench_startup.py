@@ -1,5 +1,5 @@
 """
-Start-up: from starting the process to the first sample received, minjerk_node beside a bare publisher.
+Start-up: from starting the process to the first sample received, beside a bare publisher.
 
 Run from the repository root (about a minute)::
 

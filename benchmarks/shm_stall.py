@@ -8,7 +8,7 @@ end 0.6 s later. Each new subscriber makes a DDS thread of the publisher
 open its shared-memory port, and now and then that thread sleeps 333 ms in
 the port's health check holding the writer's lock (dds_transport.py). Run
 once with the middleware's transports and once with what the node's
-publishing process uses (its own ``stream.use_udp``), both on
+publishing process uses (``dds_transport.use_udp``, ``stream_transport: udp``), both on
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a domain of their own::
 
     python benchmarks/shm_stall.py [--seconds 120] [--churners 3] [--domain 77]
@@ -119,7 +119,8 @@ def main():
     parser.add_argument('--churners', type=int, default=3)
     parser.add_argument('--domain', type=int, default=77)
     parser.add_argument('--role', choices=['publisher', 'churner'])
-    parser.add_argument('--udp', action='store_true', help='publisher: stream.use_udp first')
+    parser.add_argument('--udp', action='store_true', 
+                        help='publisher: dds_transport.use_udp first')
     args = parser.parse_args()
     if args.role == 'publisher':
         return publisher(args.seconds, args.udp)

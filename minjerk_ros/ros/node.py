@@ -115,12 +115,14 @@ class _UnknownParameters(ParameterNotDeclaredException):
 class _Sent:
     """A plan sent to the stream and its confirmation (``result``: True, False, None)."""
 
-    def __init__(self, msg, baseline, slack_ns):
+    def __init__(self, msg, baseline, slack_ns, sent_ns):
         self.msg = msg
         self.baseline = baseline  # the ~/active_plan in force when it was sent
         self.slack_ns = slack_ns  # from rest the stream starts it on its next sample instant
         self.result = None
         self.start_ns = None  # the start instant the stream confirmed
+        self.sent_ns = sent_ns  # on the node clock, as the lead it informs
+        self.round_trip_ns = None  # from sending to its confirmation
 
     def confirmed_by(self, msg):
         """Return True if ``msg`` (an ~/active_plan) is this plan, running."""
@@ -325,6 +327,7 @@ class MinJerkNode(Node):
                 if sent.confirmed_by(msg):
                     sent.start_ns = stamp_nanoseconds(msg.header.stamp)
                     sent.result = True
+                    sent.round_trip_ns = max(0, self._now_ns() - sent.sent_ns)
                 elif sent.baseline is not None and msg.header.stamp == sent.baseline.header.stamp \
                         and msg.points == sent.baseline.points:
                     sent.result = False  # the stream said again what runs: refused
@@ -574,12 +577,16 @@ class MinJerkNode(Node):
             with self._command_lock:
                 if self._generation != generation or not self.stream_alive:
                     return None
-                sent = self._sent = _Sent(msg, self._echo, 0 if moving else CONFIRM_NS)
+                sent = self._sent = _Sent(msg, self._echo, 0 if moving else CONFIRM_NS,
+                                          self._now_ns())
                 self._plan_pub.publish(msg)
                 self._plan_last = (msg, start_ns)
             self._reference.wait_for(lambda: sent.result is not None, CONFIRM_TIMEOUT)
             if sent.result:
-                self._delivery_ns = max(DELIVERY_NS, self._delivery_ns * 15 // 16)
+                # The next lead: this round trip (twice the way there), or a quarter
+                # less than the last lead, whichever is longer.
+                self._delivery_ns = min(DELIVERY_MAX_NS, max(
+                    DELIVERY_NS, sent.round_trip_ns, self._delivery_ns * 3 // 4))
                 if sent.start_ns != start_ns:  # moved onto the stream's sample grid
                     msg.header.stamp = Time(nanoseconds=sent.start_ns).to_msg()
                     with self._command_lock:
