@@ -119,7 +119,7 @@ def main():
     parser.add_argument('--churners', type=int, default=3)
     parser.add_argument('--domain', type=int, default=77)
     parser.add_argument('--role', choices=['publisher', 'churner'])
-    parser.add_argument('--udp', action='store_true', 
+    parser.add_argument('--udp', action='store_true',
                         help='publisher: dds_transport.use_udp first')
     args = parser.parse_args()
     if args.role == 'publisher':
