@@ -224,6 +224,8 @@ class Burst:
 
 def _row(name, values, bound_ms):
     import numpy as np
+    if not values:
+        return f'| {name} | 0 | - | - | - | {bound_ms:.1f} | - |'
     ms = np.array(values) / 1e6
     within = float(np.mean(ms <= bound_ms)) * 100.0
     return (f'| {name} | {len(ms)} | {np.percentile(ms, 50):.2f} | {np.percentile(ms, 99):.2f} '

@@ -239,3 +239,79 @@ def test_messages_show_numbers_at_full_precision():
     assert float(repr(tau1)) == tau1
     assert plan_summary(plan([0.0], [1.0], 2.0)) == 'duration=2.0 s, straight (no via points)'
     assert fmt([1e308, 0.1, 3]) == '[1e+308, 0.1, 3.0]'
+
+
+# --- run_plan: plans received as messages (the stream node) --------------------------
+
+
+def test_a_plan_from_rest_starts_at_the_first_instant_not_yet_sampled():
+    world = World()
+    world.run(10 * PERIOD)
+    last = world.samples[-1].t_ns
+    trajectory = plan([0.0, 0.0], [0.3, 0.1], 1.0)
+    # Stamped before the last sample (it arrived late) and stamped between two
+    # instants: both start on the next instant, so their first sample is their start.
+    for stamp in (last - 3 * PERIOD + 7, last + PERIOD // 2):
+        ref = Reference([0.0, 0.0], PERIOD, lambda: world.now)
+        for sample in world.samples:
+            ref.sample(sample.t_ns)
+        state, reason = ref.run_plan(trajectory, stamp)
+        assert reason == '' and state.start_ns == last + PERIOD, (stamp, reason)
+        first = ref.sample(last + PERIOD)
+        assert first.state is state
+        np.testing.assert_array_equal(first.velocity, (0.0, 0.0, 0.0))
+        np.testing.assert_array_equal(first.position[:2], trajectory.start)
+
+
+def test_a_plan_from_rest_may_start_elsewhere_at_rest_but_not_moving():
+    world = World()
+    world.run(3 * PERIOD)
+    elsewhere = plan([0.2, 0.2], [0.3, 0.1], 1.0)
+    state, reason = world.ref.run_plan(elsewhere, world.now)
+    assert reason == '' and isinstance(state, Movement)  # the pose jumps, not the velocity
+    world = World()
+    world.run(3 * PERIOD)
+    moving = plan([0.0, 0.0], [0.3, 0.1], 1.0, start_velocity=[0.1, 0.0])
+    state, reason = world.ref.run_plan(moving, world.now + PERIOD)
+    assert state is None and 'must continue the reference' in reason, reason
+
+
+def test_a_plan_while_moving_must_continue_the_reference_at_an_instant_not_yet_sampled():
+    world = World()
+    first = plan([0.0, 0.0], [0.3, 0.1], 1.0, [[0.1, 0.2]])
+    running, _ = world.ref.run_plan(first, world.now)
+    world.run(100 * PERIOD)
+    last = world.samples[-1].t_ns
+    later = last + 5 * PERIOD
+    p, v, a = Reference.state_at(running, later)
+    replan = plan(p[:2], [0.0, 0.3], 1.0, start_velocity=v[:2], start_acceleration=a[:2])
+    # Too late: its instant has been sampled.
+    state, reason = world.ref.run_plan(replan, last)
+    assert state is None and 'before the last sample' in reason, reason
+    # From a state that is not the reference's there: refused, nothing changes.
+    wrong = plan(p[:2] + 1e-3, [0.0, 0.3], 1.0, start_velocity=v[:2],
+                 start_acceleration=a[:2])
+    state, reason = world.ref.run_plan(wrong, later)
+    assert state is None and 'must continue the reference' in reason
+    assert world.ref.state is running
+    # Continuing it at an unsampled instant: taken; the samples go on without a step.
+    state, reason = world.ref.run_plan(replan, later)
+    assert reason == '' and state.start_ns == later
+    world.run(10 * PERIOD)
+    velocities = np.array([s.velocity for s in world.samples[-16:]])
+    assert np.abs(np.diff(velocities, axis=0)).max() < 1e-2
+
+
+def test_a_clock_that_goes_back_ends_the_movement_at_rest_where_it_was():
+    world = World()
+    running, _ = world.ref.run_plan(plan([0.0, 0.0], [0.3, 0.1], 1.0), world.now)
+    world.run(200 * PERIOD)
+    last = world.samples[-1]
+    assert np.any(np.array(last.velocity) != 0.0)
+    back = world.ref.sample(last.t_ns - 5 * NS)
+    assert back.back_ns == 5 * NS and isinstance(back.state, Rest)
+    np.testing.assert_array_equal(back.velocity, (0.0, 0.0, 0.0))
+    np.testing.assert_array_equal(back.position, last.position)
+    # Nothing replays as the clock catches up past the old movement's end.
+    after = [world.ref.sample(back.t_ns + k * PERIOD) for k in range(1, 1000)]
+    assert all(s.velocity == (0.0, 0.0, 0.0) and s.position == last.position for s in after)

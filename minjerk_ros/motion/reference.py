@@ -273,7 +273,9 @@ class Reference:
             if start_ns is None:
                 start_ns = self.due_after(self._clock_ns())
             current = self._state
-            due = self.due_after(start_ns)
+            # The first instant at or after start_ns not yet sampled (due_after takes
+            # an instant before the last sample for a clock that went back).
+            due = self.due_after(start_ns if last is None else max(start_ns, last + 1))
             if self.ends_by(current, due) and not np.any(trajectory.start_velocity):
                 start_ns = due  # from rest: its first sample is its start
             if last is not None and start_ns <= last:
