@@ -9,6 +9,7 @@ import time
 
 from conftest import wait_until
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped, WrenchStamped
+from minjerk_ros.ros.messages import stamp_nanoseconds
 from minjerk_ros.tools.admittance import AdmittanceError
 from minjerk_ros.tools.admittance_sim import AdmittanceSim, build_robot, PARAMETERS
 import numpy as np
@@ -22,7 +23,11 @@ pytestmark = pytest.mark.timeout(120)
 
 
 def _stamp_ns(msg):
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return stamp_nanoseconds(msg.header.stamp)
+
+
+def _plain(value):
+    return list(value) if hasattr(value, '__len__') and not isinstance(value, str) else value
 
 
 class SimRig:
@@ -80,13 +85,14 @@ def rig(ros_context, spin_thread):
 
 def test_parameters_have_read_only_descriptors_with_ranges(rig):
     sim = rig().sim
-    for name, (kind, default, description, bounds) in PARAMETERS.items():
+    for name, spec in PARAMETERS.items():
         descriptor = sim.describe_parameter(name)
-        assert descriptor.read_only and descriptor.description == description
-        if bounds is not None and kind == Parameter.Type.DOUBLE:
+        assert descriptor.read_only and descriptor.description.startswith(spec.description)
+        if spec.kind == 'number':
             (fp,) = descriptor.floating_point_range
-            assert (fp.from_value, fp.to_value) == bounds
-        assert sim.get_parameter(name).value == default
+            assert (fp.from_value, fp.to_value) == spec.limits
+        default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+        assert _plain(sim.get_parameter(name).value) == default
 
 
 @pytest.mark.parametrize('stamped', [True, False])
@@ -184,14 +190,15 @@ def test_adaptive_damping_is_published_and_bounded(rig):
     ({'goal': [0.1, 0.2, 0.3, 0.4]}, 'goal=.*must have 1 to 3 coordinates'),
     ({'via_points': [0.1]}, 'via_points=\\[0.1\\]: has 1 values, not a multiple of len'),
     ({'initial_position': [0.0]}, 'initial_position=\\[0.0\\]: needs len\\(goal\\)=2'),
-    ({'reference_type': 'wrench'}, "reference_type='wrench': must be auto, twist or stamped"),
+    ({'reference_type': 'wrench'},
+     "reference_type='wrench': must be one of 'auto', 'twist', 'stamped'"),
     ({'adaptation': True, 'damping': 70.0},
      'damping=70.0: with adaptation it must lie in \\[damping_min, damping_max\\]'),
     ({'adaptation': True, 'damping_min': 70.0, 'damping': 65.0},
      'damping_min=70.0: must be <= damping_max=60.0'),
-    ({'goal': 'far'}, "goal='far': must be a list of numbers"),
-    ({'mass': 0.0}, 'mass=0.0: must be finite, from 0.001 to 10000'),
-    ({'duration': 0.0}, 'duration=0.0: must be finite, from 0.01 to 3600'),
+    ({'goal': 'far'}, "goal: expected a list of numbers \\(double\\[\\]\\), got 'far'"),
+    ({'mass': 0.0}, 'mass=0.0 kg: must be a finite number from 0.001 to 10000.0'),
+    ({'duration': 0.0}, 'duration=0.0 s: must be a finite number from 0.01 to 3600.0'),
 ])
 def test_bad_configuration_is_refused_with_the_rule(overrides, match):
     values = {name: spec[1] for name, spec in PARAMETERS.items()}

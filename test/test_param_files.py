@@ -269,7 +269,7 @@ def test_a_dump_loads_again_and_gives_the_same_node(running, tmp_path, case):
     # And what a dump holds is typed as the node declares it: doubles, never integers.
     loaded = yaml.safe_load(dump)[fqn]['ros__parameters']
     for name, spec in params.SPECS.items():
-        if spec.kind == 'seconds':
+        if spec.kind in ('number', 'duration'):
             assert isinstance(loaded[name], float), (name, loaded[name])
     assert second.dump() == dump
 

@@ -13,13 +13,18 @@ import difflib
 import math
 import re
 
+from minjerk_ros.limits import MAX_DURATION, MAX_STOP_DURATION, MIN_DURATION
 import yaml
 
 MAX_DIM = 3
 MAX_CPU = 1023  # the largest CPU index in Linux's default affinity mask (CPU_SETSIZE 1024)
 
-# kind: how the value is checked; unit: for descriptions; limits: inclusive
-# (low, high) for numbers, None otherwise.
+# A parameter: kind, how its value is checked (point, optional_point, points,
+# number, duration (a number, or 0 for the shortest), integer, priority (an
+# integer, 0 = the normal scheduler), cpus, bool, choice, node_name, frame);
+# unit, for descriptions; limits, inclusive (low, high) for numbers and
+# integers, the allowed values of a choice, None otherwise. Every node of the
+# package describes its parameters with a table of these.
 Spec = namedtuple('Spec', 'kind default read_only unit limits description')
 
 SPECS = {
@@ -31,7 +36,7 @@ SPECS = {
         'Via points as a flat list, len(goal) values per point, in metres; '
         'empty for a straight movement. Passage times are chosen by the planner.'),
     'duration': Spec(
-        'seconds', 1.0, False, 's', (0.0, 3600.0),
+        'duration', 1.0, False, 's', (0.0, MAX_DURATION),
         'Movement time t_f in seconds, from 0.01 to 3600; 0 = the shortest duration '
         'within max_velocity and max_acceleration.'),
     'start': Spec(
@@ -43,7 +48,7 @@ SPECS = {
         'point', (0.0, 0.0), True, 'm', None,
         'Where the reference rests at startup, 1 to 3 coordinates in metres.'),
     'rate_hz': Spec(
-        'seconds', 100.0, True, 'Hz', (1.0, 2000.0),
+        'number', 100.0, True, 'Hz', (1.0, 2000.0),
         'Publishing rate of reference_velocity and reference_pose in Hz.'),
     'frame_id': Spec(
         'frame', 'world', False, '', None,
@@ -55,16 +60,16 @@ SPECS = {
         'bool', False, True, '', None,
         'Publish geometry_msgs/TwistStamped instead of geometry_msgs/Twist.'),
     'stop_duration': Spec(
-        'seconds', 0.2, False, 's', (0.0, 10.0),
+        'number', 0.2, False, 's', (0.0, MAX_STOP_DURATION),
         'Length in seconds of the minimum-jerk stop that ~/stop performs; '
         '0 = set the velocity to zero at once.'),
     'max_velocity': Spec(
-        'seconds', 1.0, False, 'm/s', (0.0, 1000.0),
+        'number', 1.0, False, 'm/s', (0.0, 1000.0),
         'Limit on the reference speed |v| in m/s: a movement whose exact peak speed '
         'exceeds it is refused (the reason gives the shortest duration within all limits); '
         '0 = no limit.'),
     'max_acceleration': Spec(
-        'seconds', 6.0, False, 'm/s^2', (0.0, 100000.0),
+        'number', 6.0, False, 'm/s^2', (0.0, 100000.0),
         'Limit on the reference acceleration |a| in m/s^2: a movement whose exact peak '
         'exceeds it is refused; 0 = no limit.'),
     'stream_priority': Spec(
@@ -89,9 +94,6 @@ SPECS = {
         'issue 6535); default = the middleware as configured.'),
 }
 
-# Shortest duration a movement may be given (duration 0 asks for the shortest
-# within the limits instead).
-MIN_DURATION = 0.01
 LIMITS = ('max_velocity', 'max_acceleration')
 
 # Parameters whose change needs a new plan (the limits: checked against it again).
@@ -162,13 +164,16 @@ def _numbers(name, value):
     return floats, ''
 
 
-_WHAT = {'seconds': 'a number', 'bool': 'true or false', 'frame': 'a frame id (string)',
-         'priority': 'an integer', 'cpus': 'a list of CPU indices (integer[]), e.g. [1] or []'}
+_WHAT = {'number': 'a number', 'duration': 'a number', 'bool': 'true or false',
+         'frame': 'a frame id (string)', 'integer': 'an integer', 'priority': 'an integer',
+         'choice': 'one of its values', 'node_name': 'a node name (string)',
+         'cpus': 'a list of CPU indices (integer[]), e.g. [1] or []'}
+LISTS = ('point', 'optional_point', 'points', 'cpus')
 
 
-def _cpus(name, value):
+def _cpus(name, value, spec):
     """Return ``(sorted tuple of CPU indices, '')`` or ``(None, reason)``."""
-    low, high = SPECS[name].limits
+    low, high = spec.limits
     wanted = f'{name}: expected a list of CPU indices (integer[]), e.g. [1] or []'
     if isinstance(value, (str, bytes, bool)) or _is_number(value):
         return None, f'{wanted}, got {value!r}'
@@ -185,9 +190,9 @@ def _cpus(name, value):
     return tuple(sorted(set(items))), ''
 
 
-def check_value(name, value):
-    """Validate one parameter on its own; return ``(canonical_value, reason)``."""
-    spec = SPECS[name]
+def check_value(name, value, specs=SPECS):
+    """Validate one parameter of ``specs`` on its own; return ``(canonical_value, reason)``."""
+    spec = specs[name]
     if spec.kind in ('point', 'optional_point', 'points'):
         numbers, reason = _numbers(name, value)
         if reason:
@@ -201,30 +206,31 @@ def check_value(name, value):
     if value is None:
         unit = f' ({spec.unit})' if spec.unit else ''
         return None, f'{name}: cannot be unset or deleted; give {_WHAT[spec.kind]}{unit}'
-    if spec.kind == 'seconds':
+    if spec.kind in ('number', 'duration'):
         if not _is_number(value):
             return None, f'{name}: expected a number ({spec.unit}), got {value!r}'
         number = float(value)
         low, high = spec.limits
-        if name == 'duration':
+        if spec.kind == 'duration':
             if number == 0.0:
                 return 0.0, ''  # the shortest within the limits (check_snapshot)
             low = MIN_DURATION
         if not (math.isfinite(number) and low <= number <= high):
-            return None, (f'{name}={number!r} {spec.unit}: must be a finite number '
+            unit = f' {spec.unit}' if spec.unit else ''
+            return None, (f'{name}={number!r}{unit}: must be a finite number '
                           f'from {low!r} to {high!r}'
                           + (', or 0.0 for the shortest duration within max_velocity and '
-                             'max_acceleration' if name == 'duration' else ''))
+                             'max_acceleration' if spec.kind == 'duration' else ''))
         return number, ''
-    if spec.kind == 'priority':
+    if spec.kind in ('integer', 'priority'):
         low, high = spec.limits
         if not (isinstance(value, int) and not isinstance(value, bool) and
                 low <= value <= high):
-            return None, (f'{name}={value!r}: must be an integer from {low!r} to {high!r} '
-                          f'(0 = the normal scheduler)')
+            return None, (f'{name}={value!r}: must be an integer from {low!r} to {high!r}'
+                          + (' (0 = the normal scheduler)' if spec.kind == 'priority' else ''))
         return value, ''
     if spec.kind == 'cpus':
-        return _cpus(name, value)
+        return _cpus(name, value, spec)
     if spec.kind == 'bool':
         if not isinstance(value, bool):
             return None, f'{name}: expected true or false, got {value!r}'
@@ -252,7 +258,7 @@ def check_value(name, value):
     raise AssertionError(f'unknown kind {spec.kind!r}')
 
 
-def check_initial(name, value):
+def check_initial(name, value, specs=SPECS):
     """
     Validate the start-up value of a parameter (from a params file or ``-p``).
 
@@ -263,11 +269,11 @@ def check_initial(name, value):
     others it is a refusal naming the empty list.
     """
     if value is None:
-        if SPECS[name].kind in ('point', 'optional_point', 'points', 'cpus'):
+        if specs[name].kind in LISTS:
             value = ()
         else:
-            return None, f'{name}: got an empty list [], expected {_WHAT[SPECS[name].kind]}'
-    return check_value(name, value)
+            return None, f'{name}: got an empty list [], expected {_WHAT[specs[name].kind]}'
+    return check_value(name, value, specs)
 
 
 def check_snapshot(values):
@@ -290,7 +296,7 @@ def check_snapshot(values):
     if values['duration'] == 0.0 and not any(values[name] for name in LIMITS):
         return ('duration=0.0 s asks for the shortest duration within max_velocity and '
                 'max_acceleration, but both are 0.0 (no limit); set a limit, or a duration '
-                f'from {MIN_DURATION!r} to 3600.0 s')
+                f'from {MIN_DURATION!r} to {MAX_DURATION!r} s')
     return ''
 
 

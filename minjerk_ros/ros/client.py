@@ -31,11 +31,10 @@ plan has ended, and a node that does not answer is not done.
 from collections import namedtuple
 import math
 import numbers
-import re
 import threading
 import time
 
-from minjerk_ros.ros.messages import stamp_nanoseconds, trajectory_from_message
+from minjerk_ros.ros.messages import find_stamp, stamp_nanoseconds, trajectory_from_message
 import numpy as np
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, SetParametersAtomically
@@ -56,9 +55,6 @@ __all__ = ['MinJerkClient', 'MinJerkError', 'MoveResult', 'StopResult']
 # overwritten before this node's executor takes it.
 PLAN_QOS = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                       reliability=ReliabilityPolicy.RELIABLE)
-# The node's ~/start and ~/stop responses name the ~/plan message they published
-# by its header stamp, written exactly: 'plan stamp 1765749762.123456789 s'.
-_STAMP = re.compile(r'plan stamp (\d+)\.(\d{9}) s')
 # s: a parameter request unanswered this long is sent again (setting the same
 # values twice is harmless). Right after discovery a DDS service can drop the
 # reply of a first request, sent before its response path to us is matched.
@@ -457,20 +453,26 @@ class MinJerkClient:
         return self._has_via_times
 
     def _plan_for(self, response_message, deadline):
-        """Return the ~/plan message a response names (None if it names none)."""
-        match = _STAMP.search(response_message)
-        if match is None:
+        """
+        Return the ~/plan message a response names (None if it names none).
+
+        The node's ~/start and ~/stop replies name the ~/plan message they
+        published by its header stamp, written exactly
+        (``'plan stamp 1765749762.123456789 s'``, ``messages.stamp_text``).
+        """
+        found = find_stamp(response_message, 'plan stamp')
+        if found is None:
             return None
-        stamp_ns = int(match.group(1)) * 1_000_000_000 + int(match.group(2))
+        stamp_ns, named = found
 
         def gone():
             if not self._start.service_is_ready():
                 return (f'the minjerk node {self._name!r} disappeared before its '
-                        f'{match.group(0)!r} arrived')
+                        f'{named!r} arrived')
             return None
 
         if not self._wait(lambda: stamp_ns in self._plans, deadline, gone):
-            raise MinJerkError(f'the node reported {match.group(0)!r} but that ~/plan '
+            raise MinJerkError(f'the node reported {named!r} but that ~/plan '
                                f'message did not arrive within the timeout')
         return self._plans[stamp_ns]
 

@@ -1,8 +1,10 @@
 """
-Parameter declaration from ``params.SPECS``, shared by the planner and the stream node.
+Parameter declaration from a table of ``params.Spec``: one mechanism for every node.
 
-One mechanism for every node of the package: a descriptor per spec (its
-description, unit and range) and the canonical type a value is stored with.
+The planner and the stream node declare from ``params.SPECS``, the admittance
+simulator from its own table: a descriptor per spec (its description, unit
+and range), the values checked by ``params.check_initial`` and stored with
+the spec's canonical type.
 """
 
 from minjerk_ros.motion import params
@@ -16,7 +18,9 @@ CANONICAL_TYPE = {
     'point': Parameter.Type.DOUBLE_ARRAY,
     'optional_point': Parameter.Type.DOUBLE_ARRAY,
     'points': Parameter.Type.DOUBLE_ARRAY,
-    'seconds': Parameter.Type.DOUBLE,
+    'number': Parameter.Type.DOUBLE,
+    'duration': Parameter.Type.DOUBLE,
+    'integer': Parameter.Type.INTEGER,
     'bool': Parameter.Type.BOOL,
     'frame': Parameter.Type.STRING,
     'priority': Parameter.Type.INTEGER,
@@ -35,7 +39,7 @@ def descriptor(name, spec, read_only=None):
         # Types are checked by the node itself, so that a refusal always names the
         # parameter, integers are accepted for doubles and [] for empty arrays.
         dynamic_typing=True)
-    if spec.kind == 'priority':
+    if spec.kind in ('integer', 'priority'):
         low, high = spec.limits
         descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
     elif spec.kind == 'choice':
@@ -47,9 +51,9 @@ def descriptor(name, spec, read_only=None):
     return descriptor
 
 
-def canonical(parameter):
-    """Convert ints to doubles and any empty array to its array type, for our parameters."""
-    spec = params.SPECS.get(parameter.name)
+def canonical(parameter, specs=params.SPECS):
+    """Convert ints to doubles and any empty array to its array type, for ``specs``' names."""
+    spec = specs.get(parameter.name)
     if spec is None:
         return parameter
     wanted = CANONICAL_TYPE[spec.kind]
@@ -65,32 +69,33 @@ def canonical(parameter):
     return parameter
 
 
-def declare_parameters(node, names, check=None):
+def declare_parameters(node, names, check=None, specs=params.SPECS):
     """
-    Declare ``names`` of ``params.SPECS`` on ``node``; return their checked values.
+    Declare ``names`` of ``specs`` on ``node``; return their checked values.
 
     Each is declared writable, checked (``params.check_initial``: ValueError
     with the reason), stored with its canonical type (``-p rate_hz:=100`` is
     stored as 100.0), then made read-only where its spec says so; set
-    requests are converted to the canonical types from then on.
+    requests are converted to the canonical types from then on (``canonical``).
+    ``check()``, if given, runs between the declarations and the checks.
     """
     values = {}
     for name in names:
-        spec = params.SPECS[name]
+        spec = specs[name]
         default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
         node.declare_parameter(name, default, descriptor(name, spec, read_only=False))
     if check is not None:
         check()
     for name in names:
-        value, reason = params.check_initial(name, node.get_parameter(name).value)
+        value, reason = params.check_initial(name, node.get_parameter(name).value, specs)
         if reason:
             raise ValueError(reason)
         values[name] = value
     node.set_parameters([
-        Parameter(name, CANONICAL_TYPE[params.SPECS[name].kind],
+        Parameter(name, CANONICAL_TYPE[specs[name].kind],
                   list(values[name]) if isinstance(values[name], tuple) else values[name])
         for name in names])
     for name in names:
-        if params.SPECS[name].read_only:
-            node.set_descriptor(name, descriptor(name, params.SPECS[name]))
+        if specs[name].read_only:
+            node.set_descriptor(name, descriptor(name, specs[name]))
     return values

@@ -29,29 +29,63 @@ dimension is the highest axis that is non-zero anywhere in the message,
 which is ambiguous when a 2-D movement keeps ``y`` at zero (then pass ``dim``).
 """
 
+import re
+
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Transform, Twist
 from minjerk_ros.curve import Trajectory
 from minjerk_ros.fixed_times import exact_cost, segment_coefficients
+from minjerk_ros.motion.reference import NS
 from minjerk_ros.timegrid import nanoseconds, on_nanosecond_grid, seconds
 import numpy as np
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-__all__ = ['JOINT_NAME', 'hold_message', 'nanoseconds', 'on_nanosecond_grid', 'plan_message',
-           'seconds', 'stamp_nanoseconds', 'trajectory_from_message']
+__all__ = ['find_stamp', 'JOINT_NAME', 'hold_message', 'nanoseconds', 'NS', 'on_nanosecond_grid',
+           'plan_message', 'seconds', 'set_stamp', 'stamp_nanoseconds', 'stamp_text',
+           'trajectory_from_message']
 
 # The one multi-DOF "joint" of the plan: the reference point.
 JOINT_NAME = 'minjerk'
-_NS = 1_000_000_000
+
+
+# --- the package's one conversion between stamps and nanoseconds ---------------------
 
 
 def stamp_nanoseconds(stamp):
     """Return a builtin_interfaces Time or Duration as an int of nanoseconds."""
-    return stamp.sec * _NS + stamp.nanosec
+    return stamp.sec * NS + stamp.nanosec
+
+
+def set_stamp(stamp, time_ns):
+    """
+    Write an int of nanoseconds (>= 0) into a builtin_interfaces Time or Duration; return it.
+
+    In place, without a new message: the stream node stamps every sample with
+    it in its sample loop.
+    """
+    stamp.sec, stamp.nanosec = divmod(time_ns, NS)
+    return stamp
+
+
+def stamp_text(time_ns):
+    """Return nanoseconds as service replies and logs show a stamp: ``'12.000500000 s'``."""
+    return f'{time_ns // NS}.{time_ns % NS:09d} s'
+
+
+def find_stamp(text, label):
+    """
+    Return ``(nanoseconds, matched text)`` of the first ``'<label> <stamp_text>'`` in text.
+
+    None where there is none (a reply that names no plan).
+    """
+    match = re.search(re.escape(label) + r' (\d+)\.(\d{9}) s', text)
+    if match is None:
+        return None
+    return int(match.group(1)) * NS + int(match.group(2)), match.group(0)
 
 
 def _duration_msg(time_ns):
-    return Duration(sec=time_ns // _NS, nanosec=time_ns % _NS)
+    return set_stamp(Duration(), time_ns)
 
 
 def _time_msg(stamp):
@@ -61,8 +95,7 @@ def _time_msg(stamp):
             or stamp < 0:
         raise TypeError(f'start_stamp must be a builtin_interfaces/Time or an int of '
                         f'nanoseconds >= 0, got {stamp!r}')
-    stamp = int(stamp)
-    return Time(sec=stamp // _NS, nanosec=stamp % _NS)
+    return set_stamp(Time(), int(stamp))
 
 
 def _pad3(values):

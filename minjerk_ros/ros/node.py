@@ -36,7 +36,6 @@ Threading and processes
 
 import json
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -48,7 +47,9 @@ from minjerk_ros.motion.reference import fmt as _fmt, Mirror, Movement, NS, plan
     Reference, Rest
 from minjerk_ros.ros import dds_transport
 from minjerk_ros.ros.declare import canonical, declare_parameters
-from minjerk_ros.ros.messages import plan_message, stamp_nanoseconds, trajectory_from_message
+from minjerk_ros.ros.messages import find_stamp, nanoseconds, plan_message, set_stamp, \
+    stamp_nanoseconds, stamp_text, trajectory_from_message
+from minjerk_ros.ros.program import one_line, run_node, spin_until
 from minjerk_ros.ros.stream_node import PARAMETERS as STREAM_PARAMETERS, PLAN_QOS
 from nav_msgs.msg import Path
 import numpy as np
@@ -57,13 +58,11 @@ import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException, ParameterNotDeclaredException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile
-from rclpy.signals import SignalHandlerOptions
-from rclpy.time import Time
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -82,7 +81,6 @@ EXIT_TIMEOUT = 1.5  # s for the stream process to exit when asked, then it is ki
 FORWARDED = ('frame_id', 'publish_when_idle', 'stop_duration', 'max_velocity',
              'max_acceleration')
 SWITCH_INTERVAL = 0.001  # s: a stop's thread gets the interpreter soon while one plans
-_STAMP = re.compile(r'~/active_plan stamp (\d+)\.(\d{9}) s')
 
 
 def ros_argument_sections(argv):
@@ -505,7 +503,7 @@ class MinJerkNode(Node):
         chosen = request_plans.chosen_duration_note(values)
         response.message = (f'started to {_fmt(trajectory.goal)} m: '
                             f'{plan_summary(trajectory)}{chosen}{how}; '
-                            f'~/plan stamp {start_ns // NS}.{start_ns % NS:09d} s')
+                            f'~/plan stamp {stamp_text(start_ns)}')
         self.get_logger().info(response.message)
         return response
 
@@ -563,7 +561,7 @@ class MinJerkNode(Node):
             if sent.result:
                 self._delivery_ns = max(DELIVERY_NS, self._delivery_ns * 15 // 16)
                 if sent.start_ns != start_ns:  # moved onto the stream's sample grid
-                    msg.header.stamp = Time(nanoseconds=sent.start_ns).to_msg()
+                    set_stamp(msg.header.stamp, sent.start_ns)
                     with self._command_lock:
                         if self._plan_last is not None and self._plan_last[0] is msg:
                             self._plan_pub.publish(msg)  # the start instant that runs
@@ -601,9 +599,9 @@ class MinJerkNode(Node):
         reply = future.result()
         response.success = reply.success
         response.message = reply.message.replace('~/active_plan stamp', '~/plan stamp')
-        found = _STAMP.search(reply.message)
+        found = find_stamp(reply.message, '~/active_plan stamp')
         if found:
-            stamp = int(found.group(1)) * NS + int(found.group(2))
+            stamp, _ = found
             self._reference.wait_for(
                 lambda: self._echo is not None and
                 stamp_nanoseconds(self._echo.header.stamp) == stamp, CONFIRM_TIMEOUT)
@@ -691,9 +689,9 @@ class MinJerkNode(Node):
             if cached is not trajectory:
                 path, offsets = self._build_path(trajectory)
                 self._path_cache = (trajectory, offsets, path)
-            path.header.stamp = Time(nanoseconds=start_ns).to_msg()
+            set_stamp(path.header.stamp, start_ns)
             for pose, offset in zip(path.poses, offsets):
-                pose.header.stamp = Time(nanoseconds=start_ns + offset).to_msg()
+                set_stamp(pose.header.stamp, start_ns + offset)
             self._path_pub.publish(path)
 
     def _build_path(self, trajectory):
@@ -718,7 +716,7 @@ class MinJerkNode(Node):
             point = pose.pose.position
             point.x, point.y, point.z = x, y, z
         path.poses = pool[:count]
-        return path, [int(round(t * 1e9)) for t in times]
+        return path, [nanoseconds(t) for t in times]
 
     def describe_parameter(self, name):
         """Return the descriptor of ``name``; for ours, typed as the stored value."""
@@ -748,63 +746,33 @@ class MinJerkNode(Node):
         return None if self._process is None else self._process.pid
 
 
-def _one_line(error):
-    """Return an exception's message on one line, without rcl's source locations."""
-    text = re.sub(r',? at \S+\.(?:c|cpp|hpp):\d+', '', str(error))
-    return ' '.join(text.split()) or type(error).__name__
-
-
 def main(args=None):
     """Run the node until SIGINT, SIGTERM or SIGHUP; return the exit status."""
-    # rclpy's own handlers shut the context down from the signal, before the stream
-    # could publish its final zero. Ours only ask the spin loop to end.
-    requested = []
-    signals = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-    previous = {sig: signal.signal(sig, lambda signum, frame: requested.append(signum))
-                for sig in signals}
-    node = None
-    executor = None
-    status = 0
     sys.setswitchinterval(SWITCH_INTERVAL)
-    try:
-        # rcl logs its own '[ERROR] ... [rcl]: Failed to parse ...' before raising;
-        # the one line below says it better.
-        rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.FATAL)
-        try:
-            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        finally:
-            rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.UNSET)
-        node = MinJerkNode()
-        # Threads: one start or parameter set, one stop, and the link group's
-        # confirmations and replies that both wait for.
-        executor = MultiThreadedExecutor(num_threads=6)
-        executor.add_node(node)
-        while not requested and rclpy.ok() and node.stream_alive:
-            executor.spin_once(timeout_sec=0.1)
-        if not node.stream_alive:
-            status = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as error:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {_one_line(error)}')
-        status = 1
-    except Exception as error:  # rcl: unknown ros-args, a malformed params file, ...
-        argv = sys.argv if args is None else args
-        print(f'minjerk_node: {_one_line(params.explain_startup_error(error, argv))}',
-              file=sys.stderr)
-        status = 1
-    finally:
-        if node is not None:
-            with node._command_lock:
-                node._generation += 1  # a plan being computed never starts
-            node.stop_stream()  # its final zero first
-        if executor is not None:
-            executor.shutdown(timeout_sec=0.5)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+
+    def spin(node, executor, stop):
+        spin_until(executor, stop, lambda: node.stream_alive)
+        return 0 if node.stream_alive else 1
+
+    def refused(error):
+        if isinstance(error, (ValueError, ParameterException)):
+            rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {one_line(error)}')
+        else:  # rcl refused the command line: unknown ROS arguments, a params file
+            argv = sys.argv if args is None else args
+            print(f'minjerk_node: {one_line(params.explain_startup_error(error, argv))}',
+                  file=sys.stderr)
+
+    def last_words(node):
+        with node._command_lock:
+            node._generation += 1  # a plan being computed never starts
+        node.stop_stream()  # its final zero first
+
+    # Threads: one start or parameter set, one stop, and the link group's
+    # confirmations and replies that both wait for.
+    status = run_node(NODE_NAME, MinJerkNode, args=args,
+                      executor=lambda: MultiThreadedExecutor(num_threads=6), body=spin,
+                      errors=(Exception,), on_error=refused, last_words=last_words,
+                      shutdown_timeout=0.5)
     busy = [t for t in threading.enumerate() if t is not threading.main_thread() and
             not t.daemon and t.is_alive()]
     if busy:

@@ -40,7 +40,6 @@ Threading
 from collections import deque
 import gc
 import os
-import signal
 import sys
 import threading
 
@@ -49,18 +48,17 @@ from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from minjerk_ros.motion import params, request_plans
 from minjerk_ros.motion.reference import fmt, Movement, NS, Reference, Rest
 from minjerk_ros.ros.declare import canonical, declare_parameters
-from minjerk_ros.ros.messages import hold_message, JOINT_NAME, plan_message, stamp_nanoseconds, \
-    trajectory_from_message
+from minjerk_ros.ros.messages import hold_message, JOINT_NAME, plan_message, set_stamp, \
+    stamp_nanoseconds, stamp_text, trajectory_from_message
+from minjerk_ros.ros.program import run_node, spin_until
 from minjerk_ros.ros.realtime import helper_priority, use_cpus, use_fifo, use_normal
 from minjerk_ros.stopping import plan_stop
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -180,13 +178,13 @@ class StreamNode(Node):
             return
         self._echo_exact(msg, state)
         log.info(f'running a plan to {fmt(trajectory.goal)} m in {trajectory.duration!r} s '
-                 f'from {state.start_ns // NS}.{state.start_ns % NS:09d} s')
+                 f'from {stamp_text(state.start_ns)}')
 
     def _echo_exact(self, msg, state):
         """Echo the received message itself (restamped): both sides rebuild the same curve."""
         echo = MultiDOFJointTrajectory()
         echo.header.frame_id = msg.header.frame_id
-        echo.header.stamp.sec, echo.header.stamp.nanosec = divmod(state.start_ns, NS)
+        set_stamp(echo.header.stamp, state.start_ns)
         echo.joint_names = [JOINT_NAME]
         echo.points = msg.points
         self._active = echo
@@ -227,7 +225,7 @@ class StreamNode(Node):
         else:
             return outcome, f'already at rest at {fmt(state.position[:state.dim])} m'
         stamp = self._active.header.stamp
-        return outcome, f'{text}; ~/active_plan stamp {stamp.sec}.{stamp.nanosec:09d} s'
+        return outcome, f'{text}; ~/active_plan stamp {stamp_text(stamp_nanoseconds(stamp))}'
 
     def _on_stop(self, request, response):
         _, response.message = self.stop()
@@ -298,9 +296,8 @@ class StreamNode(Node):
         msg = self._velocity_msg
         pose = self._pose_msg
         frame_id = self._values['frame_id']
-        sec, nanosec = divmod(t_ns, NS)
         if self._stamped:
-            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+            set_stamp(msg.header.stamp, t_ns)
             msg.header.frame_id = frame_id
             linear = msg.twist.linear
         else:
@@ -308,7 +305,7 @@ class StreamNode(Node):
         linear.x, linear.y, linear.z = velocity
         point = pose.pose.position
         point.x, point.y, point.z = position
-        pose.header.stamp.sec, pose.header.stamp.nanosec = sec, nanosec
+        set_stamp(pose.header.stamp, t_ns)
         pose.header.frame_id = frame_id
         self._velocity_pub.publish(msg)
         self._pose_pub.publish(pose)
@@ -413,72 +410,50 @@ class _Stats:
 
 def main(args=None):
     """Run the stream node until SIGINT, SIGTERM or SIGHUP; return the exit status."""
-    stop = threading.Event()
-    signals = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-    previous = {sig: signal.signal(sig, lambda signum, frame: stop.set()) for sig in signals}
     parent = os.getppid() if '--exit-with-parent' in (args or sys.argv) else None
-    node = executor = spinner = None
-    status = 0
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = StreamNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
 
+    def run(node, executor, stop):
         def spin():
             try:
-                while not stop.is_set() and rclpy.ok():
-                    executor.spin_once(timeout_sec=0.05)
-                    if parent is not None and os.getppid() != parent:
-                        stop.set()  # the planner has gone
+                spin_until(executor, stop, lambda: parent is None or os.getppid() == parent,
+                           timeout_sec=0.05)  # (a changed parent: the planner has gone)
             except ExternalShutdownException:
                 pass
             finally:
                 stop.set()
                 node._wake.set()
 
-        # Started before the priorities: it gets the helpers' one (use_fifo).
+        # The executor in a thread, the sample loop in the main thread. Started before
+        # the priorities: it gets the helpers' one (use_fifo).
         spinner = threading.Thread(target=spin, name='executor', daemon=True)
         spinner.start()
-        values = node._values
-        node.placement = use_cpus(values['stream_cpu_affinity'])
-        priority = values['stream_priority']
-        node.scheduling = use_fifo(priority, helper_priority(priority))
-        if node.scheduling and priority > 0:
-            node.get_logger().warning(f'the sample loop runs with {node.scheduling}')
-        if node.placement:
-            node.get_logger().warning(f'the stream runs on {node.placement}')
-        kind = 'TwistStamped' if values['stamped'] else 'Twist'
-        node.get_logger().info(
-            f'publishing {node._velocity_pub.topic_name} ({kind}) and '
-            f'{node._pose_pub.topic_name} at {values["rate_hz"]!r} Hz, running plans from '
-            f'{node._plan_sub.topic_name}; stop service {node._stop_srv.service_name}; '
-            f'reference at rest at {fmt(values["initial_position"])} m')
-        node._wake.set()
-        status = node.run(stop)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as error:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {error}')
-        status = 1
-    finally:
-        stop.set()
-        use_normal()
-        if node is not None:
+        try:
+            values = node._values
+            node.placement = use_cpus(values['stream_cpu_affinity'])
+            priority = values['stream_priority']
+            node.scheduling = use_fifo(priority, helper_priority(priority))
+            if node.scheduling and priority > 0:
+                node.get_logger().warning(f'the sample loop runs with {node.scheduling}')
+            if node.placement:
+                node.get_logger().warning(f'the stream runs on {node.placement}')
+            kind = 'TwistStamped' if values['stamped'] else 'Twist'
+            node.get_logger().info(
+                f'publishing {node._velocity_pub.topic_name} ({kind}) and '
+                f'{node._pose_pub.topic_name} at {values["rate_hz"]!r} Hz, running plans from '
+                f'{node._plan_sub.topic_name}; stop service {node._stop_srv.service_name}; '
+                f'reference at rest at {fmt(values["initial_position"])} m')
+            node._wake.set()
+            return node.run(stop)
+        finally:
+            stop.set()
+            use_normal()
             try:
                 node.publish_zero()
             except Exception:  # the context is gone already
                 pass
-        if spinner is not None:
             spinner.join(2.0)
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    return status
+
+    return run_node(NODE_NAME, StreamNode, args=args, body=run)
 
 
 if __name__ == '__main__':

@@ -26,22 +26,21 @@ with the simulation time of the state (every step, also when a late timer
 makes several steps due at once).
 """
 
-import signal
 import sys
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped, WrenchStamped
+from minjerk_ros.motion import params
+from minjerk_ros.motion.params import Spec
+from minjerk_ros.ros.declare import declare_parameters
+from minjerk_ros.ros.messages import NS, seconds, set_stamp, stamp_nanoseconds
+from minjerk_ros.ros.program import run_node
 from minjerk_ros.tools.admittance import AdaptationLaw, AdmittanceError, OperatorModel, \
     VirtualRobot
 from minjerk_ros.trajectory import plan, PlanningError
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray
 
 NODE_NAME = 'admittance_sim'
@@ -49,86 +48,57 @@ MOVING = 1e-9  # m/s: a reference faster than this has started moving
 MAX_CATCH_UP = 1.0  # s of steps done at once when the timer is late; beyond, time is skipped
 REFERENCE_TYPES = {'twist': Twist, 'stamped': TwistStamped}
 TYPE_NAMES = {'geometry_msgs/msg/Twist': Twist, 'geometry_msgs/msg/TwistStamped': TwistStamped}
-_DOUBLE = Parameter.Type.DOUBLE
-_ARRAY = Parameter.Type.DOUBLE_ARRAY
-
-# name: (type, default, description, (low, high) or None)
+# The parameters, all read-only, declared as the planner declares its own (declare.py).
 PARAMETERS = {
-    'goal': (_ARRAY, [0.0, 0.3], "the operator's intended goal, m; 1 to 3 axes", None),
-    'via_points': (_ARRAY, [0.1, 0.2], 'intended via points, flat, len(goal) values each, '
-                   'm; [] = straight', None),
-    'duration': (_DOUBLE, 1.0, 'intended movement time, s', (0.01, 3600.0)),
-    'initial_position': (_ARRAY, [0.0, 0.0], "the robot's start position (and the "
-                         "intention's start), m, len(goal) values", None),
-    'mass': (_DOUBLE, 3.0, 'virtual mass M of the admittance, kg', (0.001, 1e4)),
-    'damping': (_DOUBLE, 25.0, 'virtual damping D at start, N s/m (the fixed value '
-                'without adaptation)', (0.0, 1e5)),
-    'operator_stiffness': (_DOUBLE, 300.0, 'operator arm stiffness K, N/m', (0.0, 1e5)),
-    'operator_damping': (_DOUBLE, 15.0, 'operator arm damping B, N s/m', (0.0, 1e5)),
-    'reaction_delay': (_DOUBLE, 0.08, 'delay with which the operator sees the robot, s '
-                       '(rounded to whole steps)', (0.0, 2.0)),
-    'noise_std': (_DOUBLE, 0.0, 'standard deviation of the force noise per step and '
-                  'axis, N', (0.0, 1e4)),
-    'seed': (Parameter.Type.INTEGER, 0, 'seed of the force noise', (0, 2 ** 31 - 1)),
-    'adaptation': (Parameter.Type.BOOL, False, 'adapt the damping online from e = v_ref - v '
-                   '(D <- clip(D - gain e v dt, damping_min, damping_max), rate limited)',
-                   None),
-    'adaptation_gain': (_DOUBLE, 400.0, 'gain of the adaptation, kg/m^2', (0.0, 1e7)),
-    'damping_min': (_DOUBLE, 5.0, 'lower bound of the adapted damping, N s/m', (0.0, 1e5)),
-    'damping_max': (_DOUBLE, 60.0, 'upper bound of the adapted damping, N s/m', (0.0, 1e5)),
-    'damping_rate_max': (_DOUBLE, 100.0, 'largest change of the damping, N s/m per s',
-                         (0.0, 1e7)),
-    'rate_hz': (_DOUBLE, 200.0, 'simulation and publishing rate, Hz', (1.0, 5000.0)),
-    'frame_id': (Parameter.Type.STRING, 'world', 'frame of the published stamped messages',
-                 None),
-    'reference_type': (Parameter.Type.STRING, 'auto', 'type of reference_velocity: twist, '
-                       'stamped, or auto (the type its publishers use)', None),
+    'goal': Spec('point', (0.0, 0.3), True, 'm', None,
+                 "The operator's intended goal, 1 to 3 axes."),
+    'via_points': Spec('points', (0.1, 0.2), True, 'm', None,
+                       'Intended via points, flat, len(goal) values each; [] = straight.'),
+    'duration': Spec('number', 1.0, True, 's', (0.01, 3600.0), 'Intended movement time.'),
+    'initial_position': Spec('point', (0.0, 0.0), True, 'm', None,
+                             "The robot's start position (and the intention's start), "
+                             'len(goal) values.'),
+    'mass': Spec('number', 3.0, True, 'kg', (0.001, 1e4), 'Virtual mass M of the admittance.'),
+    'damping': Spec('number', 25.0, True, 'N s/m', (0.0, 1e5),
+                    'Virtual damping D at start (the fixed value without adaptation).'),
+    'operator_stiffness': Spec('number', 300.0, True, 'N/m', (0.0, 1e5),
+                               'Operator arm stiffness K.'),
+    'operator_damping': Spec('number', 15.0, True, 'N s/m', (0.0, 1e5),
+                             'Operator arm damping B.'),
+    'reaction_delay': Spec('number', 0.08, True, 's', (0.0, 2.0),
+                           'Delay with which the operator sees the robot (rounded to whole '
+                           'steps).'),
+    'noise_std': Spec('number', 0.0, True, 'N', (0.0, 1e4),
+                      'Standard deviation of the force noise per step and axis.'),
+    'seed': Spec('integer', 0, True, '', (0, 2 ** 31 - 1), 'Seed of the force noise.'),
+    'adaptation': Spec('bool', False, True, '', None,
+                       'Adapt the damping online from e = v_ref - v (D <- clip(D - gain e v '
+                       'dt, damping_min, damping_max), rate limited).'),
+    'adaptation_gain': Spec('number', 400.0, True, 'kg/m^2', (0.0, 1e7),
+                            'Gain of the adaptation.'),
+    'damping_min': Spec('number', 5.0, True, 'N s/m', (0.0, 1e5),
+                        'Lower bound of the adapted damping.'),
+    'damping_max': Spec('number', 60.0, True, 'N s/m', (0.0, 1e5),
+                        'Upper bound of the adapted damping.'),
+    'damping_rate_max': Spec('number', 100.0, True, 'N s/m per s', (0.0, 1e7),
+                             'Largest change of the damping.'),
+    'rate_hz': Spec('number', 200.0, True, 'Hz', (1.0, 5000.0),
+                    'Simulation and publishing rate.'),
+    'frame_id': Spec('frame', 'world', True, '', None,
+                     'Frame of the published stamped messages.'),
+    'reference_type': Spec('choice', 'auto', True, '', ('auto', *REFERENCE_TYPES),
+                           'Type of reference_velocity: twist, stamped, or auto (the type its '
+                           'publishers use).'),
 }
 
 
-def _descriptor(name, kind, description, bounds):
-    descriptor = ParameterDescriptor(name=name, type=kind.value, description=description,
-                                     read_only=True)
-    if kind in (_ARRAY, _DOUBLE):
-        # Accept integers ("mass: 3") and empty lists of any type ("via_points: []");
-        # build_robot checks the values and names the rule they break.
-        descriptor.dynamic_typing = True
-    if bounds is not None and kind == _DOUBLE:
-        descriptor.floating_point_range = [
-            FloatingPointRange(from_value=float(bounds[0]), to_value=float(bounds[1]))]
-    elif bounds is not None and kind == Parameter.Type.INTEGER:
-        descriptor.integer_range = [
-            IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]), step=1)]
-    return descriptor
-
-
-def _numbers(name, value):
-    if value is None:
-        return []  # rclpy's reading of an empty list ("[]") without a type
-    if isinstance(value, (str, bytes, bool)) or not hasattr(value, '__len__') or any(
-            isinstance(v, (str, bytes, bool)) for v in value):
-        raise AdmittanceError(f'{name}={value!r}: must be a list of numbers (m)')
-    return [float(v) for v in value]
-
-
-def _number(name, value, bounds):
-    if isinstance(value, (str, bytes, bool)) or not isinstance(value, (int, float)):
-        raise AdmittanceError(f'{name}={value!r}: must be a number')
-    value = float(value)
-    if not (np.isfinite(value) and bounds[0] <= value <= bounds[1]):
-        raise AdmittanceError(f'{name}={value!r}: must be finite, from {bounds[0]:g} to '
-                              f'{bounds[1]:g}')
-    return value
-
-
 def check_values(values):
-    """Return the parameter values with numbers as floats; raise AdmittanceError if invalid."""
+    """Return the parameter values checked and canonical (floats, tuples); raise if invalid."""
     checked = dict(values)
-    for name, (kind, _, _, bounds) in PARAMETERS.items():
-        if kind == _ARRAY:
-            checked[name] = _numbers(name, values[name])
-        elif kind == _DOUBLE:
-            checked[name] = _number(name, values[name], bounds)
+    for name in PARAMETERS:
+        checked[name], reason = params.check_initial(name, values[name], PARAMETERS)
+        if reason:
+            raise AdmittanceError(reason)
     return checked
 
 
@@ -142,18 +112,14 @@ def build_robot(values):
     values = check_values(values)
     goal = values['goal']
     dim = len(goal)
-    if not 1 <= dim <= 3:
-        raise AdmittanceError(f'goal={goal!r}: must have 1 to 3 coordinates')
     flat = values['via_points']
     if len(flat) % dim:
-        raise AdmittanceError(f'via_points={flat!r}: has {len(flat)} values, not a multiple '
-                              f'of len(goal)={dim}')
+        raise AdmittanceError(f'via_points={list(flat)!r}: has {len(flat)} values, not a '
+                              f'multiple of len(goal)={dim}')
     start = values['initial_position']
     if len(start) != dim:
-        raise AdmittanceError(f'initial_position={start!r}: needs len(goal)={dim} values')
-    if values['reference_type'] not in ('auto', *REFERENCE_TYPES):
-        raise AdmittanceError(f"reference_type={values['reference_type']!r}: must be auto, "
-                              'twist or stamped')
+        raise AdmittanceError(f'initial_position={list(start)!r}: needs len(goal)={dim} '
+                              f'values')
     intention = plan(start, goal, values['duration'], np.reshape(flat, (-1, dim)))
     adaptation = None
     if values['adaptation']:
@@ -177,7 +143,7 @@ def build_robot(values):
 
 
 def _stamp(msg, ns, frame_id):
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(ns), 1_000_000_000)
+    set_stamp(msg.header.stamp, int(ns))
     msg.header.frame_id = frame_id
     return msg
 
@@ -187,15 +153,11 @@ class AdmittanceSim(Node):
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
-        for name, (kind, default, description, bounds) in PARAMETERS.items():
-            self.declare_parameter(name, default, _descriptor(name, kind, description, bounds))
-        self.robot, self.intention = build_robot(
-            {name: self.get_parameter(name).value for name in PARAMETERS})
-        self.values = check_values({name: self.get_parameter(name).value
-                                    for name in PARAMETERS})
+        self.values = declare_parameters(self, tuple(PARAMETERS), specs=PARAMETERS)
+        self.robot, self.intention = build_robot(self.values)
         self.dim = self.robot.dim
         self.frame_id = self.values['frame_id']
-        self.period_ns = int(round(1e9 / self.values['rate_hz']))
+        self.period_ns = int(round(NS / self.values['rate_hz']))
         self.reference = np.zeros(self.dim)
         self.reference_count = 0
         self.started_at = None
@@ -254,8 +216,7 @@ class AdmittanceSim(Node):
             if stamped and self._origin_ns is not None:
                 # The sample's own time: the start does not depend on how late the
                 # message arrived (a plausible stamp: since this simulation began).
-                stamp = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-                         - self._origin_ns) * 1e-9
+                stamp = seconds(stamp_nanoseconds(msg.header.stamp) - self._origin_ns)
                 if 0.0 <= stamp <= self.robot.time + 0.1:
                     start, source = stamp, 'at its stamp'
             self.robot.start_intention(start)
@@ -309,31 +270,9 @@ class AdmittanceSim(Node):
 
 
 def main(args=None):
-    """Run the virtual robot until SIGINT or SIGTERM; return the exit status."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    requested = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: requested.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    status = 0
-    try:
-        node = AdmittanceSim()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not requested and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, PlanningError, ParameterException) as error:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {error}')
-        status = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    return status
+    """Run the virtual robot until SIGINT, SIGTERM or SIGHUP; return the exit status."""
+    return run_node(NODE_NAME, AdmittanceSim, args=args,
+                    errors=(ValueError, PlanningError, ParameterException))
 
 
 if __name__ == '__main__':

@@ -24,6 +24,7 @@ import sys
 import threading
 import time
 
+from minjerk_ros.timegrid import nanoseconds, seconds
 from minjerk_ros.tools import plot_cli
 import numpy as np
 
@@ -51,10 +52,6 @@ def _wait(predicate, timeout):
     return True
 
 
-def _stamp_ns(stamp):
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
 def _fmt(vector):
     return '[' + ', '.join(f'{float(v):.4g}' for v in vector) + ']'
 
@@ -68,6 +65,7 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
     """Run the node and the scripted client; return a DemoResult."""
     from geometry_msgs.msg import PoseStamped, Twist
     from minjerk_ros.ros.client import MinJerkClient, MinJerkError
+    from minjerk_ros.ros.messages import stamp_nanoseconds
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import parameter_value_to_python
@@ -152,8 +150,8 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
             raise RuntimeError('the movement did not end on the node clock in time')
         # Until a pose stamped after the end has arrived (at rest the node keeps
         # publishing; config/minjerk.yaml: publish_when_idle), bounded.
-        end_ns = start_ns + int(round(trajectory.duration * 1e9))
-        _wait(lambda: poses and _stamp_ns(poses[-1].header.stamp) > end_ns, timeout)
+        end_ns = start_ns + nanoseconds(trajectory.duration)
+        _wait(lambda: poses and stamp_nanoseconds(poses[-1].header.stamp) > end_ns, timeout)
         # ... and the velocity at rest after it (its own subscription), bounded.
         _wait(lambda: len(samples) > count_before and
               not any((samples[-1].vx, samples[-1].vy, samples[-1].vz)), timeout)
@@ -186,6 +184,7 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
 
 def summarize(result):
     """Print the summary of a DemoResult; return the list of failed checks."""
+    from minjerk_ros.ros.messages import stamp_nanoseconds
     trajectory = result.trajectory
     rate_hz = result.rate_hz
     failed = []
@@ -204,7 +203,7 @@ def summarize(result):
                 near = min(result.poses, key=lambda p: np.linalg.norm(np.array(
                     [p.pose.position.x, p.pose.position.y, p.pose.position.z])[:len(point)]
                     - point))
-                seen = (_stamp_ns(near.header.stamp) - result.start_ns) * 1e-9
+                seen = seconds(stamp_nanoseconds(near.header.stamp) - result.start_ns)
                 print(f'  reference_pose passed via point {_fmt(point)} m at t = '
                       f'{seen:.3f} s (planned {t:.3f} s)')
                 if abs(seen - t) > 2.0 / rate_hz:

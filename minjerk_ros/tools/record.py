@@ -31,27 +31,21 @@ message has arrived on any recorded topic for ``--timeout`` seconds (status 1).
 
 import argparse
 import math
-import signal
 import sys
 import time
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from minjerk_ros.ros.messages import seconds, stamp_nanoseconds
+from minjerk_ros.ros.program import run_node
 from minjerk_ros.tools.plotting import ACTUAL_COLUMNS, RECORD_COLUMNS
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 PROG = 'minjerk_record'
 TYPE_NAMES = {'geometry_msgs/msg/Twist': Twist, 'geometry_msgs/msg/TwistStamped': TwistStamped}
 ACTUAL_TYPES = {'auto': None, 'twist': Twist, 'stamped': TwistStamped}
 _NAN4 = (math.nan,) * 4
-
-
-def _stamp_seconds(stamp):
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def _type_name(msg_type):
@@ -124,7 +118,7 @@ class Recorder(Node):
             msg_type, self.actual, self._on_actual, self._qos)
 
     def _now(self):
-        return self.get_clock().now().nanoseconds * 1e-9
+        return seconds(self.get_clock().now().nanoseconds)
 
     def _emit(self, row):
         if self._on_row is None:
@@ -134,13 +128,13 @@ class Recorder(Node):
 
     def _on_pose(self, msg):
         p = msg.pose.position
-        self.last_pose = (_stamp_seconds(msg.header.stamp), p.x, p.y, p.z)
+        self.last_pose = (seconds(stamp_nanoseconds(msg.header.stamp)), p.x, p.y, p.z)
 
     def _on_velocity(self, msg):
         receive = self._now()
         self.last_receive = time.monotonic()
         if self.stamped:
-            stamp = _stamp_seconds(msg.header.stamp)
+            stamp = seconds(stamp_nanoseconds(msg.header.stamp))
             linear = msg.twist.linear
         else:
             stamp = math.nan
@@ -154,7 +148,7 @@ class Recorder(Node):
         receive = self._now()
         self.last_receive = time.monotonic()
         if self.actual_type is TwistStamped:
-            stamp = _stamp_seconds(msg.header.stamp)
+            stamp = seconds(stamp_nanoseconds(msg.header.stamp))
             linear = msg.twist.linear
         else:
             stamp = math.nan
@@ -228,7 +222,7 @@ def main(argv=None):
     actual_rows = 0
     header = []
 
-    def write_header():
+    def write_header(node):
         if args.actual is not None:
             out.write(node.header_comment() + '\n')
             out.write(','.join(RECORD_COLUMNS + ACTUAL_COLUMNS) + '\n')
@@ -250,38 +244,30 @@ def main(argv=None):
         out.write(format_row(row) + '\n')
         out.flush()
 
-    # SIGINT/SIGTERM only set a flag, checked between spins: no exception can cut
-    # a row in half, and the rows written are the rows counted.
-    stop = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    status = 0
-    node = None
     reason = 'interrupted'
-    try:
-        rclpy.init(args=['prog', *argv], signal_handler_options=SignalHandlerOptions.NO)
-        node = Recorder(stamped=args.stamped, actual=args.actual, on_row=write)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
+
+    def record(node, executor, stop):
+        # The signals only set stop, checked between spins: no exception can cut a
+        # row in half, and the rows written are the rows counted.
+        nonlocal reason
         started = time.monotonic()
         if args.actual is None:
-            write_header()
+            write_header(node)
         elif ACTUAL_TYPES[args.actual_type] is not None:
             node.subscribe_actual(ACTUAL_TYPES[args.actual_type])
-            write_header()
-        while not stop:
+            write_header(node)
+        while not stop.is_set():
             if not header:
                 # Nothing is received before the actual stream's type is known:
                 # the reference is subscribed to, but rows wait for the header.
                 msg_type = node.detect_actual_type()
                 if msg_type is not None:
                     node.subscribe_actual(msg_type)
-                    write_header()
+                    write_header(node)
                 elif args.timeout and time.monotonic() - started >= args.timeout:
                     reason = (f'no publisher of {node.resolve_topic_name(args.actual)} '
                               f'for {args.timeout:g} s (or give --actual-type)')
-                    status = 1
-                    break
+                    return 1
                 else:
                     time.sleep(0.02)
                     continue
@@ -289,34 +275,36 @@ def main(argv=None):
             now = time.monotonic()
             if args.count is not None and written >= args.count:
                 reason = f'{args.count} messages'
-                break
+                return 0
             if args.duration is not None and now - started >= args.duration:
                 reason = f'{args.duration:g} s'
-                break
+                return 0
             last = node.last_receive if node.last_receive is not None else started
             if args.timeout and now - last >= args.timeout:
                 topics = 'reference_velocity' + ('' if args.actual is None
                                                  else f' or {args.actual}')
                 reason = f'no {topics} message for {args.timeout:g} s'
-                status = 1
-                break
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as error:
+                return 1
+        return 0
+
+    def refused(error):
+        nonlocal reason
         reason = str(error)
-        status = 1
+
+    def last_words(node):
+        if not header:
+            write_header(node)
+
+    try:
+        status = run_node(PROG, lambda: Recorder(stamped=args.stamped, actual=args.actual,
+                                                 on_row=write),
+                          args=['prog', *argv], body=record, on_error=refused,
+                          last_words=last_words)
     finally:
-        if node is not None and not header:
-            write_header()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
         if out is not sys.stdout:
             out.close()
         else:
             out.flush()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     where = 'standard output' if args.output == '-' else args.output
     extra = '' if args.actual is None else f' and {actual_rows} actual rows'
     print(f'{PROG}: {written} rows{extra} to {where} ({reason})', file=sys.stderr)
