@@ -1,10 +1,12 @@
 """
 Parameter files and -p rules as rclpy really reads them, and the node's answers.
 
-* What ROS 2 (rcl_yaml_param_parser, rclpy 7.1.6) hands a node for the
-  literals a user writes, and that params.py's explanations of the errors rcl
-  raises name the parameter and the fix (real ``rclpy.init`` errors).
-* params.node_pattern_matches agrees with rclpy on which section applies.
+* What ROS 2 (rcl_yaml_param_parser 9.2.8, rclpy 7.1.6) hands a node for the
+  literals a user writes, including the upstream defects the node works
+  around: each such test fails once upstream fixes the defect, and then the
+  workaround it names can go.
+* That a start-up error rcl raises is explained in one line naming the
+  parameter and the fix (real ``rclpy.init`` errors).
 """
 
 import re
@@ -64,7 +66,7 @@ def _overrides(args, namespace=None):
     # Integers stay integers.
     ('rate_hz: 100', {'rate_hz': ('INTEGER', 100)}),
     ('goal: [0, 3]', {'goal': ('INTEGER_ARRAY', [0, 3])}),
-    # Silently flattened and truncated: the node cannot see these (scan_arguments can).
+    # Upstream defects (params._as_rcl_stores): silently flattened and cut at the NUL.
     ('goal: [[0.0, 0.3]]', {'goal': ('DOUBLE_ARRAY', [0.0, 0.3])}),
     ('frame_id: "a\\x00b"', {'frame_id': ('STRING', 'a')}),
 ])
@@ -82,38 +84,59 @@ def test_what_rclpy_hands_the_node_from_the_command_line(rule, expected):
     assert _overrides(['prog', '--ros-args', '-p', rule]) == expected
 
 
-@pytest.mark.parametrize('text, line', [
-    # rcl refuses lists that mix integers and decimals; the reason names the parameter,
-    # the line and the corrected list.
+def test_rcl_keeps_one_of_two_types_by_type_not_by_order():
+    # Upstream defect (params.scan_arguments): of a params file's value and a later -p
+    # value of another type, rcl keeps one by its type (here the double, not the
+    # string), whatever their order; of the same type the later wins.
+    assert _overrides_with_file('max_velocity: 1.0', ['-p', 'max_velocity:=x']) == \
+        {'max_velocity': ('DOUBLE', 1.0)}
+    assert _overrides_with_file('goal: 0.5', ['-p', 'goal:=[0.0, 0.3]']) == \
+        {'goal': ('DOUBLE', 0.5)}
+    assert _overrides_with_file('max_velocity: 1.0', ['-p', 'max_velocity:=2.0']) == \
+        {'max_velocity': ('DOUBLE', 2.0)}
+
+
+def _overrides_with_file(text, rules):
+    import tempfile
+    with tempfile.NamedTemporaryFile('w', suffix='.yaml') as stream:
+        stream.write('/**:\n  ros__parameters:\n    ' + text + '\n')
+        stream.flush()
+        return _overrides(['prog', '--ros-args', '--params-file', stream.name, *rules])
+
+
+@pytest.mark.parametrize('text, found', [
+    # rcl refuses lists that mix integers and decimals (ros2/rcl#463); the line names the
+    # parameter and the corrected list after rcl's own message.
     ('    duration: 1.0\n    goal: [0, 0.3]\n',
-     r', line 4: goal: \[0, 0\.3\] mixes integers and decimals, which ROS 2 refuses in a '
-     r'list; write every number with a decimal point: goal: \[0\.0, 0\.3\]$'),
-    ('    goal: [\n      0.0,\n      1]\n',
-     r', line 5: goal: \[0\.0, 1\] mixes .*goal: \[0\.0, 1\.0\]$'),
-    ('    via_points:\n      - 0.1\n      - 2\n',
-     r', line 5: via_points: \[0\.1, 2\] mixes .*: via_points: \[0\.1, 2\.0\]$'),
-    ('    goal: ["a", 1.0]\n', r", line 3: goal: \['a', 1\.0\] mixes value types"),
-    ('    goal: [0.0, 0.3\n', r': malformed YAML: while parsing a flow sequence .*line 3'),
-    ('    goal:\n', r': No value at line 3 \(a params file maps a node name, or /\*\* for any '
-                    r'node, to ros__parameters: name: value\)$'),
+     r'line_num 4; --params-file \S+ \(/minjerk\): goal: \[0, 0\.3\] mixes integers and '
+     r'decimals, which ROS 2 refuses in a list; write every number with a decimal point: '
+     r'goal: \[0\.0, 0\.3\]$'),
+    ('    goal: [\n      0.0,\n      1]\n', r'mixes .*goal: \[0\.0, 1\.0\]$'),
+    ('    via_points:\n      - 0.1\n      - 2\n', r'mixes .*: via_points: \[0\.1, 2\.0\]$'),
+    ('    goal: ["a", 1.0]\n', r"goal: \['a', 1\.0\] mixes value types"),
+    ('    goal: [0.0, 0.3\n',
+     r'near line 3; --params-file \S+: malformed YAML: while parsing a flow sequence .*line 3'),
+    ('    goal:\n', r'Error: No value at line 3$'),
 ])
-def test_rcl_refusals_of_a_file_are_one_line_with_the_fix(tmp_path, text, line):
+def test_rcl_refusals_of_a_file_are_one_line_with_the_fix(tmp_path, text, found):
     path = _write(tmp_path, HEAD + text)
     args = ['prog', '--ros-args', '--params-file', path]
     message = params.explain_startup_error(_init_error(args), args)
-    assert message.startswith(f'--params-file {path}')
-    assert re.search(line, message), message
+    assert message.startswith(f"failed to initialize rcl: Couldn't parse params file: "
+                              f"'--params-file {path}'"), message
+    assert re.search(found, message), message
     assert '\n' not in message and '/project/src' not in message
 
 
 @pytest.mark.parametrize('args, match', [
-    (['-p', 'goal:=[0, 0.3]'], r'^-p goal:=\[0, 0\.3\]: goal: \[0, 0\.3\] mixes integers and '
+    (['-p', 'goal:=[0, 0.3]'], r'; -p goal:=\[0, 0\.3\]: goal: \[0, 0\.3\] mixes integers and '
                                r'decimals.*: -p goal:=\[0\.0, 0\.3\]$'),
     (['-p', 'minjerk:start:=[0.0, 1]'],
-     r'^-p minjerk:start:=\[0\.0, 1\]: start: .*: -p minjerk:start:=\[0\.0, 1\.0\]$'),
-    (['-p', 'duration=2.0'], r'^-p duration=2\.0: not a parameter rule; write -p name:=value'),
+     r'; -p minjerk:start:=\[0\.0, 1\]: start: .*: -p minjerk:start:=\[0\.0, 1\.0\]$'),
+    (['-p', 'duration=2.0'], r'; -p duration=2\.0: not a parameter rule; write -p name:=value'),
     (['--params-file', '/nonexistent/x.yaml'],
-     r'^--params-file /nonexistent/x\.yaml: cannot open the file'),
+     r"^failed to initialize rcl: Couldn't parse params file: '--params-file "
+     r"/nonexistent/x\.yaml'\. Error: Error opening YAML file$"),
     (['--durration', '2'], r"^unknown ROS argument\(s\) \['--durration', '2'\]"),
 ])
 def test_rcl_refusals_of_arguments_are_one_line(args, match):
@@ -126,11 +149,44 @@ def test_rcl_refusals_of_arguments_are_one_line(args, match):
 @pytest.mark.parametrize('key', ['/**', 'minjerk', '/minjerk', '/*', '/**/minjerk', '/*/minjerk',
                                  '/left/minjerk', '/left/*', '/right/minjerk'])
 @pytest.mark.parametrize('namespace', [None, '/left', '/a/b'])
-def test_section_matching_agrees_with_rclpy(tmp_path, key, namespace):
-    path = _write(tmp_path, f'{key}:\n  ros__parameters:\n    duration: 2.5\n')
-    applied = 'duration' in _overrides(['prog', '--ros-args', '--params-file', path], namespace)
+def test_a_nested_list_is_found_where_rclpy_applies_it(tmp_path, key, namespace):
+    # Which section applies is rclpy's decision: the scan finds the nested list by the
+    # value rclpy handed the node, in every section rule rclpy follows.
+    path = _write(tmp_path, f'{key}:\n  ros__parameters:\n    goal: [[0.1, 0.3]]\n')
+    args = ['prog', '--ros-args', '--params-file', path]
+    handed = {name: list(value) for name, (_, value) in _overrides(args, namespace).items()}
     fqn = f'{namespace or ""}/minjerk'
-    assert params.node_pattern_matches(key, fqn) is applied
+    reasons = params.scan_arguments(args, fqn, handed)
+    assert len(reasons) == ('goal' in handed), (handed, reasons)
+
+
+def test_rclpy_writes_a_refused_type_into_the_descriptor(ros_context):
+    # Upstream defect (MinJerkNode.describe_parameter): with dynamic typing rclpy writes
+    # the type of a value it is asked to set into the stored descriptor, also when the
+    # request is refused.
+    from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+    node = Node('descriptor_check', context=ros_context)
+    try:
+        node.declare_parameter('x', 1.0, ParameterDescriptor(dynamic_typing=True))
+        node.add_on_set_parameters_callback(lambda _: SetParametersResult(successful=False))
+        (result,) = node.set_parameters([Parameter('x', value='text')])
+        assert not result.successful and node.get_parameter('x').value == 1.0
+        assert node.describe_parameter('x').type == Parameter.Type.STRING.value
+    finally:
+        node.destroy_node()
+
+
+def test_rclpys_undeclared_parameter_message_loses_the_first_name(ros_context):
+    # Upstream defect (node._UnknownParameters): rclpy lists the undeclared names from a
+    # generator that any() has already consumed up to the first of them.
+    from rclpy.exceptions import ParameterNotDeclaredException
+    node = Node('undeclared_check', context=ros_context)
+    try:
+        with pytest.raises(ParameterNotDeclaredException) as refused:
+            node.set_parameters([Parameter('durration', value=1.0)])
+        assert 'durration' not in str(refused.value)
+    finally:
+        node.destroy_node()
 
 
 # --- the node's answers ---------------------------------------------------------
@@ -358,8 +414,11 @@ def test_cli_args_rcl_refuses_are_explained_in_one_line(ros_context, tmp_path):
     with pytest.raises(ValueError) as refused:
         MinJerkNode(context=ros_context, cli_args=['--ros-args', '--params-file', path])
     assert str(refused.value) == (
-        f'--params-file {path}, line 3: goal: [0, 0.3] mixes integers and decimals, which '
-        f'ROS 2 refuses in a list; write every number with a decimal point: goal: [0.0, 0.3]')
+        f"Failed to parse ROS arguments: Couldn't parse params file: '--params-file {path}'. "
+        f"Error: Sequence should be of same type. Value type 'double' do not belong at "
+        f'line_num 3; --params-file {path} (/minjerk): goal: [0, 0.3] mixes integers and '
+        f'decimals, which ROS 2 refuses in a list; write every number with a decimal point: '
+        f'goal: [0.0, 0.3]')
 
 
 def test_a_dimension_change_with_its_via_points_starts(running, tmp_path):
@@ -452,7 +511,7 @@ def test_path_is_republished_in_the_new_frame(harness):
 
 @pytest.mark.parametrize('text, extra, names', [
     # rcl refuses the file before the node exists (main() explains it).
-    ('goal: [0, 0.3]', [], ('--params-file', 'line 3', 'goal', '[0.0, 0.3]')),
+    ('goal: [0, 0.3]', [], ('--params-file', 'line_num 3', 'goal: [0.0, 0.3]')),
     # The node refuses what rcl would change silently, or does not know.
     ('goal: [[0.0, 0.3]]', [], ('goal', 'nested list', 'goal: [0.0, 0.3]')),
     ('durration: 5.0', [], ("'durration'", "did you mean 'duration'")),

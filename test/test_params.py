@@ -163,43 +163,53 @@ def test_ros_arguments(args, expected):
     assert params.ros_arguments(args) == expected
 
 
-@pytest.mark.parametrize('pattern, fqn, expected', [
-    ('/**', '/minjerk', True), ('/**', '/a/b/minjerk', True),
-    ('minjerk', '/minjerk', True), ('minjerk', '/left/minjerk', False),
-    ('/**/minjerk', '/left/minjerk', True), ('/**/minjerk', '/left/other', False),
-    ('/*', '/minjerk', True), ('/*', '/left/minjerk', False),
-    ('/*/minjerk', '/left/minjerk', True), ('/left/minjerk', '/right/minjerk', False),
-])
-def test_node_patterns(pattern, fqn, expected):
-    # Cross-checked against rclpy's own matching in test_param_files.py.
-    assert params.node_pattern_matches(pattern, fqn) is expected
-
-
 def test_scan_finds_what_ros_would_silently_change(tmp_path):
     path = tmp_path / 'p.yaml'
     path.write_text('/**:\n  ros__parameters:\n    goal: [[0.0, 0.3]]\n'
                     '    frame_id: "a\\x00b"\n    via_points:\n      - [0.1, 0.2]\n'
                     '      - [0.3, 0.4]\n    other: [[1.0]]\n'
                     '/elsewhere:\n  ros__parameters:\n    goal: [[9.0]]\n')
+    # What rcl handed the node: the flattened and cut values (test_param_files.py).
+    handed = {'goal': [0.0, 0.3], 'frame_id': 'a', 'via_points': [0.1, 0.2, 0.3, 0.4],
+              'start': [0.0, 0.0], 'other': [1.0]}
     reasons = params.scan_arguments(
         ['--ros-args', '--params-file', str(path), '-p', 'start:=[[0.0, 0.0]]',
-         '-p', 'elsewhere:goal:=[[1.0]]', '-p', 'minjerk:frame_id:="x\\ty"'], '/minjerk')
-    assert len(reasons) == 5, reasons
-    goal, frame, via, start, tab = reasons
+         '-p', 'elsewhere:goal:=[[1.0]]'], '/minjerk', handed)
+    assert len(reasons) == 4, reasons
+    goal, frame, via, start = reasons
     assert goal == (f'--params-file {path} (/**): goal: [[0.0, 0.3]] is a nested list, which '
                     f'ROS 2 would silently flatten; write one flat list: goal: [0.0, 0.3]')
     assert frame == (f"--params-file {path} (/**): frame_id='a\\x00b': control characters "
                      f"('\\x00') are not allowed (ROS 2 would store 'a')")
     assert via.endswith('write one flat list: via_points: [0.1, 0.2, 0.3, 0.4]')
     assert start.startswith('-p start:=[[0.0, 0.0]]: start: [[0.0, 0.0]] is a nested list')
-    assert tab.startswith('-p minjerk:frame_id:="x\\ty": frame_id=\'x\\ty\': control')
-    # Flat, clean values, other nodes' sections and unreadable files give nothing.
+    # Values rcl did not hand this node, flat clean values and unreadable files: nothing.
+    assert params.scan_arguments(['--ros-args', '--params-file', str(path)], '/minjerk',
+                                 {'goal': [1.0]}) == []
     path.write_text('minjerk:\n  ros__parameters:\n    goal: [0.0, 0.3]\n    frame_id: map\n')
     assert params.scan_arguments(['--ros-args', '--params-file', str(path),
                                   '--params-file', str(tmp_path / 'missing.yaml')],
-                                 '/minjerk') == []
-    assert params.scan_arguments(['--ros-args', '--params-file', str(path)],
-                                 '/left/minjerk') == []
+                                 '/minjerk', {'goal': [0.0, 0.3], 'frame_id': 'map'}) == []
+
+
+@pytest.mark.parametrize('rules, handed, expected', [
+    # The last rule for this node is checked as the node checks its values.
+    (['-p', 'max_velocity:=0,5'], {'max_velocity': '0,5'},
+     ["-p max_velocity:=0,5: max_velocity: expected a number (m/s), got '0,5'"]),
+    (['-p', 'duration:=x', '-p', 'duration:=2.0'], {'duration': 2.0}, []),
+    (['-p', 'other:duration:=x'], {}, []),  # another node's
+    (['-p', 'minjerk:duration:=x'], {}, ['-p minjerk:duration:=x: duration: expected a number']),
+    # Another type than the value handed: rcl kept another value and dropped the rule.
+    (['-p', 'goal:=[0.0, 0.3]'], {'goal': 0.5},
+     ['-p goal:=[0.0, 0.3]: goal: ROS 2 kept the value 0.5 (double) that a params file or '
+      'another rule gives it, and dropped this one (double[]); give them one type']),
+    (['-p', 'max_velocity:=2'], {'max_velocity': 2}, []),
+])
+def test_scan_checks_the_rules_for_this_node(rules, handed, expected):
+    reasons = params.scan_arguments(['--ros-args', *rules], '/minjerk', handed)
+    assert len(reasons) == len(expected), reasons
+    for reason, start in zip(reasons, expected):
+        assert reason.startswith(start), reason
 
 
 @pytest.mark.parametrize('changes, match', [

@@ -343,49 +343,40 @@ def unknown_reason(names, known, where=''):
 
 # --- start-up arguments -------------------------------------------------------
 #
-# ROS 2's YAML parser (rcl_yaml_param_parser) silently flattens nested lists
-# ([[0.0, 0.3]] becomes [0.0, 0.3]) and copies strings as C strings ('a\x00b'
-# becomes 'a'), so the node cannot see either in the values it is given. These
-# functions read the same params files and -p rules with PyYAML to find them,
-# and explain the errors rcl reports for files it refuses (mixed lists,
-# malformed YAML) in one line that names the parameter and the fix.
+# rcl parses the command line and the params files, and rclpy decides which
+# values apply to the node. What follows reads the same arguments again only
+# where rcl loses what the user wrote (each such place names the defect), and
+# to explain in one line what rcl refuses; rcl's own messages are not parsed.
 
 _TAKES_VALUE = ('-r', '--remap', '-e', '--enclave', '--log-level', '--log-config-file',
                 '--log-file-name')
 
 
+def ros_argument_sections(argv):
+    """Return the tokens of every ``--ros-args`` section of a command line, in order."""
+    tokens, inside = [], False
+    for token in argv or ():
+        if token == '--ros-args':
+            inside = True
+        elif token == '--':
+            inside = False
+        elif inside:
+            tokens.append(token)
+    return tokens
+
+
 def ros_arguments(args):
     """Return ``[('file', path) | ('rule', text)]``: params files and ``-p`` rules in args."""
     found = []
-    inside = False
-    items = iter(args or ())
+    items = iter(ros_argument_sections(args))
     for arg in items:
-        if arg == '--ros-args':
-            inside = True
-        elif not inside:
-            continue
-        elif arg == '--':
-            inside = False
-        elif arg == '--params-file':
+        if arg == '--params-file':
             found.append(('file', next(items, None)))
         elif arg in ('-p', '--param'):
             found.append(('rule', next(items, None)))
         elif arg in _TAKES_VALUE:
             next(items, None)
     return [(kind, text) for kind, text in found if text is not None]
-
-
-def node_pattern_matches(pattern, node_fqn):
-    """Whether a params-file node key applies to a node, as rclpy decides it."""
-    # rclpy (_populate_node_parameters_from_rcl_params): a leading '/' is added,
-    # '/*' becomes '(/\w+)' (so '/**' becomes '(/\w+)*'), then a full match.
-    pattern = str(pattern)
-    if not pattern.startswith('/'):
-        pattern = '/' + pattern
-    try:
-        return re.fullmatch(pattern.replace('/*', r'(/\w+)'), node_fqn) is not None
-    except re.error:
-        return False
 
 
 def _sections(tree, prefix=''):
@@ -411,180 +402,174 @@ def _flat_parameters(tree, prefix=''):
             yield name, value
 
 
-def _raw_problem(name, value):
-    """Return what ROS 2's parser would silently change in one raw YAML value, or ''."""
-    if isinstance(value, list) and any(isinstance(v, list) for v in value):
-        return (f'{name}: {value!r} is a nested list, which ROS 2 would silently flatten; '
-                f'write one flat list: {name}: {_show(_flatten(value))}')
-    strings = [value] if isinstance(value, str) else (
-        [v for v in value if isinstance(v, str)] if isinstance(value, list) else [])
-    for text in strings:
-        control = _control_characters(text)
-        if control:
-            kept = text.split('\x00', 1)[0]
-            return (f'{name}={text!r}: control characters ({", ".join(map(repr, control))}) '
-                    f'are not allowed' + (f' (ROS 2 would store {kept!r})' if '\x00' in text
-                                          else ''))
-    return ''
+def _file_values(path):
+    """Yield ``(node_key, name, value)`` of every parameter of every section of a params file."""
+    with open(path, encoding='utf-8') as stream:
+        tree = yaml.safe_load(stream)
+    for key, section in _sections(tree):
+        for name, value in _flat_parameters(section):
+            yield key, name, value
 
 
-def scan_arguments(args, node_fqn, names=None):
-    """
-    Find values that ROS 2 would silently change before the node sees them.
+def _rule(text):
+    """Return ``(node, name, value)`` of a ``-p`` rule, or None if it is not ``name:=YAML``."""
+    target, separator, value_text = text.partition(':=')
+    if not separator:
+        return None
+    node, _, name = target.rpartition(':')
+    try:
+        return node, name, yaml.safe_load(value_text)
+    except yaml.YAMLError:
+        return None
 
-    Looks in the params files and ``-p`` rules of ``args`` that apply to the
-    node ``node_fqn`` for nested lists and control characters in the
-    parameters ``names`` (default: ours), and checks every ``-p`` value as
-    the node checks its own.
 
-    Return a list of one-line reasons, each naming where the value comes from.
-    A file PyYAML cannot read is left to rcl, which reads it first.
-    """
-    names = set(SPECS if names is None else names)
-    reasons = []
+def _entries(args):
+    """Yield ``(where, node_key, name, value)`` of every parameter the arguments give."""
     for kind, text in ros_arguments(args):
         if kind == 'file':
             try:
-                with open(text, encoding='utf-8') as stream:
-                    tree = yaml.safe_load(stream)
+                for key, name, value in list(_file_values(text)):
+                    yield f'--params-file {text} ({key})', key, name, value
             except (OSError, UnicodeDecodeError, yaml.YAMLError):
-                continue
-            for key, section in _sections(tree):
-                if not node_pattern_matches(key, node_fqn):
-                    continue
-                for name, value in _flat_parameters(section):
-                    problem = name in names and _raw_problem(name, value)
-                    if problem:
-                        reasons.append(f'--params-file {text} ({key}): {problem}')
+                continue  # rcl reads the file first and refuses it
         else:
-            target, separator, value_text = text.partition(':=')
-            node, _, name = target.rpartition(':')
-            if not separator or (node and not node_pattern_matches(node, node_fqn)):
-                continue
-            try:
-                value = yaml.safe_load(value_text)
-            except yaml.YAMLError:
-                continue
-            problem = name in names and _raw_problem(name, value)
-            if not problem and name in names and name in SPECS:
-                # rcl drops a -p value whose type differs from a params file's value of
-                # the same name (Jazzy), so the node would never see it: checked here.
-                problem = check_initial(name, value)[1]
-            if problem:
-                reasons.append(f'-p {text}: {problem}')
+            rule = _rule(text)
+            if rule is not None:
+                yield f'-p {text}', rule[0], rule[1], rule[2]
+
+
+def _type_name(value):
+    """Return the ROS 2 parameter type of a YAML value (None for [] and null)."""
+    if isinstance(value, (list, tuple)):
+        items = {_type_name(v) for v in value}
+        return f'{items.pop()}[]' if len(items) == 1 and None not in items else None
+    for kind, name in ((bool, 'bool'), (int, 'integer'), (float, 'double'), (str, 'string')):
+        if isinstance(value, kind):
+            return name
+    return None
+
+
+def _as_rcl_stores(value):
+    """Return what rcl hands the node for a YAML value it changes silently, else None."""
+    if isinstance(value, list) and any(isinstance(v, list) for v in value):
+        # No upstream issue found; observed with Jazzy rcl 9.2.8: nested lists flattened.
+        return _flatten(value)
+    strings = [value] if isinstance(value, str) else value if isinstance(value, list) else []
+    if any(isinstance(v, str) and '\x00' in v for v in strings):
+        # No upstream issue found; observed with Jazzy rcl 9.2.8: a string ends at a NUL.
+        cut = [v.split('\x00', 1)[0] if isinstance(v, str) else v for v in strings]
+        return cut[0] if isinstance(value, str) else cut
+    return None
+
+
+def _silent_reason(name, value, stored):
+    if isinstance(value, list) and any(isinstance(v, list) for v in value):
+        return (f'{name}: {value!r} is a nested list, which ROS 2 would silently flatten; '
+                f'write one flat list: {name}: {_show(stored)}')
+    return (f"{name}={value!r}: control characters ('\\x00') are not allowed (ROS 2 would "
+            f'store {stored!r})')
+
+
+def _names_node(node, node_fqn):
+    """Whether a ``-p`` rule's node part is empty, ``/**`` or this node's full name."""
+    # (Other patterns are not followed: their rules are left to the node's own checks.)
+    return node in ('', '/**') or '/' + node.lstrip('/') == node_fqn
+
+
+def scan_arguments(args, node_fqn, handed, names=None, specs=SPECS):
+    """
+    Find start-up values the node would not use as they were written.
+
+    ``handed`` maps parameter names to the values rclpy handed the node from
+    the params files and ``-p`` rules of ``args`` (plain Python values: lists
+    for arrays, None for an untyped ``[]``). Return one line per problem,
+    naming where the value comes from:
+
+    * a value of ``names`` (default: those of ``specs``) that rcl flattened
+      (a nested list) or cut short (a NUL) into exactly the value handed,
+      in whichever section or rule rcl took it from;
+    * the last ``-p`` rule for each of ``names`` that names no node, every
+      node (``/**``) or this node, checked as the node checks its own values;
+      and one whose type differs from the value handed: rcl kept another
+      value of the same name and dropped it.
+    """
+    names = set(specs if names is None else names)
+    reasons, last = [], {}
+    for where, node, name, value in _entries(args):
+        if name not in names:
+            continue
+        stored = _as_rcl_stores(value)
+        if stored is not None:
+            if name in handed and stored == handed[name]:
+                reasons.append(f'{where}: {_silent_reason(name, value, stored)}')
+        elif where.startswith('-p ') and _names_node(node, node_fqn):
+            last[name] = (where, value)
+    for name, (where, value) in last.items():
+        reason = check_initial(name, value, specs)[1] if name in specs else ''
+        given, wanted = _type_name(value), _type_name(handed.get(name))
+        if not reason and given and wanted and given != wanted:
+            # No upstream issue found; observed with Jazzy rcl 9.2.8: of two values of
+            # different types for one name, one is kept by its type, not by their order.
+            reason = (f'{name}: ROS 2 kept the value {_show(handed[name])} ({wanted}) that a '
+                      f'params file or another rule gives it, and dropped this one '
+                      f'({given}); give them one type')
+        if reason:
+            reasons.append(f'{where}: {reason}')
     return reasons
 
 
-_RCL_LOCATION = re.compile(r',? at /\S+:\d+')
-_MIXED = re.compile(r"Sequence should be of same type\. Value type '(\w+)' do not belong "
-                    r'at line_num (\d+)')
-_LINE = re.compile(r'(?:near line|at line|line_num|Error at line) (\d+)')
-
-
-def _clean_rcl(message):
-    text = _RCL_LOCATION.sub('', ' '.join(message.split()))
-    for prefix in ('failed to initialize rcl: ', 'Failed to parse ROS arguments: '):
-        if text.startswith(prefix):
-            text = text[len(prefix):]
-    return text.strip()
-
-
-def _plain(node):
-    """Return a list item as rcl types it: int, then double (strtod), else as YAML."""
-    if not isinstance(node, yaml.ScalarNode):
-        return yaml.safe_load(yaml.serialize(node))
-    if node.style is None:
-        for convert in (int, float):
-            try:
-                return convert(node.value)
-            except ValueError:
-                pass
-    return node.value if node.style else yaml.safe_load(node.value)
-
-
-def _key_at_line(path, line):
-    """Return ``(dotted parameter name, value)`` of the list that spans ``line`` (1-based)."""
-    try:
-        with open(path, encoding='utf-8') as stream:
-            text = stream.read()
-        root = yaml.compose(text)
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        return None, None
-    best = (None, None)
-
-    def walk(node, names):
-        nonlocal best
-        if not isinstance(node, yaml.MappingNode):
-            return
-        for key, value in node.value:
-            inner = names + [str(key.value)]
-            if isinstance(value, yaml.SequenceNode) and \
-                    value.start_mark.line + 1 <= line <= value.end_mark.line + 1:
-                after = inner[inner.index('ros__parameters') + 1:] \
-                    if 'ros__parameters' in inner else inner[-1:]
-                best = ('.'.join(after), [_plain(item) for item in value.value])
-            walk(value, inner)
-
-    walk(root, [])
-    return best
-
-
-def _mixed_fix(name, items, written=None):
-    """Return the reason and fix for a list that rcl refuses because it mixes types."""
-    if isinstance(items, list) and all(_is_number(v) for v in items):
+def _mixed_reason(name, items, written):
+    if all(_is_number(v) for v in items):
         return (f'{name}: {items!r} mixes integers and decimals, which ROS 2 refuses in a '
-                f'list; write every number with a decimal point: '
-                f'{written or name + ": "}{_show(items)}')
-    return (f'{name}: {items!r} mixes value types, which ROS 2 refuses in a list; give values '
-            f'of one type' + (' (numbers with a decimal point)' if name in SPECS and
-                              SPECS[name].kind != 'frame' else ''))
+                f'list; write every number with a decimal point: {written}{_show(items)}')
+    return f'{name}: {items!r} mixes value types, which ROS 2 refuses in a list'
+
+
+def refused_arguments(args):
+    """
+    Return what in the params files and ``-p`` rules of ``args`` rcl refuses, one line each.
+
+    Found by reading them, not rcl's message: a list that mixes value types,
+    a rule without ``:=``, a file that is not YAML.
+    """
+    found = []
+    for kind, text in ros_arguments(args):
+        if kind == 'file':
+            try:
+                values = list(_file_values(text))
+            except yaml.YAMLError as error:
+                found.append(f'--params-file {text}: malformed YAML: '
+                             f'{" ".join(str(error).split())}')
+                continue
+            except (OSError, UnicodeDecodeError):
+                continue
+            entries = [(f'--params-file {text} ({key})', name, value, f'{name}: ')
+                       for key, name, value in values]
+        elif ':=' not in text:
+            found.append(f'-p {text}: not a parameter rule; write -p name:=value, '
+                         f'e.g. -p duration:=2.0')
+            continue
+        else:
+            rule = _rule(text)
+            entries = [] if rule is None else [
+                (f'-p {text}', rule[1], rule[2], f'-p {text.partition(":=")[0]}:=')]
+        for where, name, value, written in entries:
+            # Upstream ros2/rcl#463 (YAML parser: support mixed types): such a list is refused.
+            if isinstance(value, list) and len({_type_name(v) for v in value}) > 1:
+                found.append(f'{where}: {_mixed_reason(name, value, written)}')
+    return found
 
 
 def explain_startup_error(error, args=()):
     """
     Return one line for an exception from ``rclpy.init`` or ``Node()`` at start-up.
 
-    ``args`` is the command line the exception came from; the line names the
-    params file or ``-p`` rule, the parameter and the fix.
+    rcl's own message on one line, without the source locations rcutils
+    appends (``, at FILE:LINE``), then what ``refused_arguments`` finds in
+    the command line ``args``: the parameter and the fix.
     """
-    kind = type(error).__name__
-    message = str(error)
-    if kind == 'UnknownROSArgsError':
-        return (f'unknown ROS argument(s) {message}; after --ros-args use -p name:=value, '
+    if type(error).__name__ == 'UnknownROSArgsError':
+        return (f'unknown ROS argument(s) {error}; after --ros-args use -p name:=value, '
                 f'--params-file FILE, -r from:=to, --log-level LEVEL')
-    text = _clean_rcl(message)
-    mixed = _MIXED.search(text)
-    match = re.search(r"Couldn't parse params file: '--params-file (.*?)'\. Error: (.*)$", text)
-    if match:
-        path, detail = match.groups()
-        if 'Error opening YAML file' in detail:
-            return f'--params-file {path}: cannot open the file (missing or unreadable)'
-        if mixed:
-            name, items = _key_at_line(path, int(mixed.group(2)))
-            if name:
-                return f'--params-file {path}, line {mixed.group(2)}: ' + _mixed_fix(name, items)
-        try:
-            with open(path, encoding='utf-8') as stream:
-                yaml.safe_load(stream)
-        except yaml.YAMLError as yaml_error:
-            return f'--params-file {path}: malformed YAML: {" ".join(str(yaml_error).split())}'
-        except (OSError, UnicodeDecodeError):
-            pass
-        return (f'--params-file {path}: {detail} (a params file maps a node name, or /** for '
-                f'any node, to ros__parameters: name: value)')
-    match = re.search(r"Couldn't parse parameter override rule: '(?:-p|--param) (.*?)'\. "
-                      r'Error: (.*)$', text)
-    if match:
-        rule, detail = match.groups()
-        target, separator, raw = rule.partition(':=')
-        name = target.rpartition(':')[2]
-        if mixed and separator:
-            try:
-                items = yaml.safe_load(raw)
-            except yaml.YAMLError:
-                items = raw
-            return f'-p {rule}: ' + _mixed_fix(name, items, f'-p {target}:=')
-        if not separator:
-            return f'-p {rule}: not a parameter rule; write -p name:=value, e.g. -p duration:=2.0'
-        return f'-p {rule}: {detail}'
-    return text
+    text = re.sub(r',? at \S+:\d+(?=,|$)', '', ' '.join(str(error).split()))
+    return '; '.join([text or type(error).__name__, *refused_arguments(args)])

@@ -83,17 +83,10 @@ FORWARDED = ('frame_id', 'publish_when_idle', 'stop_duration', 'max_velocity',
 SWITCH_INTERVAL = 0.001  # s: a stop's thread gets the interpreter soon while one plans
 
 
-def ros_argument_sections(argv):
-    """Return the tokens of every ``--ros-args`` section of a command line, in order."""
-    tokens, inside = [], False
-    for token in argv:
-        if token == '--ros-args':
-            inside = True
-        elif token == '--':
-            inside = False
-        elif inside:
-            tokens.append(token)
-    return tokens
+def _plain(value):
+    """Return a parameter value as plain Python: arrays as lists."""
+    return value if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') \
+        else list(value)
 
 
 def _yaml(value):
@@ -105,7 +98,7 @@ class _UnknownParameters(ParameterNotDeclaredException):
     """rclpy's refusal of undeclared parameters, with a message naming them."""
 
     def __init__(self, message):
-        # (rclpy's own message lists the names from a spent generator: often '[]'.)
+        # No upstream issue found; rclpy 7.1.6 lists the names from a spent generator.
         Exception.__init__(self, message)
 
 
@@ -130,10 +123,13 @@ class MinJerkNode(Node):
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
         # The command lines this node's parameters come from: its own cli_args and,
-        # as rclpy.init takes them by default, the process's arguments (the stream
-        # process is given the same ROS arguments; _check_overrides reads them too).
-        self._ros_argv = list(kwargs.get('cli_args') or ()) + (
-            list(sys.argv) if kwargs.get('use_global_arguments', True) else [])
+        # as rclpy.init takes them by default, the process's arguments. rclpy keeps no
+        # copy of the arguments a context was initialised with (no upstream issue
+        # found; rclpy 7.1.6), so they are sys.argv, as rclpy.init(args=None) reads
+        # them. The stream process is given the same ROS arguments.
+        self._global_argv = list(sys.argv) if kwargs.get('use_global_arguments', True) else []
+        self._cli_argv = list(kwargs.get('cli_args') or ())
+        self._ros_argv = self._cli_argv + self._global_argv
         try:
             super().__init__(node_name, **kwargs)
         except RuntimeError as error:  # rcl refused a params file or -p rule of cli_args
@@ -242,7 +238,7 @@ class MinJerkNode(Node):
         # wins): the stream runs with what this node validated.
         ros_args = ['--ros-args', '-r', f'__node:={name}', '-r', f'__ns:={namespace or "/"}',
                     '-r', f'plan:={self.resolve_topic_name("~/plan")}']
-        ros_args += ros_argument_sections(self._ros_argv)
+        ros_args += params.ros_argument_sections(self._ros_argv)
         ros_args.append('--ros-args')
         for parameter in STREAM_PARAMETERS:
             ros_args += ['-p', f'{parameter}:={_yaml(values[parameter])}']
@@ -346,8 +342,11 @@ class MinJerkNode(Node):
             raise ValueError(params.unknown_reason(
                 unknown, declared, f' for {self.get_fully_qualified_name()}, from a params '
                 f'file or -p (remove it or correct its name)'))
-        # Nested lists and control characters, which ROS 2 changes before we see them.
-        reasons = params.scan_arguments(self._ros_argv, self.get_fully_qualified_name())
+        # What rcl changed or dropped before the node saw it (the node's own -p rules
+        # win over the process's: they come last).
+        handed = {name: _plain(p.value) for name, p in self._parameter_overrides.items()}
+        reasons = params.scan_arguments(self._global_argv + self._cli_argv,
+                                        self.get_fully_qualified_name(), handed)
         if reasons:
             raise ValueError('; '.join(reasons))
 
@@ -416,8 +415,6 @@ class MinJerkNode(Node):
                 f'accepted movement to {_fmt(values["goal"])} m: {plan_summary(trajectory)}')
 
     def _refuse(self, reason):
-        # (rclpy has already written the refused values' types into the descriptors;
-        # describe_parameter reports the stored type again.)
         self.get_logger().warning(f'refused: {reason}')
         return SetParametersResult(successful=False, reason=reason)
 
@@ -719,11 +716,15 @@ class MinJerkNode(Node):
         return path, [nanoseconds(t) for t in times]
 
     def describe_parameter(self, name):
-        """Return the descriptor of ``name``; for ours, typed as the stored value."""
+        """
+        Return the descriptor of ``name``; for ours, typed as the stored value.
+
+        With dynamic typing rclpy writes the type of every value it is asked to
+        set into the stored descriptor, before the request is accepted or
+        refused (test_param_files.py shows it).
+        """
         descriptor = super().describe_parameter(name)
-        # With dynamic typing rclpy writes the type of every value it is asked to set
-        # into the descriptor, and when it refuses a request itself (read-only, out of
-        # range) the other parameters of an atomic request keep the refused types.
+        # No upstream issue found; rclpy 7.1.6 types the descriptor with refused values.
         if name in params.SPECS and self.has_parameter(name):
             descriptor.type = self.get_parameter(name).type_.value
         return descriptor
