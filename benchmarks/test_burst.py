@@ -46,20 +46,14 @@ tests runs at a time on a machine (a lock file). Samples written and lost on the
 (missing numbers: a reliable writer keeps 10 samples, 20 ms, for a
 recorder the machine holds up) are counted and printed, as is how long
 after its instant each sample was written (the DDS source time). What is
-asserted besides: every call answered, the stream in order on its grid. A
-comparison with the bare publisher's largest gap, as the bound was asserted
-before, failed in 1 of 10 loaded fresh-clone suites (commit c279c60: a 332
-ms gap in the node's stream where the bare publisher's largest was 210 ms),
-and two processes' largest gaps cannot tell which one a stall hits; the
-bare publisher's figures are printed.
+asserted besides: every call answered, the stream in order on its grid. The
+bare publisher's largest gap is printed, not compared: on a loaded machine a
+stall can hit either process, and two processes' largest gaps cannot tell
+which one it hit.
 
-Every gap longer than one period is reduced by its stalls. Until 03f3b67
-only gaps longer than the bound were (the others "cannot exceed it"), so
-the printed figure was the largest raw gap of at most 3 periods whenever
-one occurred, and the loaded suites' "3.00 beyond the stalls" (af84afd,
-c17a9bd, 10f93d4) were raw 3-period gaps: reduced, the largest remainder
-in a traced run beside two suites was 1.23 periods (BENCHMARKS.md, "The
-500 Hz burst").
+Every gap longer than one period is reduced by its stalls, so the printed
+figure is what the stalls do not explain, also for gaps shorter than the
+bound (BENCHMARKS.md, "The 500 Hz burst").
 
 Where the system refuses SCHED_FIFO (no rtprio limit or CAP_SYS_NICE) the
 canary cannot see what an ordinary process does to the stream, and the
@@ -373,7 +367,7 @@ def _end_all(processes, timeout=10.0):
 
 
 def _run_burst(proc, bare, recording, canary_files, cpu, capsys, waited):
-    # This process no longer subscribes to the stream (see the module docstring).
+    # This process does not subscribe to the stream (see the module docstring).
     proc.drop_velocity_subscription()
     stop = proc.client.create_client(Trigger, 'minjerk/stop')
     assert stop.wait_for_service(timeout_sec=20.0)
@@ -431,8 +425,8 @@ def _run_burst(proc, bare, recording, canary_files, cpu, capsys, waited):
     # The bare publisher's samples over the same stretch of time (same clock).
     bare = np.array(recording.bare[first_bare:], dtype=np.int64)
     bare = bare[(bare >= stamps[0]) & (bare <= stamps[-1])]
-    # An ordinary-priority process: beside two suites' bursts it fell to 84 Hz (a loaded
-    # pair at 612c3c6). Only a figure here; the comparison without SCHED_FIFO needs it.
+    # An ordinary-priority process: on a loaded machine its rate falls far below the
+    # node's. Only a figure here; the comparison without SCHED_FIFO needs it.
     bare_rate = len(bare) / window
     bare_gaps = np.diff(np.concatenate(([stamps[0]], bare, [stamps[-1]]))) / NS
     largest, bare_largest = stamp_gaps.max() / PERIOD, bare_gaps.max() / PERIOD

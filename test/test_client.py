@@ -149,8 +149,8 @@ def test_no_node_raises_within_the_timeout(ros_context, spin_thread):
 
 
 def test_stop_returns_where_it_comes_to_rest(harness):
-    # A 10 s movement: the next request must come while it runs, and a loaded machine
-    # delayed a round trip by 0.6 s (a 1 s movement ended before a stop arrived).
+    # A 10 s movement: the next request must come while it runs, and on a loaded
+    # machine a round trip can take most of a second.
     h = harness(stop_duration=0.2)
     client = MinJerkClient(h.client, 'minjerk')
     moved = client.move([0.0, 0.3], [[0.1, 0.2]], 10.0)

@@ -116,7 +116,7 @@ def test_segments_at_the_limit_are_planned():
 # --- free passage times ------------------------------------------------------------
 
 def test_a_pair_ten_micrometres_apart_reaches_the_optimum():
-    # Issue 10's first example: the grid search chose tau = 0.5036 at 4218.7.
+    # A grid search over tau ends far from the optimum here (tau = 0.5036, cost 4218.7).
     traj = plan([-0.441042, 0.467337], [-0.395669, -0.305497], 0.794052,
                 [[-0.301283, 0.055875], [-0.301292, 0.055843]],
                 start_velocity=[0.004844, 0.085974], start_acceleration=[1.409054, 0.168268])
@@ -130,7 +130,7 @@ def test_a_pair_ten_micrometres_apart_reaches_the_optimum():
 
 
 def test_a_via_point_beside_a_moving_start_reaches_the_optimum():
-    # Issue 10's second example: the grid search chose tau = [0.1400, 0.5023] at 0.19139.
+    # A grid search ends far from the optimum here (tau = [0.1400, 0.5023], cost 0.19139).
     traj = plan([0.016459], [-0.404801], 9.973413, [[0.016572], [0.476664]],
                 start_velocity=[0.034545], start_acceleration=[-0.011796])
     np.testing.assert_allclose(traj.via_times / 9.973413, [0.000328, 0.42754], atol=1e-5)
@@ -267,6 +267,6 @@ def test_more_via_points_than_the_limit_are_refused_before_any_work():
     with pytest.raises(PlanningError, match=rf'via_points has {MAX_VIA_POINTS + 1} points, '
                                             rf'more than the {MAX_VIA_POINTS} plan\(\) accepts'):
         plan([0.0, 0.0], [0.3, 0.1], 1.0, vias)
-    # 300 via points once tried to allocate 4 GiB: now the same clear refusal.
+    # 300 via points would need gigabytes for the dense solve: the same clear refusal.
     with pytest.raises(PlanningError, match='more than the'):
         plan([0.0, 0.0], [0.3, 0.1], 1.0, np.random.default_rng(1).uniform(-1, 1, (300, 2)))

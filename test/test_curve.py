@@ -11,7 +11,7 @@ from scipy.optimize import minimize_scalar
 
 
 def previous_evaluate(traj, t, order):
-    """Evaluate as the implementation of commit 3a09f29 did (Horner in s, per call)."""
+    """Evaluate by Horner's rule in s, per call: an independent evaluation to compare with."""
     knots, coefficients = traj.breakpoints, traj.coefficients
     steps = knots[1:] - knots[:-1]
     times = np.atleast_1d(np.asarray(t, dtype=float))

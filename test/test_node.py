@@ -160,8 +160,8 @@ def test_start_publishes_the_plan_at_its_times(harness):
         assert _linear(msg) == pytest.approx(_pad(trajectory.velocity(t)), abs=1e-12)
         assert msg.header.frame_id == 'world'
     # (Each received sample is the plan's velocity at its stamp, above; which samples
-    # arrive is the machine's load: a loaded run lost those around the peak speed, so
-    # the received peak is printed, not compared with the plan's.)
+    # arrive is the machine's load: a loaded machine can lose those around the peak
+    # speed, so the received peak is printed, not compared with the plan's.)
     peak = max(np.linalg.norm(_linear(m)) for m in moving)
     samples = trajectory.velocity(np.linspace(0.0, trajectory.duration, 2001))
     print(f'[minjerk] received peak speed {peak!r} m/s, planned '
@@ -315,8 +315,8 @@ def test_rejections_leave_plan_and_stream_untouched(harness):
 
 
 def test_start_while_moving_replans_continuously(harness):
-    # A 10 s movement: the next request must come while it runs, and a loaded machine
-    # delayed a round trip by 0.6 s (a 1 s movement ended before a re-plan arrived).
+    # A 10 s movement: the next request must come while it runs, and on a loaded
+    # machine a round trip can take most of a second.
     h = harness(stamped=True, rate_hz=500.0, duration=10.0)
     before = len(h.velocities)
     assert h.trigger('start').success
@@ -345,8 +345,8 @@ def test_start_while_moving_replans_continuously(harness):
 
 @pytest.mark.parametrize('stop_duration', [0.0, 0.2])
 def test_stop_brings_the_reference_to_rest(harness, stop_duration):
-    # A 10 s movement: the next request must come while it runs, and a loaded machine
-    # delayed a round trip by 0.6 s (a 1 s movement ended before a stop arrived).
+    # A 10 s movement: the next request must come while it runs, and on a loaded
+    # machine a round trip can take most of a second.
     h = harness(stop_duration=stop_duration, duration=10.0)
     assert h.trigger('start').success
     time.sleep(0.4)
@@ -454,8 +454,8 @@ def test_a_slow_plan_at_rest_starts_with_its_start_state(harness):
 
 
 def test_a_slow_replan_while_moving_is_continuous(harness):
-    # A 10 s movement: the next request must come while it runs, and a loaded machine
-    # delayed a round trip by 0.6 s (a 1 s movement ended before a re-plan arrived).
+    # A 10 s movement: the next request must come while it runs, and on a loaded
+    # machine a round trip can take most of a second.
     h = harness(stamped=True, rate_hz=200.0)
     assert h.set_params(duration=10.0)[0].successful
     before = len(h.velocities)
@@ -479,8 +479,8 @@ def test_a_slow_replan_while_moving_is_continuous(harness):
 
 
 def test_with_publish_when_idle_false_a_stop_at_rest_sends_nothing(harness):
-    # A 10 s movement: the next request must come while it runs, and a loaded machine
-    # delayed a round trip by 0.6 s (a 1 s movement ended before a stop arrived).
+    # A 10 s movement: the next request must come while it runs, and on a loaded
+    # machine a round trip can take most of a second.
     h = harness(publish_when_idle=False, stop_duration=0.0, duration=10.0)
     response = h.trigger('stop')
     assert response.success and response.message == 'already at rest at [0.0, 0.0] m'

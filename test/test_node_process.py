@@ -106,11 +106,11 @@ class NodeProcess:
 
     def close(self):
         # This process's node first, while the node's process still runs: destroyed
-        # right after that process was killed, while DDS was removing its endpoints,
-        # destroy_node() crashed with a segmentation fault (a loaded pair at 10f93d4).
-        # The spinning thread before that: shutting the executor down under a
-        # spin_once raised InvalidHandle there (its guard condition destroyed
-        # mid-wait). A thread that does not stop leaves the node alone (stop() raises).
+        # right after that process is killed, while DDS removes its endpoints,
+        # destroy_node() can crash with a segmentation fault. The spinning thread
+        # before that: shutting the executor down under a spin_once raises
+        # InvalidHandle (its guard condition destroyed mid-wait). A thread that does
+        # not stop leaves the node alone (stop() raises).
         try:
             self._spinner.stop()
             self.executor.remove_node(self.client)

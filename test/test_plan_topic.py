@@ -101,8 +101,8 @@ def test_plan_message_is_the_plan(harness, name, values, via):
 
 
 def test_replan_while_moving_and_smooth_stop(harness):
-    # A 10 s movement: the next request must come while it runs, and a loaded machine
-    # delayed a round trip by 0.6 s (a 1 s movement ended before a re-plan or a stop arrived).
+    # A 10 s movement: the next request must come while it runs, and on a loaded
+    # machine a round trip can take most of a second.
     h = harness(stop_duration=0.2, duration=10.0)
     listener = PlanListener(h.client)
     first, first_msg = _started(h, listener)
@@ -134,8 +134,8 @@ def test_replan_while_moving_and_smooth_stop(harness):
 
 
 def test_immediate_stop_publishes_a_hold(harness):
-    # A 10 s movement: the next request must come while it runs, and a loaded machine
-    # delayed a round trip by 0.6 s (a 1 s movement ended before a stop arrived).
+    # A 10 s movement: the next request must come while it runs, and on a loaded
+    # machine a round trip can take most of a second.
     h = harness(stop_duration=0.0, duration=10.0)
     listener = PlanListener(h.client)
     _started(h, listener)

@@ -386,7 +386,7 @@ def test_records_the_real_node(harness, tmp_path, stamped):
     overlay = plotting.figure_data(traj, recorded=rec).recorded
     # The file holds the moving samples: at least as many as the harness' own
     # subscriber received (a subscriber in this process, starved on a loaded
-    # machine, may lose some from its queue: 64 of 99 in one loaded suite), and
+    # machine, may lose a third of them from its queue), and
     # no more than the plan has grid instants inside the movement (how many
     # the node managed to publish on a loaded machine is not for this test to say).
     assert wait_until(lambda: any(_stamp_s(p) > end + 0.2 for p in h.poses), timeout=WAIT), \

@@ -300,7 +300,7 @@ def _state(t):
 
 
 def test_no_acceleration_limit_long_stop_duration_stays_near():
-    # Before: rested at about 11 m, twice faster than the request on the way.
+    # A stop must not travel far beyond where the movement is, nor speed up on the way.
     p, v, a = _state(0.8)
     stop = check_stop(p, v, a, 10.0, 0.0, 0.0)
     assert stop.trajectory.duration == 10.0
@@ -311,7 +311,7 @@ def test_no_acceleration_limit_long_stop_duration_stays_near():
 
 
 def test_asked_while_braking_never_reverses():
-    # Before: reversed, tens of metres back at several times max_velocity.
+    # Asked while the movement decelerates: the stop must keep going forward, never faster.
     p, v, a = _state(1.6)
     assert a[0] < 0.0
     for limits in ((1.0, 0.0), (0.0, 0.0), (1.0, 6.0)):
@@ -323,7 +323,7 @@ def test_asked_while_braking_never_reverses():
 
 
 def test_default_config_uses_stop_duration():
-    # Before: slow requests stopped in a few tens of ms, a velocity step per sample.
+    # The default stop takes stop_duration, not a few samples with a velocity step each.
     for t in (0.1, 0.3, 0.8):
         p, v, a = _state(t)
         stop = check_stop(p, v, a, 0.2, **DEFAULTS)

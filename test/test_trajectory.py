@@ -515,8 +515,8 @@ def test_tau1_polynomial_roots_are_the_stationary_passage_times(movement):
 @given(st.integers(1, 3).flatmap(lambda dim: st.tuples(
     *[st.lists(st.floats(-1e300, 1e300), min_size=dim, max_size=dim) for _ in range(5)])),
     st.floats(1e-6, 1e300), st.integers(0, 3))
-# Found by this test: jerk and snap coefficients near the largest doubles before the
-# divisions by the segment length (curve.py divides first there).
+# Jerk and snap coefficients near the largest doubles overflow unless divided by the
+# segment length first (curve.py divides first there).
 @example(points=([0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 5.472299808918483e+144],
                  [0.0, 0.0]), duration=7.399412064093455e+80, vias=0)
 def test_extreme_magnitudes_plan_or_raise_planning_error(points, duration, vias):

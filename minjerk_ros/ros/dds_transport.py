@@ -53,15 +53,17 @@ def discovery_range(environ):
     return 'SUBNET'
 
 
-def stream_environment(environ):
+def stream_environment(environ, rmw=None):
     """
     Return ``(updates, profile, how)`` for the publishing process's environment.
 
     ``updates`` are the variables to set, ``profile`` the text of an XML
     profiles file to write and name in ``FASTRTPS_DEFAULT_PROFILES_FILE``
-    (or None), ``how`` the transport in words, for the node's log.
+    (or None), ``how`` the transport in words, for the node's log. ``rmw`` is
+    the middleware the process will use (default: as ``RMW_IMPLEMENTATION``
+    in ``environ`` names it, else Jazzy's default).
     """
-    rmw = environ.get('RMW_IMPLEMENTATION', '').strip() or 'rmw_fastrtps_cpp'
+    rmw = rmw or environ.get('RMW_IMPLEMENTATION', '').strip() or 'rmw_fastrtps_cpp'
     if rmw not in FAST_DDS_RMWS:
         return {}, None, f'the transports of {rmw}'
     chosen = [name for name in USER_CHOICES if environ.get(name, '').strip()]
@@ -128,7 +130,9 @@ def use_udp(env):
     """
     import os
     import tempfile
-    updates, profile, how = stream_environment(env)
+    from rclpy.utilities import get_rmw_implementation_identifier
+    # The middleware this process runs: the process started with env inherits it.
+    updates, profile, how = stream_environment(env, get_rmw_implementation_identifier())
     env.update(updates)
     if profile is None:
         return how, None

@@ -693,8 +693,8 @@ class MinJerkNode(Node):
 
     def _build_path(self, trajectory):
         # One Path and its PoseStamped objects are reused for every plan: building
-        # 101 messages anew per accepted request cost milliseconds of the GIL, which
-        # starved the publishing timer under a burst of requests.
+        # 101 messages anew per accepted request costs milliseconds of the GIL, enough
+        # to starve the node's other callbacks under a burst of requests.
         duration = trajectory.duration
         count = int(min(PATH_SAMPLES_MAX, max(2, np.ceil(duration * 100.0) + 1)))
         times = np.linspace(0.0, duration, count)

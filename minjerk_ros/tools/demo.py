@@ -131,8 +131,8 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
         if not _wait(lambda: len(record_path(log_path).read_text().splitlines()) > 20
                      if record_path(log_path).exists() else False, timeout):
             raise RuntimeError(f'minjerk_record recorded nothing within {timeout} s')
-        # Both of this client's subscriptions matched and receiving (they are discovered
-        # one by one): a loaded machine once gave the pose subscription nothing.
+        # Both of this client's subscriptions matched and receiving: they are discovered
+        # one by one, and on a loaded machine one can match seconds after the other.
         if not _wait(lambda: samples and poses, timeout):
             raise RuntimeError(f'no reference_velocity and reference_pose received within '
                                f'{timeout} s (see {log_path})')
