@@ -50,45 +50,65 @@ REFERENCE_TYPES = {'twist': Twist, 'stamped': TwistStamped}
 TYPE_NAMES = {'geometry_msgs/msg/Twist': Twist, 'geometry_msgs/msg/TwistStamped': TwistStamped}
 # The parameters, all read-only, declared as the planner declares its own (declare.py).
 PARAMETERS = {
-    'goal': Spec('point', (0.0, 0.3), True, 'm', None,
-                 "The operator's intended goal, 1 to 3 axes."),
-    'via_points': Spec('points', (0.1, 0.2), True, 'm', None,
-                       'Intended via points, flat, len(goal) values each; [] = straight.'),
-    'duration': Spec('number', 1.0, True, 's', (0.01, 3600.0), 'Intended movement time.'),
-    'initial_position': Spec('point', (0.0, 0.0), True, 'm', None,
-                             "The robot's start position (and the intention's start), "
-                             'len(goal) values.'),
-    'mass': Spec('number', 3.0, True, 'kg', (0.001, 1e4), 'Virtual mass M of the admittance.'),
-    'damping': Spec('number', 25.0, True, 'N s/m', (0.0, 1e5),
-                    'Virtual damping D at start (the fixed value without adaptation).'),
-    'operator_stiffness': Spec('number', 300.0, True, 'N/m', (0.0, 1e5),
-                               'Operator arm stiffness K.'),
-    'operator_damping': Spec('number', 15.0, True, 'N s/m', (0.0, 1e5),
-                             'Operator arm damping B.'),
-    'reaction_delay': Spec('number', 0.08, True, 's', (0.0, 2.0),
-                           'Delay with which the operator sees the robot (rounded to whole '
-                           'steps).'),
-    'noise_std': Spec('number', 0.0, True, 'N', (0.0, 1e4),
-                      'Standard deviation of the force noise per step and axis.'),
-    'seed': Spec('integer', 0, True, '', (0, 2 ** 31 - 1), 'Seed of the force noise.'),
-    'adaptation': Spec('bool', False, True, '', None,
-                       'Adapt the damping online from e = v_ref - v (D <- clip(D - gain e v '
-                       'dt, damping_min, damping_max), rate limited).'),
-    'adaptation_gain': Spec('number', 400.0, True, 'kg/m^2', (0.0, 1e7),
-                            'Gain of the adaptation.'),
-    'damping_min': Spec('number', 5.0, True, 'N s/m', (0.0, 1e5),
-                        'Lower bound of the adapted damping.'),
-    'damping_max': Spec('number', 60.0, True, 'N s/m', (0.0, 1e5),
-                        'Upper bound of the adapted damping.'),
-    'damping_rate_max': Spec('number', 100.0, True, 'N s/m per s', (0.0, 1e7),
-                             'Largest change of the damping.'),
-    'rate_hz': Spec('number', 200.0, True, 'Hz', (1.0, 5000.0),
-                    'Simulation and publishing rate.'),
-    'frame_id': Spec('frame', 'world', True, '', None,
-                     'Frame of the published stamped messages.'),
-    'reference_type': Spec('choice', 'auto', True, '', ('auto', *REFERENCE_TYPES),
-                           'Type of reference_velocity: twist, stamped, or auto (the type its '
-                           'publishers use).'),
+    'goal': Spec(
+        'point', (0.0, 0.3), True, 'm', None,
+        "The operator's intended goal, 1 to 3 axes."),
+    'via_points': Spec(
+        'points', (0.1, 0.2), True, 'm', None,
+        'Intended via points, flat, len(goal) values each; [] = straight.'),
+    'duration': Spec(
+        'number', 1.0, True, 's', (0.01, 3600.0),
+        'Intended movement time.'),
+    'initial_position': Spec(
+        'point', (0.0, 0.0), True, 'm', None,
+        "The robot's start position (and the intention's start), len(goal) values."),
+    'mass': Spec(
+        'number', 3.0, True, 'kg', (0.001, 1e4),
+        'Virtual mass M of the admittance.'),
+    'damping': Spec(
+        'number', 25.0, True, 'N s/m', (0.0, 1e5),
+        'Virtual damping D at start (the fixed value without adaptation).'),
+    'operator_stiffness': Spec(
+        'number', 300.0, True, 'N/m', (0.0, 1e5),
+        'Operator arm stiffness K.'),
+    'operator_damping': Spec(
+        'number', 15.0, True, 'N s/m', (0.0, 1e5),
+        'Operator arm damping B.'),
+    'reaction_delay': Spec(
+        'number', 0.08, True, 's', (0.0, 2.0),
+        'Delay with which the operator sees the robot (rounded to whole steps).'),
+    'noise_std': Spec(
+        'number', 0.0, True, 'N', (0.0, 1e4),
+        'Standard deviation of the force noise per step and axis.'),
+    'seed': Spec(
+        'integer', 0, True, '', (0, 2 ** 31 - 1),
+        'Seed of the force noise.'),
+    'adaptation': Spec(
+        'bool', False, True, '', None,
+        'Adapt the damping online from e = v_ref - v (D <- clip(D - gain e v dt, '
+        'damping_min, damping_max), rate limited).'),
+    'adaptation_gain': Spec(
+        'number', 400.0, True, 'kg/m^2', (0.0, 1e7),
+        'Gain of the adaptation.'),
+    'damping_min': Spec(
+        'number', 5.0, True, 'N s/m', (0.0, 1e5),
+        'Lower bound of the adapted damping.'),
+    'damping_max': Spec(
+        'number', 60.0, True, 'N s/m', (0.0, 1e5),
+        'Upper bound of the adapted damping.'),
+    'damping_rate_max': Spec(
+        'number', 100.0, True, 'N s/m per s', (0.0, 1e7),
+        'Largest change of the damping.'),
+    'rate_hz': Spec(
+        'number', 200.0, True, 'Hz', (1.0, 5000.0),
+        'Simulation and publishing rate.'),
+    'frame_id': Spec(
+        'frame', 'world', True, '', None,
+        'Frame of the published stamped messages.'),
+    'reference_type': Spec(
+        'choice', 'auto', True, '', ('auto', *REFERENCE_TYPES),
+        'Type of reference_velocity: twist, stamped, or auto (the type its publishers '
+        'use).'),
 }
 
 

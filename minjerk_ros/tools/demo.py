@@ -18,7 +18,6 @@ from collections import namedtuple
 import os
 from pathlib import Path
 import random
-import signal
 import subprocess
 import sys
 import threading
@@ -26,6 +25,7 @@ import time
 
 from minjerk_ros.timegrid import nanoseconds, seconds
 from minjerk_ros.tools import plot_cli
+from minjerk_ros.tools.processes import interrupt
 import numpy as np
 
 PACKAGE = 'minjerk_ros'
@@ -161,18 +161,8 @@ def run_demo(executable, params_file, log_path, timeout=20.0):
         stop.set()
         spinner.join(timeout=5.0)
         if recorder is not None:
-            recorder.send_signal(signal.SIGINT)
-            try:
-                recorder.wait(timeout=10.0)
-            except subprocess.TimeoutExpired:
-                recorder.kill()
-                recorder.wait()
-        process.send_signal(signal.SIGINT)
-        try:
-            exit_status = process.wait(timeout=10.0)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            exit_status = process.wait()
+            interrupt(recorder)
+        exit_status = interrupt(process)
         log.close()
         executor.shutdown(timeout_sec=2.0)
         node.destroy_node()

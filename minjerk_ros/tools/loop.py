@@ -26,12 +26,12 @@ import csv
 import os
 from pathlib import Path
 import random
-import signal
 import subprocess
 import sys
 import time
 
 from minjerk_ros.tools import plot_cli
+from minjerk_ros.tools.processes import interrupt
 
 PACKAGE = 'minjerk_ros'
 GOAL = (0.0, 0.3)
@@ -114,18 +114,9 @@ class Processes:
         order = sorted(newest_first, key=recorders_first)
         statuses = {}
         for name, proc, log in order:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-            try:
-                statuses[name] = proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                proc.send_signal(signal.SIGABRT)
-                try:
-                    proc.wait(timeout=2.0)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
-                statuses[name] = f'aborted after {timeout:g} s (see {name}.log)'
+            status = interrupt(proc, timeout)
+            statuses[name] = f'aborted after {timeout:g} s (see {name}.log)' \
+                if status is None else status
             log.close()
         self.started = []
         return statuses
