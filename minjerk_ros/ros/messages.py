@@ -41,8 +41,8 @@ import numpy as np
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 __all__ = ['find_stamp', 'JOINT_NAME', 'hold_message', 'nanoseconds', 'NS', 'on_nanosecond_grid',
-           'plan_message', 'seconds', 'set_stamp', 'stamp_nanoseconds', 'stamp_text',
-           'trajectory_from_message']
+           'plan_message', 'seconds', 'set_stamp', 'set_xyz', 'stamp_nanoseconds', 'stamp_text',
+           'trajectory_from_message', 'xyz']
 
 # The one multi-DOF "joint" of the plan: the reference point.
 JOINT_NAME = 'minjerk'
@@ -82,6 +82,25 @@ def find_stamp(text, label):
     if match is None:
         return None
     return int(match.group(1)) * NS + int(match.group(2)), match.group(0)
+
+
+# --- the package's one conversion between vectors and x, y, z fields ---------------
+
+
+def xyz(vector):
+    """Return the x, y, z of a Vector3 or Point as a tuple of floats."""
+    return (vector.x, vector.y, vector.z)
+
+
+def set_xyz(vector, values):
+    """
+    Write three floats into the x, y, z of a Vector3 or Point, in place; return it.
+
+    No new message and no conversion: the stream node's sample loop writes
+    every sample with it.
+    """
+    vector.x, vector.y, vector.z = values
+    return vector
 
 
 def _duration_msg(time_ns):
@@ -139,12 +158,12 @@ def plan_message(trajectory, frame_id, start_stamp):
     points = []
     for knot, p, v, a in zip(knots.tolist(), positions, velocities, accelerations):
         transform = Transform()
-        transform.translation.x, transform.translation.y, transform.translation.z = p
+        set_xyz(transform.translation, p)
         transform.rotation.w = 1.0
         velocity = Twist()
-        velocity.linear.x, velocity.linear.y, velocity.linear.z = v
+        set_xyz(velocity.linear, v)
         acceleration = Twist()
-        acceleration.linear.x, acceleration.linear.y, acceleration.linear.z = a
+        set_xyz(acceleration.linear, a)
         points.append(MultiDOFJointTrajectoryPoint(
             transforms=[transform], velocities=[velocity], accelerations=[acceleration],
             time_from_start=_duration_msg(nanoseconds(knot))))
@@ -166,17 +185,12 @@ def hold_message(position, frame_id, start_stamp):
     msg.header.stamp = _time_msg(start_stamp)
     msg.joint_names = [JOINT_NAME]
     transform = Transform()
-    (transform.translation.x, transform.translation.y,
-     transform.translation.z) = _pad3(np.asarray(position, dtype=float)[None])[0]
+    set_xyz(transform.translation, _pad3(np.asarray(position, dtype=float)[None])[0])
     transform.rotation.w = 1.0
     msg.points = [MultiDOFJointTrajectoryPoint(
         transforms=[transform], velocities=[Twist()], accelerations=[Twist()],
         time_from_start=_duration_msg(0))]
     return msg
-
-
-def _vector(v):
-    return (v.x, v.y, v.z)
 
 
 def trajectory_from_message(msg, dim=None):
@@ -216,9 +230,9 @@ def trajectory_from_message(msg, dim=None):
             raise ValueError(f'points[{i}] must carry one transform, velocity and '
                              f'acceleration (position, velocity and acceleration of the '
                              f'joint), got {counts[0]}, {counts[1]} and {counts[2]}')
-        states[i] = (_vector(point.transforms[0].translation),
-                     _vector(point.velocities[0].linear),
-                     _vector(point.accelerations[0].linear))
+        states[i] = (xyz(point.transforms[0].translation),
+                     xyz(point.velocities[0].linear),
+                     xyz(point.accelerations[0].linear))
         times_ns.append(stamp_nanoseconds(point.time_from_start))
     if times_ns[0] != 0:
         raise ValueError(f'points[0].time_from_start must be 0, got {times_ns[0]} ns')

@@ -48,7 +48,7 @@ from minjerk_ros.motion.reference import fmt as _fmt, Mirror, Movement, NS, plan
 from minjerk_ros.ros import dds_transport
 from minjerk_ros.ros.declare import canonical, declare_parameters
 from minjerk_ros.ros.messages import find_stamp, nanoseconds, plan_message, set_stamp, \
-    stamp_nanoseconds, stamp_text, trajectory_from_message
+    set_xyz, stamp_nanoseconds, stamp_text, trajectory_from_message, xyz
 from minjerk_ros.ros.program import one_line, run_node, spin_until
 from minjerk_ros.ros.stream_node import PARAMETERS as STREAM_PARAMETERS, PLAN_QOS
 from nav_msgs.msg import Path
@@ -320,9 +320,9 @@ class MinJerkNode(Node):
         start_ns = stamp_nanoseconds(msg.header.stamp)
         current = self._reference.state
         if len(msg.points) == 1:
-            t = msg.points[0].transforms[0].translation
             after = current if isinstance(current, Movement) else None
-            return Rest((t.x, t.y, t.z), self._dim, after, start_ns or None, None)
+            return Rest(xyz(msg.points[0].transforms[0].translation), self._dim, after,
+                        start_ns or None, None)
         trajectory = trajectory_from_message(msg)
         if trajectory.dim < self._dim:
             trajectory = trajectory_from_message(msg, self._dim)
@@ -708,10 +708,9 @@ class MinJerkNode(Node):
             pool.append(pose)
         path = self._path_msg
         path.header.frame_id = frame_id
-        for pose, (x, y, z) in zip(pool, positions.tolist()):
+        for pose, position in zip(pool, positions.tolist()):
             pose.header.frame_id = frame_id
-            point = pose.pose.position
-            point.x, point.y, point.z = x, y, z
+            set_xyz(pose.pose.position, position)
         path.poses = pool[:count]
         return path, [nanoseconds(t) for t in times]
 

@@ -49,7 +49,7 @@ from minjerk_ros.motion import params, request_plans
 from minjerk_ros.motion.reference import fmt, Movement, NS, Reference, Rest
 from minjerk_ros.ros.declare import canonical, declare_parameters
 from minjerk_ros.ros.messages import hold_message, JOINT_NAME, plan_message, set_stamp, \
-    stamp_nanoseconds, stamp_text, trajectory_from_message
+    set_xyz, stamp_nanoseconds, stamp_text, trajectory_from_message
 from minjerk_ros.ros.program import run_node, spin_until
 from minjerk_ros.ros.realtime import helper_priority, use_cpus, use_fifo, use_normal
 from minjerk_ros.stopping import plan_stop
@@ -302,9 +302,8 @@ class StreamNode(Node):
             linear = msg.twist.linear
         else:
             linear = msg.linear
-        linear.x, linear.y, linear.z = velocity
-        point = pose.pose.position
-        point.x, point.y, point.z = position
+        set_xyz(linear, velocity)
+        set_xyz(pose.pose.position, position)
         set_stamp(pose.header.stamp, t_ns)
         pose.header.frame_id = frame_id
         self._velocity_pub.publish(msg)

@@ -29,10 +29,10 @@ makes several steps due at once).
 import sys
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped, WrenchStamped
-from minjerk_ros.motion import params
+from minjerk_ros.motion import params, vectors
 from minjerk_ros.motion.params import Spec
 from minjerk_ros.ros.declare import declare_parameters
-from minjerk_ros.ros.messages import NS, seconds, set_stamp, stamp_nanoseconds
+from minjerk_ros.ros.messages import NS, seconds, set_stamp, set_xyz, stamp_nanoseconds, xyz
 from minjerk_ros.ros.program import run_node
 from minjerk_ros.tools.admittance import AdaptationLaw, AdmittanceError, OperatorModel, \
     VirtualRobot
@@ -229,7 +229,7 @@ class AdmittanceSim(Node):
     def _on_reference(self, msg):
         stamped = isinstance(msg, TwistStamped)
         linear = msg.twist.linear if stamped else msg.linear
-        self.reference = np.array([linear.x, linear.y, linear.z])[:self.dim]
+        self.reference = np.array(xyz(linear))[:self.dim]
         self.reference_count += 1
         if self.started_at is None and np.any(np.abs(self.reference) > MOVING):
             start, source = self.robot.time, 'on arrival'
@@ -269,22 +269,15 @@ class AdmittanceSim(Node):
     def _publish(self):
         robot = self.robot
         ns = self._origin_ns + robot.steps * self.period_ns
-        xyz = np.zeros(3)
         velocity = TwistStamped()
-        xyz[:self.dim] = robot.velocity
-        velocity.twist.linear.x, velocity.twist.linear.y, velocity.twist.linear.z = \
-            (float(v) for v in xyz)
+        set_xyz(velocity.twist.linear, vectors.pad3(robot.velocity))
         self.velocity_pub.publish(_stamp(velocity, ns, self.frame_id))
         pose = PoseStamped()
-        xyz[:self.dim] = robot.position
-        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = \
-            (float(v) for v in xyz)
+        set_xyz(pose.pose.position, vectors.pad3(robot.position))
         pose.pose.orientation.w = 1.0
         self.pose_pub.publish(_stamp(pose, ns, self.frame_id))
         wrench = WrenchStamped()
-        xyz[:self.dim] = robot.force
-        wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = \
-            (float(v) for v in xyz)
+        set_xyz(wrench.wrench.force, vectors.pad3(robot.force))
         self.force_pub.publish(_stamp(wrench, ns, self.frame_id))
         self.damping_pub.publish(Float64MultiArray(data=[float(d) for d in robot.damping]))
 

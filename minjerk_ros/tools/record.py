@@ -35,7 +35,7 @@ import sys
 import time
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-from minjerk_ros.ros.messages import seconds, stamp_nanoseconds
+from minjerk_ros.ros.messages import seconds, stamp_nanoseconds, xyz
 from minjerk_ros.ros.program import run_node
 from minjerk_ros.tools.plotting import ACTUAL_COLUMNS, RECORD_COLUMNS
 from rclpy.node import Node
@@ -127,8 +127,8 @@ class Recorder(Node):
             self._on_row(row)
 
     def _on_pose(self, msg):
-        p = msg.pose.position
-        self.last_pose = (seconds(stamp_nanoseconds(msg.header.stamp)), p.x, p.y, p.z)
+        self.last_pose = (seconds(stamp_nanoseconds(msg.header.stamp)),
+                          *xyz(msg.pose.position))
 
     def _on_velocity(self, msg):
         receive = self._now()
@@ -140,7 +140,7 @@ class Recorder(Node):
             stamp = math.nan
             linear = msg.linear
         pose = self.last_pose if self.last_pose is not None else _NAN4
-        row = (receive, stamp, linear.x, linear.y, linear.z) + tuple(pose) + self._tail
+        row = (receive, stamp, *xyz(linear)) + tuple(pose) + self._tail
         self.count += 1
         self._emit(row)
 
@@ -154,7 +154,7 @@ class Recorder(Node):
             stamp = math.nan
             linear = msg.linear
         self.actual_count += 1
-        self._emit((receive,) + (math.nan,) * 8 + (stamp, linear.x, linear.y, linear.z))
+        self._emit((receive,) + (math.nan,) * 8 + (stamp, *xyz(linear)))
 
 
 def format_row(row):
