@@ -477,8 +477,7 @@ class MinJerkClient:
         return self._plans[stamp_ns]
 
     def _time(self, msg):
-        return Time(nanoseconds=stamp_nanoseconds(msg.header.stamp),
-                    clock_type=self._node.get_clock().clock_type)
+        return Time.from_msg(msg.header.stamp, clock_type=self._node.get_clock().clock_type)
 
 
 def _notify(*_):

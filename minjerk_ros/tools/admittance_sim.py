@@ -48,65 +48,71 @@ MOVING = 1e-9  # m/s: a reference faster than this has started moving
 MAX_CATCH_UP = 1.0  # s of steps done at once when the timer is late; beyond, time is skipped
 REFERENCE_TYPES = {'twist': Twist, 'stamped': TwistStamped}
 TYPE_NAMES = {'geometry_msgs/msg/Twist': Twist, 'geometry_msgs/msg/TwistStamped': TwistStamped}
+
+
+def _read_only(kind, default, unit, limits, description):
+    return Spec(kind, default, True, unit, limits, description)
+
+
 # The parameters, all read-only, declared as the planner declares its own (declare.py).
 PARAMETERS = {
-    'goal': Spec(
-        'point', (0.0, 0.3), True, 'm', None,
+    'goal': _read_only(
+        'point', (0.0, 0.3), 'm', None,
         "The operator's intended goal, 1 to 3 axes."),
-    'via_points': Spec(
-        'points', (0.1, 0.2), True, 'm', None,
+    'via_points': _read_only(
+        'points', (0.1, 0.2), 'm', None,
         'Intended via points, flat, len(goal) values each; [] = straight.'),
-    'duration': Spec(
-        'number', 1.0, True, 's', (0.01, 3600.0),
+    'duration': _read_only(
+        'number', 1.0, 's', (0.01, 3600.0),
         'Intended movement time.'),
-    'initial_position': Spec(
-        'point', (0.0, 0.0), True, 'm', None,
+    'initial_position': _read_only(
+        'point', (0.0, 0.0), 'm', None,
         "The robot's start position (and the intention's start), len(goal) values."),
-    'mass': Spec(
-        'number', 3.0, True, 'kg', (0.001, 1e4),
+    'mass': _read_only(
+        'number', 3.0, 'kg', (0.001, 1e4),
         'Virtual mass M of the admittance.'),
-    'damping': Spec(
-        'number', 25.0, True, 'N s/m', (0.0, 1e5),
+    'damping': _read_only(
+        'number', 25.0, 'N s/m', (0.0, 1e5),
         'Virtual damping D at start (the fixed value without adaptation).'),
-    'operator_stiffness': Spec(
-        'number', 300.0, True, 'N/m', (0.0, 1e5),
+    'operator_stiffness': _read_only(
+        'number', 300.0, 'N/m', (0.0, 1e5),
         'Operator arm stiffness K.'),
-    'operator_damping': Spec(
-        'number', 15.0, True, 'N s/m', (0.0, 1e5),
+    'operator_damping': _read_only(
+        'number', 15.0, 'N s/m', (0.0, 1e5),
         'Operator arm damping B.'),
-    'reaction_delay': Spec(
-        'number', 0.08, True, 's', (0.0, 2.0),
+    'reaction_delay': _read_only(
+        'number', 0.08, 's', (0.0, 2.0),
         'Delay with which the operator sees the robot (rounded to whole steps).'),
-    'noise_std': Spec(
-        'number', 0.0, True, 'N', (0.0, 1e4),
+    'noise_std': _read_only(
+        'number', 0.0, 'N', (0.0, 1e4),
         'Standard deviation of the force noise per step and axis.'),
-    'seed': Spec(
-        'integer', 0, True, '', (0, 2 ** 31 - 1),
+    'seed': _read_only(
+        'integer', 0, '', (0, 2 ** 31 - 1),
         'Seed of the force noise.'),
-    'adaptation': Spec(
-        'bool', False, True, '', None,
+    'adaptation': _read_only(
+        'bool', False, '', None,
         'Adapt the damping online from e = v_ref - v (D <- clip(D - gain e v dt, '
         'damping_min, damping_max), rate limited).'),
-    'adaptation_gain': Spec(
-        'number', 400.0, True, 'kg/m^2', (0.0, 1e7),
+    'adaptation_gain': _read_only(
+        'number', 400.0, 'kg/m^2', (0.0, 1e7),
         'Gain of the adaptation.'),
-    'damping_min': Spec(
-        'number', 5.0, True, 'N s/m', (0.0, 1e5),
+    'damping_min': _read_only(
+        'number', 5.0, 'N s/m', (0.0, 1e5),
         'Lower bound of the adapted damping.'),
-    'damping_max': Spec(
-        'number', 60.0, True, 'N s/m', (0.0, 1e5),
+    'damping_max': _read_only(
+        'number', 60.0, 'N s/m', (0.0, 1e5),
         'Upper bound of the adapted damping.'),
-    'damping_rate_max': Spec(
-        'number', 100.0, True, 'N s/m per s', (0.0, 1e7),
+    'damping_rate_max': _read_only(
+        'number', 100.0, 'N s/m per s', (0.0, 1e7),
         'Largest change of the damping.'),
-    'rate_hz': Spec(
-        'number', 200.0, True, 'Hz', (1.0, 5000.0),
+    'rate_hz': _read_only(
+        'number', 200.0, 'Hz', (1.0, 5000.0),
         'Simulation and publishing rate.'),
-    'frame_id': Spec(
-        'frame', 'world', True, '', None,
+    'frame_id': _read_only(
+        'frame', 'world', '', None,
         'Frame of the published stamped messages.'),
-    'reference_type': Spec(
-        'choice', 'auto', True, '', ('auto', *REFERENCE_TYPES),
+    'reference_type': _read_only(
+        'choice', 'auto', '', ('auto', *REFERENCE_TYPES),
         'Type of reference_velocity: twist, stamped, or auto (the type its publishers '
         'use).'),
 }
