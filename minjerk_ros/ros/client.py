@@ -34,7 +34,8 @@ import numbers
 import threading
 import time
 
-from minjerk_ros.ros.messages import find_stamp, stamp_nanoseconds, trajectory_from_message
+from minjerk_ros.ros.messages import find_stamp, seconds, stamp_nanoseconds, \
+    trajectory_from_message
 import numpy as np
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, SetParametersAtomically
@@ -279,7 +280,7 @@ class MinJerkClient:
                 latest.points[-1].time_from_start)
 
             def left_s():
-                return (end - self._node.get_clock().now().nanoseconds) * 1e-9
+                return seconds(end - self._node.get_clock().now().nanoseconds)
 
             if not self._wait(lambda: self._latest is not latest or left_s() <= 0.0,
                               deadline, self._plan_gone, left_s):
