@@ -408,6 +408,17 @@ def test_start_up_refusals_name_the_cause(ros_context, tmp_path, text, rules, ma
     assert '\n' not in str(refused.value)
 
 
+def test_a_rule_rcl_drops_for_its_type_is_refused(ros_context, tmp_path):
+    from minjerk_ros.ros.node import MinJerkNode
+    path = _write(tmp_path, '/**:\n  ros__parameters:\n    goal: 0.5\n')
+    with pytest.raises(ValueError) as refused:
+        MinJerkNode(context=ros_context,
+                    cli_args=['--ros-args', '--params-file', path, '-p', 'goal:=[0.0, 0.3]'])
+    assert str(refused.value) == (
+        '-p goal:=[0.0, 0.3]: goal: ROS 2 kept the value 0.5 (double) that a params file or '
+        'another rule gives it, and dropped this one (double[]); give them one type')
+
+
 def test_cli_args_rcl_refuses_are_explained_in_one_line(ros_context, tmp_path):
     from minjerk_ros.ros.node import MinJerkNode
     path = _write(tmp_path, HEAD + '    goal: [0, 0.3]\n')

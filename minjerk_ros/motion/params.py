@@ -1,11 +1,15 @@
 """
-Parameters of the minjerk node: specifications and pure validators.
+Parameters of the package's nodes: specifications, pure validators, start-up arguments.
 
 No ROS imports: every function here takes plain Python values and is tested
-without a node. Validators return ``(value, '')`` with the value converted to
-its canonical Python type, or ``(None, reason)`` where the reason names the
+without a node. ``SPECS`` is the planner's table (the stream node uses part
+of it); any table of ``Spec`` is declared by ``ros/declare.py`` and checked
+here. Validators return ``(value, '')`` with the value converted to its
+canonical Python type, or ``(None, reason)`` where the reason names the
 parameter, the value and the rule it breaks (as in
-generate_parameter_library).
+generate_parameter_library). The start-up section reads the command line
+again only where rcl loses what the user wrote, and to explain what rcl
+refuses.
 """
 
 from collections import namedtuple
