@@ -36,7 +36,6 @@ Threading and processes
 
 import json
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -49,7 +48,9 @@ from minjerk_ros.motion.reference import fmt as _fmt, Mirror, Movement, NS, plan
     Reference, Rest
 from minjerk_ros.ros import dds_transport
 from minjerk_ros.ros.declare import canonical, declare_parameters
-from minjerk_ros.ros.messages import plan_message, stamp_nanoseconds, trajectory_from_message
+from minjerk_ros.ros.messages import find_stamp, nanoseconds, plan_message, set_stamp, \
+    set_xyz, stamp_nanoseconds, stamp_text, trajectory_from_message, xyz
+from minjerk_ros.ros.program import one_line, run_node, spin_until
 from minjerk_ros.ros.stream_node import PARAMETERS as STREAM_PARAMETERS, PLAN_QOS
 from nav_msgs.msg import Path
 import numpy as np
@@ -58,13 +59,11 @@ import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException, ParameterNotDeclaredException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile
-from rclpy.signals import SignalHandlerOptions
-from rclpy.time import Time
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -83,20 +82,12 @@ EXIT_TIMEOUT = 1.5  # s for the stream process to exit when asked, then it is ki
 FORWARDED = ('frame_id', 'publish_when_idle', 'stop_duration', 'max_velocity',
              'max_acceleration')
 SWITCH_INTERVAL = 0.001  # s: a stop's thread gets the interpreter soon while one plans
-_STAMP = re.compile(r'~/active_plan stamp (\d+)\.(\d{9}) s')
 
 
-def ros_argument_sections(argv):
-    """Return the tokens of every ``--ros-args`` section of a command line, in order."""
-    tokens, inside = [], False
-    for token in argv:
-        if token == '--ros-args':
-            inside = True
-        elif token == '--':
-            inside = False
-        elif inside:
-            tokens.append(token)
-    return tokens
+def _plain(value):
+    """Return a parameter value as plain Python: arrays as lists."""
+    return value if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') \
+        else list(value)
 
 
 def _yaml(value):
@@ -108,7 +99,7 @@ class _UnknownParameters(ParameterNotDeclaredException):
     """rclpy's refusal of undeclared parameters, with a message naming them."""
 
     def __init__(self, message):
-        # (rclpy's own message lists the names from a spent generator: often '[]'.)
+        # No upstream issue found; rclpy 7.1.6 lists the names from a spent generator.
         Exception.__init__(self, message)
 
 
@@ -135,10 +126,13 @@ class MinJerkNode(Node):
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
         # The command lines this node's parameters come from: its own cli_args and,
-        # as rclpy.init takes them by default, the process's arguments (the stream
-        # process is given the same ROS arguments; _check_overrides reads them too).
-        self._ros_argv = list(kwargs.get('cli_args') or ()) + (
-            list(sys.argv) if kwargs.get('use_global_arguments', True) else [])
+        # as rclpy.init takes them by default, the process's arguments. rclpy keeps no
+        # copy of the arguments a context was initialised with (no upstream issue
+        # found; rclpy 7.1.6), so they are sys.argv, as rclpy.init(args=None) reads
+        # them. The stream process is given the same ROS arguments.
+        self._global_argv = list(sys.argv) if kwargs.get('use_global_arguments', True) else []
+        self._cli_argv = list(kwargs.get('cli_args') or ())
+        self._ros_argv = self._cli_argv + self._global_argv
         try:
             super().__init__(node_name, **kwargs)
         except RuntimeError as error:  # rcl refused a params file or -p rule of cli_args
@@ -247,7 +241,7 @@ class MinJerkNode(Node):
         # wins): the stream runs with what this node validated.
         ros_args = ['--ros-args', '-r', f'__node:={name}', '-r', f'__ns:={namespace or "/"}',
                     '-r', f'plan:={self.resolve_topic_name("~/plan")}']
-        ros_args += ros_argument_sections(self._ros_argv)
+        ros_args += params.ros_argument_sections(self._ros_argv)
         ros_args.append('--ros-args')
         for parameter in STREAM_PARAMETERS:
             ros_args += ['-p', f'{parameter}:={_yaml(values[parameter])}']
@@ -348,9 +342,9 @@ class MinJerkNode(Node):
         start_ns = stamp_nanoseconds(msg.header.stamp)
         current = self._reference.state
         if len(msg.points) == 1:
-            t = msg.points[0].transforms[0].translation
             after = current if isinstance(current, Movement) else None
-            return Rest((t.x, t.y, t.z), self._dim, after, start_ns or None, None)
+            return Rest(xyz(msg.points[0].transforms[0].translation), self._dim, after,
+                        start_ns or None, None)
         trajectory = trajectory_from_message(msg)
         if trajectory.dim < self._dim:
             trajectory = trajectory_from_message(msg, self._dim)
@@ -370,8 +364,11 @@ class MinJerkNode(Node):
             raise ValueError(params.unknown_reason(
                 unknown, declared, f' for {self.get_fully_qualified_name()}, from a params '
                 f'file or -p (remove it or correct its name)'))
-        # Nested lists and control characters, which ROS 2 changes before we see them.
-        reasons = params.scan_arguments(self._ros_argv, self.get_fully_qualified_name())
+        # What rcl changed or dropped before the node saw it (the node's own -p rules
+        # win over the process's: they come last).
+        handed = {name: _plain(p.value) for name, p in self._parameter_overrides.items()}
+        reasons = params.scan_arguments(self._global_argv + self._cli_argv,
+                                        self.get_fully_qualified_name(), handed)
         if reasons:
             raise ValueError('; '.join(reasons))
 
@@ -440,8 +437,6 @@ class MinJerkNode(Node):
                 f'accepted movement to {_fmt(values["goal"])} m: {plan_summary(trajectory)}')
 
     def _refuse(self, reason):
-        # (rclpy has already written the refused values' types into the descriptors;
-        # describe_parameter reports the stored type again.)
         self.get_logger().warning(f'refused: {reason}')
         return SetParametersResult(successful=False, reason=reason)
 
@@ -526,7 +521,7 @@ class MinJerkNode(Node):
         chosen = request_plans.chosen_duration_note(values)
         response.message = (f'started to {_fmt(trajectory.goal)} m: '
                             f'{plan_summary(trajectory)}{chosen}{how}; '
-                            f'~/plan stamp {start_ns // NS}.{start_ns % NS:09d} s')
+                            f'~/plan stamp {stamp_text(start_ns)}')
         self.get_logger().info(response.message)
         return response
 
@@ -588,7 +583,7 @@ class MinJerkNode(Node):
                 self._delivery_ns = min(DELIVERY_MAX_NS, max(
                     DELIVERY_NS, sent.round_trip_ns, self._delivery_ns * 3 // 4))
                 if sent.start_ns != start_ns:  # moved onto the stream's sample grid
-                    msg.header.stamp = Time(nanoseconds=sent.start_ns).to_msg()
+                    set_stamp(msg.header.stamp, sent.start_ns)
                     with self._command_lock:
                         if self._plan_last is not None and self._plan_last[0] is msg:
                             self._plan_pub.publish(msg)  # the start instant that runs
@@ -631,9 +626,9 @@ class MinJerkNode(Node):
         reply = future.result()
         response.success = reply.success
         response.message = reply.message.replace('~/active_plan stamp', '~/plan stamp')
-        found = _STAMP.search(reply.message)
+        found = find_stamp(reply.message, '~/active_plan stamp')
         if found:
-            stamp = int(found.group(1)) * NS + int(found.group(2))
+            stamp, _ = found
             self._reference.wait_for(
                 lambda: self._echo is not None and
                 stamp_nanoseconds(self._echo.header.stamp) == stamp, CONFIRM_TIMEOUT)
@@ -721,15 +716,15 @@ class MinJerkNode(Node):
             if cached is not trajectory:
                 path, offsets = self._build_path(trajectory)
                 self._path_cache = (trajectory, offsets, path)
-            path.header.stamp = Time(nanoseconds=start_ns).to_msg()
+            set_stamp(path.header.stamp, start_ns)
             for pose, offset in zip(path.poses, offsets):
-                pose.header.stamp = Time(nanoseconds=start_ns + offset).to_msg()
+                set_stamp(pose.header.stamp, start_ns + offset)
             self._path_pub.publish(path)
 
     def _build_path(self, trajectory):
         # One Path and its PoseStamped objects are reused for every plan: building
-        # 101 messages anew per accepted request cost milliseconds of the GIL, which
-        # starved the publishing timer under a burst of requests.
+        # 101 messages anew per accepted request costs milliseconds of the GIL, enough
+        # to starve the node's other callbacks under a burst of requests.
         duration = trajectory.duration
         count = int(min(PATH_SAMPLES_MAX, max(2, np.ceil(duration * 100.0) + 1)))
         times = np.linspace(0.0, duration, count)
@@ -743,19 +738,22 @@ class MinJerkNode(Node):
             pool.append(pose)
         path = self._path_msg
         path.header.frame_id = frame_id
-        for pose, (x, y, z) in zip(pool, positions.tolist()):
+        for pose, position in zip(pool, positions.tolist()):
             pose.header.frame_id = frame_id
-            point = pose.pose.position
-            point.x, point.y, point.z = x, y, z
+            set_xyz(pose.pose.position, position)
         path.poses = pool[:count]
-        return path, [int(round(t * 1e9)) for t in times]
+        return path, [nanoseconds(t) for t in times]
 
     def describe_parameter(self, name):
-        """Return the descriptor of ``name``; for ours, typed as the stored value."""
+        """
+        Return the descriptor of ``name``; for ours, typed as the stored value.
+
+        With dynamic typing rclpy writes the type of every value it is asked to
+        set into the stored descriptor, before the request is accepted or
+        refused (test_param_files.py shows it).
+        """
         descriptor = super().describe_parameter(name)
-        # With dynamic typing rclpy writes the type of every value it is asked to set
-        # into the descriptor, and when it refuses a request itself (read-only, out of
-        # range) the other parameters of an atomic request keep the refused types.
+        # No upstream issue found; rclpy 7.1.6 types the descriptor with refused values.
         if name in params.SPECS and self.has_parameter(name):
             descriptor.type = self.get_parameter(name).type_.value
         return descriptor
@@ -778,63 +776,33 @@ class MinJerkNode(Node):
         return None if self._process is None else self._process.pid
 
 
-def _one_line(error):
-    """Return an exception's message on one line, without rcl's source locations."""
-    text = re.sub(r',? at \S+\.(?:c|cpp|hpp):\d+', '', str(error))
-    return ' '.join(text.split()) or type(error).__name__
-
-
 def main(args=None):
     """Run the node until SIGINT, SIGTERM or SIGHUP; return the exit status."""
-    # rclpy's own handlers shut the context down from the signal, before the stream
-    # could publish its final zero. Ours only ask the spin loop to end.
-    requested = []
-    signals = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-    previous = {sig: signal.signal(sig, lambda signum, frame: requested.append(signum))
-                for sig in signals}
-    node = None
-    executor = None
-    status = 0
     sys.setswitchinterval(SWITCH_INTERVAL)
-    try:
-        # rcl logs its own '[ERROR] ... [rcl]: Failed to parse ...' before raising;
-        # the one line below says it better.
-        rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.FATAL)
-        try:
-            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        finally:
-            rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.UNSET)
-        node = MinJerkNode()
-        # Threads: one start or parameter set, one stop, and the link group's
-        # confirmations and replies that both wait for.
-        executor = MultiThreadedExecutor(num_threads=6)
-        executor.add_node(node)
-        while not requested and rclpy.ok() and node.stream_alive:
-            executor.spin_once(timeout_sec=0.1)
-        if not node.stream_alive:
-            status = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as error:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {_one_line(error)}')
-        status = 1
-    except Exception as error:  # rcl: unknown ros-args, a malformed params file, ...
-        argv = sys.argv if args is None else args
-        print(f'minjerk_node: {_one_line(params.explain_startup_error(error, argv))}',
-              file=sys.stderr)
-        status = 1
-    finally:
-        if node is not None:
-            with node._command_lock:
-                node._generation += 1  # a plan being computed never starts
-            node.stop_stream()  # its final zero first
-        if executor is not None:
-            executor.shutdown(timeout_sec=0.5)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+
+    def spin(node, executor, stop):
+        spin_until(executor, stop, lambda: node.stream_alive)
+        return 0 if node.stream_alive else 1
+
+    def refused(error):
+        if isinstance(error, (ValueError, ParameterException)):
+            rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {one_line(error)}')
+        else:  # rcl refused the command line: unknown ROS arguments, a params file
+            argv = sys.argv if args is None else args
+            print(f'minjerk_node: {one_line(params.explain_startup_error(error, argv))}',
+                  file=sys.stderr)
+
+    def last_words(node):
+        with node._command_lock:
+            node._generation += 1  # a plan being computed never starts
+        node.stop_stream()  # its final zero first
+
+    # Threads: one start or parameter set, one stop, and the link group's
+    # confirmations and replies that both wait for.
+    status = run_node(NODE_NAME, MinJerkNode, args=args,
+                      executor=lambda: MultiThreadedExecutor(num_threads=6), body=spin,
+                      errors=(Exception,), on_error=refused, last_words=last_words,
+                      shutdown_timeout=0.5)
     busy = [t for t in threading.enumerate() if t is not threading.main_thread() and
             not t.daemon and t.is_alive()]
     if busy:
