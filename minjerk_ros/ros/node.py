@@ -566,8 +566,12 @@ class MinJerkNode(Node):
                 trajectory = ready if np.array_equal(ready.start, origin) else \
                     self._plan_within_limits(values, origin)
                 # The stream starts it at its first sample instant after planning ended
-                # (the first one not yet taken from this instant on).
+                # (the first one not yet taken from this instant on), or, while the
+                # movement in force (a stop) still ends, once it has ended.
                 start_ns = self._now_ns() + 1
+                if isinstance(state, Movement):
+                    start_ns = max(start_ns, state.start_ns + int(round(
+                        state.trajectory.duration * NS)))
             msg = plan_message(trajectory, values['frame_id'], start_ns)
             with self._command_lock:
                 if self._generation != generation or not self.stream_alive:
