@@ -334,7 +334,9 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
     gaps, states, cost, gradient, inverse = evaluated or _evaluate(z, deltas, v0, a0)
     residual = stationarity(gaps, cost, gradient).tolist()
     costs = cost.tolist()
+    z = np.log(gaps)
     step = np.zeros_like(z)
+    slack = np.zeros(count, dtype=int)
     step_size = [0.0] * count
     certified = [False] * count
     factor = [1.0] * count
@@ -354,8 +356,9 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
         need = [i for i in active if i not in done and fresh[i]]
         if need:
             rows = _rows(need, count)
-            step[rows] = _newton_step(z[rows], gaps[rows], states[rows], gradient[rows],
-                                      deltas, None if inverse is None else inverse[rows])
+            slack[rows] = np.argmax(gaps[rows], axis=1)
+            step[rows] = _newton_step(gaps[rows], states[rows], gradient[rows], deltas,
+                                      slack[rows], None if inverse is None else inverse[rows])
             for i, size in zip(need, np.abs(step[rows]).max(axis=1).tolist()):
                 step_size[i] = size
                 fresh[i] = False
@@ -370,7 +373,9 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
         shrink = [factor[i] for i in active]
         trial = z[rows] - (step[rows] if shrink.count(1.0) == len(shrink) else
                            np.array(shrink)[:, None] * step[rows])
-        t_gaps, t_states, t_cost, t_gradient, t_inverse = _evaluate(trial, deltas, v0, a0)
+        t_gaps, t_states, t_cost, t_gradient, t_inverse = _evaluate(trial, deltas, v0, a0,
+                                                                    slack[rows])
+        trial = np.log(t_gaps)
         t_residual = stationarity(t_gaps, t_cost, t_gradient).tolist()
         t_costs = t_cost.tolist()
         inside = (t_gaps.min(axis=1) >= MIN_GAP).tolist()
@@ -406,21 +411,32 @@ def _rows(indices, count):
     return slice(None) if len(indices) == count else indices
 
 
-def _evaluate(z, deltas, v0, a0):
+def _evaluate(z, deltas, v0, a0, slack=None):
     """
     Gaps, knot states, cost and d cost / d tau at each row of log gaps ``z``.
 
-    For few via points also the inverse of the dense system (reused for the
-    Hessian's sensitivities), else None.
+    Every gap is ``exp(z)`` but the row's ``slack`` one (by default its
+    largest), which is what the others leave of the duration; a row where
+    that is below MIN_GAP costs inf. For few via points also the inverse of
+    the dense system (reused for the Hessian's sensitivities), else None.
     """
-    weights = np.exp(z - z.max(axis=-1, keepdims=True))   # gaps = softmax(z)
-    gaps = weights / weights.sum(axis=-1, keepdims=True)
+    gaps = np.exp(z)
+    rows = np.arange(len(z))
+    if slack is None:
+        slack = np.argmax(z, axis=1)
+    gaps[rows, slack] = 0.0
+    gaps[rows, slack] = 1.0 - gaps.sum(axis=1)
+    valid = gaps[rows, slack] >= MIN_GAP
+    if not valid.all():   # (solved as evenly spaced, then costed inf)
+        gaps[~valid] = 1.0 / gaps.shape[1]
     if gaps.shape[1] - 1 <= DENSE_VIA_LIMIT:
         inverse = dense_inverse(gaps)
         states = _dense_states(gaps, deltas, v0, a0, inverse)
     else:
         states, inverse = knot_derivatives(gaps, deltas, v0, a0), None
     cost, gradient = _cost_and_gradient(gaps, states)
+    if not valid.all():
+        cost[~valid] = np.inf
     return gaps, states, cost, gradient, inverse
 
 
@@ -465,70 +481,41 @@ def _dense_states(gaps, deltas, v0, a0, inverse):
 _STEP_TOLERANCE = 1e-10
 
 
-def _newton_step(z, gaps, states, gradient, deltas, inverse=None):
+def _newton_step(gaps, states, gradient, deltas, slack, inverse=None):
     """
-    Return the Newton step in z at each row (gaps = softmax(z), knot states given).
+    Return the Newton step in log gaps at each row (the ``slack`` gap not a coordinate).
 
+    The coordinates are z_k = log h_k of every gap but the slack one,
+    h_b = 1 - (sum of the others): a short gap is then a coordinate of its
+    own, and its stiff valley is not bent by a normalisation of all gaps.
     The Hessian is exact: d^2 cost / d tau^2 from the sensitivities of the
-    knot states (fixed_times.cost_hessian), carried to z = log gaps through
-    the softmax by the chain rule.
+    knot states, carried to z by the chain rule: with G = dJ/dh and
+    H = d^2 J / dh^2 (tau_i = sum over k <= i of h_k), dJ/dz_k =
+    h_k (G_k - G_b) and d^2 J / dz_k dz_l = h_k h_l (H_kl - H_kb - H_bl +
+    H_bb) + [k = l] h_k (G_k - G_b). Partial sums and elementwise products
+    only: O(n^2), and no matrix product that would wake BLAS threads for
+    many via points. The slack coordinate's step is zero.
     """
     if inverse is not None:   # few via points: fewer, larger operations
-        return _dense_step(z, gaps, gradient, _dense_hessian(gaps, deltas, states, inverse))
-    sensitivities = state_sensitivities(gaps, deltas, states)
-    hessian_tau = cost_hessian(gaps, states, sensitivities)
-    # d tau_i / d z_a = sum over k <= i of A[k, a], A = diag(h) - h h^T: the
-    # Jacobian is C A with C the partial-sum operator, so both the gradient
-    # (A C^T g) and J^T H J = A (C^T H C) A come from partial sums and
-    # elementwise products: O(n^2), and no matrix product that would wake
-    # BLAS threads for many via points.
-    width = gaps.shape[1]
-    count = len(gaps)
-    after = np.concatenate([np.cumsum(gradient[:, ::-1], axis=1)[:, ::-1],
-                            np.zeros((count, 1))], axis=1)     # C^T g = d cost / d h_k
-    weighted = after * gaps
-    mean = weighted.sum(axis=1)
-    log_gradient = weighted - mean[:, None] * gaps
-    summed = np.zeros((count, width, width))                   # C^T H C
+        hessian_tau = _dense_hessian(gaps, deltas, states, inverse)
+    else:
+        hessian_tau = cost_hessian(gaps, states, state_sensitivities(gaps, deltas, states))
+    count, width = gaps.shape
+    rows = np.arange(count)
+    after = np.zeros((count, width))                          # G = C^T g
+    after[:, :-1] = np.cumsum(gradient[:, ::-1], axis=1)[:, ::-1]
+    summed = np.zeros((count, width, width))                  # H = C^T H_tau C
     summed[:, :-1, :-1] = np.cumsum(np.cumsum(hessian_tau[:, ::-1, ::-1], axis=1),
                                     axis=2)[:, ::-1, ::-1]
-    row = (summed * gaps[:, None, :]).sum(axis=2)             # (C^T H C) h
-    column = (summed * gaps[:, :, None]).sum(axis=1)          # h^T (C^T H C)
-    middle = (row * gaps).sum(axis=1)
+    by_slack = summed[rows, slack]                             # H_b., (count, width)
+    log_gradient = gaps * (after - after[rows, slack][:, None])
     curvature = gaps[:, :, None] * gaps[:, None, :] * (
-        summed - row[:, :, None] - column[:, None, :] + middle[:, None, None])
+        summed - by_slack[:, None, :] - by_slack[:, :, None]
+        + summed[rows, slack, slack][:, None, None])
     diagonal = np.arange(width)
-    curvature[:, diagonal, diagonal] += weighted - mean[:, None] * gaps
-    outer = weighted[:, :, None] * gaps[:, None, :]
-    curvature += (2.0 * mean[:, None, None] * gaps[:, :, None] * gaps[:, None, :]
-                  - outer - np.swapaxes(outer, 1, 2))
-    step = np.zeros_like(z)
-    step[:, 1:] = _descent_step(curvature[:, 1:, 1:], log_gradient[:, 1:])
-    return step
-
-
-def _dense_step(z, gaps, gradient, hessian_tau):
-    """
-    Return _newton_step's step from d^2 cost / d tau^2, by small matrix products.
-
-    The same chain rule (J = C A, C the partial sums, A = diag(h) - h h^T)
-    as products with C and A: J^T H J = A^T (C^T H C) A, and the second
-    derivatives of the softmax add diag(u) - u h^T - h u^T with u the
-    gradient in z; only the columns of z_1 .. z_n (the gauge keeps z_0).
-    """
-    count, width = gaps.shape
-    partial = _partial_sums(width)                                # C, (n, n + 1)
-    weighted = (gradient @ partial) * gaps                        # h * C^T g
-    log_gradient = weighted - weighted.sum(axis=1, keepdims=True) * gaps
-    eye = _EYES[width]
-    jacobian = (eye * gaps[:, None, :] - gaps[:, :, None] * gaps[:, None, :])[:, :, 1:]   # A
-    u, h = log_gradient[:, 1:], gaps[:, 1:]
-    outer = u[:, :, None] * h[:, None, :]
-    curvature = (np.swapaxes(jacobian, 1, 2) @ (partial.T @ hessian_tau @ partial) @ jacobian
-                 + _EYES[width - 1] * u[:, None, :] - outer - np.swapaxes(outer, 1, 2))
-    step = np.zeros_like(z)
-    step[:, 1:] = _descent_step(curvature, u)
-    return step
+    curvature[:, diagonal, diagonal] += log_gradient
+    curvature[rows, slack, slack] = 1.0   # (its row and column are zero)
+    return _descent_step(curvature, log_gradient)
 
 
 @lru_cache(maxsize=32)
@@ -605,9 +592,9 @@ def _descent_step(hessian, grad):
     """
     Newton step, the Hessian made positive definite if it is not; at most _MAX_STEP.
 
-    Jacobi-scaled, then shifted by mu I (mu = 0, 1e-10, 1e-8, ... of the unit
-    diagonal) until its Cholesky factor exists: the exact Newton step near a
-    minimum, a shorter step along the gradient far from one.
+    Jacobi-scaled; where its Cholesky factor does not exist, shifted by
+    twice its least eigenvalue's magnitude (_shifted_steps): the exact
+    Newton step near a minimum, a damped one where the cost is not convex.
     """
     diagonal = np.abs(np.diagonal(hessian, axis1=1, axis2=2))
     norm = 1.0 / np.sqrt(np.where(diagonal > 0.0, diagonal, 1.0))
@@ -624,22 +611,18 @@ def _descent_step(hessian, grad):
 
 
 def _shifted_steps(scaled, grad, norm):
-    """Return _descent_step's steps row by row, each shifted until positive definite."""
-    step = np.zeros_like(grad)
+    """
+    Return _descent_step's steps where the scaled Hessian is not positive definite.
+
+    Shifted by twice the magnitude of its least eigenvalue (its condition
+    is then at most 3 times that of its positive part): a shift much
+    larger than that would shrink the step towards a tiny gradient step and
+    the search would crawl down a non-convex region.
+    """
+    least = np.linalg.eigvalsh(scaled)[:, 0]
+    shift = 2.0 * np.maximum(-least, 0.0) + 1e-10
     eye = np.eye(grad.shape[1])
-    for row in range(len(grad)):
-        for shift in _SHIFTS:
-            try:
-                np.linalg.cholesky(scaled[row] + shift * eye)
-            except np.linalg.LinAlgError:
-                continue
-            step[row] = _solve((scaled[row] + shift * eye)[None],
-                               (grad[row] * norm[row])[None])[0] * norm[row]
-            break
-    return step
-
-
-_SHIFTS = (0.0,) + tuple(10.0 ** np.arange(-10.0, 7.0, 2.0))
+    return _solve(scaled + shift[:, None, None] * eye, grad * norm) * norm
 
 
 def _solve(matrix, rhs):
