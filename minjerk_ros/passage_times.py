@@ -20,8 +20,8 @@ from itertools import combinations
 from math import isfinite
 
 from minjerk_ros.errors import PlanningError
-from minjerk_ros.fixed_times import cost_hessian, costs_from_derivatives, dense_inverse, \
-    DENSE_VIA_LIMIT, gradient_from_derivatives, knot_derivatives, RELATION_RATES, screen_costs, \
+from minjerk_ros.fixed_times import coefficients_from_derivatives, cost_hessian, \
+    costs_from_derivatives, dense_inverse, DENSE_VIA_LIMIT, gradient_from_derivatives, knot_derivatives, RELATION_RATES, screen_costs, \
     state_sensitivities
 from minjerk_ros.tau1 import tau1_polynomial, tau1_roots
 import numpy as np
@@ -38,6 +38,9 @@ HAMILTONIAN_TOLERANCE = 1e-8
 # search's work budget (Newton iterations; each is one batched evaluation).
 MAX_VIA_POINTS = 100
 NEWTON_ITERATIONS = 60
+# When no start is certified within NEWTON_ITERATIONS, the cheapest goes on
+# for up to this many more.
+_EXTRA_ITERATIONS = 240
 
 # Grid resolution per number of via points (interior points of a uniform
 # grid on the simplex of gaps), and the chord-length weights' exponents.
@@ -108,6 +111,16 @@ def _one_via(points, deltas, v0, a0):
 def _search(points, deltas, v0, a0):
     n = len(points) - 2
     candidates = _candidates(deltas, v0)
+    # Starts refined whatever their screened cost: the ballistic row (a via
+    # point where the start's motion carries the movement) and the timing
+    # inherited from every other via point's optimum. Both sit in narrow
+    # valleys whose floor no screen reaches.
+    kept = [len(_CHORD_POWERS)] if deltas[0] @ v0 > 0.0 else []   # (_candidates' order)
+    if n >= _SUBSET_FROM:
+        inherited = _subset_timing(points, deltas, v0, a0)
+        if inherited is not None:
+            kept.append(len(candidates))
+            candidates = np.vstack([candidates, inherited])
     cost, velocity = _screen(candidates, deltas, v0, a0)
     # Even and chord-length timing as screened (inf: not trusted to 1e-11,
     # a segment shorter than 1e-3; then they are solved again at the end).
@@ -123,16 +136,7 @@ def _search(points, deltas, v0, a0):
     speed[:, 0] = _lengths(v0)
     speed[:, 1:-1] = _lengths(velocity[chosen])
     reseeded = _retimed(candidates[chosen], deltas, speed)
-    screened = len(candidates)
-    evaluated = None
-    if n <= DENSE_VIA_LIMIT:
-        # The reseeded timings and the best screened ones in one batch: the
-        # Newton search usually starts from these, evaluated already.
-        batch = np.concatenate([logs[chosen], np.log(reseeded)])
-        evaluated = _evaluate(batch, deltas, v0, a0)
-        more = evaluated[2][len(chosen):]
-    else:
-        more, _ = evaluate(reseeded, deltas, v0, a0)
+    more, _ = evaluate(reseeded, deltas, v0, a0)
     candidates = np.concatenate([candidates, reseeded])
     logs = np.concatenate([logs, np.log(reseeded)])
     cost = np.concatenate([cost, np.where(np.isfinite(more), more, np.inf)])
@@ -140,16 +144,13 @@ def _search(points, deltas, v0, a0):
     if not picked:
         raise PlanningError('no finite-cost passage times exist for this movement '
                             '(the request is beyond floating-point range)')
-    initial = None
-    if evaluated is not None:
-        rows = [len(chosen) + i - screened if i >= screened else
-                chosen.index(i) if i in chosen else None for i in picked]
-        if None not in rows:
-            initial = (batch[rows],) + tuple(None if a is None else a[rows] for a in evaluated)
-    if initial is None:
-        initial = (logs[picked],)
-    gaps, cost, gradient, certified = _newton(*initial, deltas=deltas, v0=v0, a0=a0,
-                                              abandon=n >= _ABANDON_FROM)
+    kept_picked = [row for row in kept if np.isfinite(cost[row]) and np.abs(
+        logs[picked] - logs[row]).max(axis=1).min() > 1e-3]
+    picked += kept_picked
+    initial = (logs[picked],)
+    gaps, cost, gradient, certified = _newton(
+        *initial, deltas=deltas, v0=v0, a0=a0, abandon=n >= _ABANDON_FROM,
+        protected=range(len(picked) - len(kept_picked), len(picked)))
     # The least-cost certified start, unless an uncertified one is cheaper
     # by more than round-off (then the search has not finished).
     best = int(np.argmin(np.where(certified, cost, np.inf)))
@@ -175,9 +176,63 @@ def _search(points, deltas, v0, a0):
         residual = stationarity(gaps[None], np.array([cost]), gradient[None])[0]
         raise PlanningError(
             f'the passage-time search did not reach a stationary point within its budget '
-            f'({NEWTON_ITERATIONS} Newton iterations; Hamiltonian residual {residual:.2g} > '
+            f'({NEWTON_ITERATIONS + _EXTRA_ITERATIONS} Newton iterations; Hamiltonian residual {residual:.2g} > '
             f'{HAMILTONIAN_TOLERANCE}); give via_times')
     return np.cumsum(gaps)[:-1]
+
+
+def _subset_timing(points, deltas, v0, a0):
+    """
+    Return gaps ``(1, n + 1)`` inherited from the optimum through every other via point.
+
+    The optimum through via points 0, 2, 4, ... (found by the same search,
+    recursively) is a curve close to the full optimum wherever the via
+    points sample a smooth path; each left-out via point gets the time at
+    which that curve passes closest to it, within the segment it falls in.
+    None if the smaller problem has no answer.
+    """
+    n = len(points) - 2
+    keep = np.arange(0, n, 2)
+    knots = np.concatenate([[0], keep + 1, [n + 1]])
+    sums = np.concatenate([np.zeros((1, deltas.shape[1])), np.cumsum(deltas, axis=0)])
+    sub_deltas = sums[knots[1:]] - sums[knots[:-1]]
+    try:
+        taus = optimal_passage_times(points[knots], sub_deltas, v0, a0)
+    except PlanningError:
+        return None
+    sub_gaps = np.diff(np.concatenate([[0.0], taus, [1.0]]))[None]
+    states = knot_derivatives(sub_gaps, sub_deltas, v0, a0)[0]
+    coefficients = coefficients_from_derivatives(points[knots], states, sub_gaps[0])
+    # Via point i lies in the segment that starts at the last kept knot before it.
+    inside = np.arange(1, n + 1)
+    segment = np.searchsorted(knots, inside, side='right') - 1
+    left_out = knots[segment] != inside
+    segment, inside = segment[left_out], inside[left_out]
+    c = coefficients[segment]                                    # (m, 6, dim)
+    target = points[inside]
+    grid = _SUBSET_GRID
+    powers = grid[:, None] ** np.arange(6)                       # (g, 6)
+    distance = (((powers @ c) - target[:, None]) ** 2).sum(axis=-1)   # (m, g)
+    s = grid[np.argmin(distance, axis=1)]
+    rates = np.arange(6.0)
+    for _ in range(4):   # Newton on (x - p) . x' = 0, kept inside the segment
+        p = s[:, None] ** np.arange(6)
+        x = np.einsum('mk,mkd->md', p, c) - target
+        d1 = np.einsum('mk,mkd->md', p[:, :5] * rates[1:], c[:, 1:])
+        d2 = np.einsum('mk,mkd->md', p[:, :4] * (rates[1:5] * rates[2:]), c[:, 2:])
+        slope = (x * d1).sum(axis=1)
+        curve = (d1 * d1 + x * d2).sum(axis=1)
+        step = np.where(curve > 0.0, slope / np.where(curve > 0.0, curve, 1.0), 0.0)
+        s = np.clip(s - step, 0.02, 0.98)
+    times = np.concatenate([[0.0], taus, [1.0]])
+    full = np.empty(n)
+    full[knots[1:-1] - 1] = taus
+    full[inside - 1] = times[segment] + s * sub_gaps[0, segment]
+    return _normalised(np.diff(np.concatenate([[0.0], full, [1.0]]))[None])
+
+
+_SUBSET_FROM = 4
+_SUBSET_GRID = np.linspace(0.02, 0.98, 25)
 
 
 def _refuse_boundary(gaps):
@@ -304,7 +359,7 @@ def _distinct_best(logs, cost, count):
     return chosen
 
 
-def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
+def _newton(z, *evaluated, deltas, v0, a0, abandon=False, protected=()):
     """
     Refine log-gap vectors ``z`` (rows, gaps = softmax(z)) to local minima of the cost.
 
@@ -324,7 +379,8 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
     represented). A start also stops when it has joined a cheaper start or
     its cost can no longer decrease; with ``abandon`` (four or more via
     points, where the result is a local optimum anyway), once a start is
-    certified every start costlier than it at its current point stops too.
+    certified every start costlier than it at its current point stops too,
+    but those in ``protected`` (indices of rows of ``z``).
     ``evaluated``: _evaluate(z), if known. Returns gaps, costs, d cost / d tau
     and the certificate of every start.
     """
@@ -342,7 +398,12 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
     factor = [1.0] * count
     fresh = [True] * count   # at a new point: its step is not known yet
     active = list(range(count))
-    for _ in range(NEWTON_ITERATIONS):
+    for iteration in range(NEWTON_ITERATIONS + _EXTRA_ITERATIONS):
+        if iteration == NEWTON_ITERATIONS:
+            # Nothing certified yet: only the cheapest start goes on.
+            if any(certified) or not active:
+                break
+            active = [min(active, key=costs.__getitem__)]
         done = {i for i in active if residual[i] <= HAMILTONIAN_TOLERANCE}
         for i in done:
             certified[i] = True
@@ -351,16 +412,18 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
             done.update(_joined_cheaper(z, costs, active))
         if abandon and any(certified):
             least = min(c for c, ok in zip(costs, certified) if ok)
-            done.update(i for i in active if costs[i] > least)
+            done.update(i for i in active if costs[i] > least and i not in protected)
         # The Hessian (the costly part) only where a step will be taken.
         need = [i for i in active if i not in done and fresh[i]]
         if need:
             rows = _rows(need, count)
             slack[rows] = np.argmax(gaps[rows], axis=1)
-            step[rows] = _newton_step(gaps[rows], states[rows], gradient[rows], deltas,
-                                      slack[rows], None if inverse is None else inverse[rows])
-            for i, size in zip(need, np.abs(step[rows]).max(axis=1).tolist()):
-                step_size[i] = size
+            step[rows], at_floor = _newton_step(
+                gaps[rows], states[rows], gradient[rows], deltas, slack[rows],
+                None if inverse is None else inverse[rows])
+            for i, size, floor in zip(need, np.abs(step[rows]).max(axis=1).tolist(),
+                                      at_floor.tolist()):
+                step_size[i] = 0.0 if floor else size
                 fresh[i] = False
         for i in active:
             if i not in done and step_size[i] <= _STEP_TOLERANCE:
@@ -515,7 +578,22 @@ def _newton_step(gaps, states, gradient, deltas, slack, inverse=None):
     diagonal = np.arange(width)
     curvature[:, diagonal, diagonal] += log_gradient
     curvature[rows, slack, slack] = 1.0   # (its row and column are zero)
-    return _descent_step(curvature, log_gradient)
+    step, definite = _descent_step(curvature, log_gradient)
+    # Stationary as far as doubles can tell: plan() passes the via points at
+    # passage times in double precision, and the Newton step to the
+    # stationary point (of a convex model) moves none of them by more than
+    # a few ulps.
+    change = gaps * np.expm1(-step)
+    change[rows, slack] = -(change.sum(axis=1) - change[rows, slack])
+    moved = np.abs(np.cumsum(change[:, :-1], axis=1))
+    times = np.cumsum(gaps[:, :-1], axis=1)
+    at_floor = definite & (moved <= (_FLOOR_ULPS * np.finfo(float).eps) * times).all(axis=1)
+    return step, at_floor
+
+
+# Certificate at the rounding floor: the Newton step moves no passage time
+# by more than this many ulps.
+_FLOOR_ULPS = 8.0
 
 
 @lru_cache(maxsize=32)
@@ -592,6 +670,9 @@ def _descent_step(hessian, grad):
     """
     Newton step, the Hessian made positive definite if it is not; at most _MAX_STEP.
 
+    Also whether it is the plain Newton step (the Hessian positive definite,
+    the step not shortened).
+
     Jacobi-scaled; where its Cholesky factor does not exist, shifted by
     twice its least eigenvalue's magnitude (_shifted_steps): the exact
     Newton step near a minimum, a damped one where the cost is not convex.
@@ -602,12 +683,14 @@ def _descent_step(hessian, grad):
     try:
         np.linalg.cholesky(scaled)   # positive definite: plain Newton, all rows at once
         step = _solve(scaled, grad * norm) * norm
+        definite = np.ones(len(grad), dtype=bool)
     except np.linalg.LinAlgError:
-        step = _shifted_steps(scaled, grad, norm)
+        step, definite = _shifted_steps(scaled, grad, norm)
     largest = np.abs(step).max(axis=1, keepdims=True)
     if not (largest > _MAX_STEP).any():
-        return step   # (the factor below is 1 in every row)
-    return step * np.minimum(1.0, _MAX_STEP / np.maximum(largest, 1e-300))
+        return step, definite   # (the factor below is 1 in every row)
+    return step * np.minimum(1.0, _MAX_STEP / np.maximum(largest, 1e-300)), \
+        definite & (largest[:, 0] <= _MAX_STEP)
 
 
 def _shifted_steps(scaled, grad, norm):
@@ -622,7 +705,7 @@ def _shifted_steps(scaled, grad, norm):
     least = np.linalg.eigvalsh(scaled)[:, 0]
     shift = 2.0 * np.maximum(-least, 0.0) + 1e-10
     eye = np.eye(grad.shape[1])
-    return _solve(scaled + shift[:, None, None] * eye, grad * norm) * norm
+    return _solve(scaled + shift[:, None, None] * eye, grad * norm) * norm, least > 0.0
 
 
 def _solve(matrix, rhs):
