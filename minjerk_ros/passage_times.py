@@ -108,7 +108,14 @@ def _one_via(points, deltas, v0, a0):
     return roots[[np.argmin(cost)]]
 
 
-def _search(points, deltas, v0, a0):
+def _search(points, deltas, v0, a0, rough=False):
+    """
+    Return the least-cost passage times (see the module docstring).
+
+    ``rough``: only a start for a larger problem (_subset_timing): fewer
+    starts and iterations, the best point reached, neither certified nor
+    refused.
+    """
     n = len(points) - 2
     candidates = _candidates(deltas, v0)
     # Starts refined whatever their screened cost: the ballistic row (a via
@@ -116,7 +123,11 @@ def _search(points, deltas, v0, a0):
     # inherited from every other via point's optimum. Both sit in narrow
     # valleys whose floor no screen reaches.
     kept = [len(_CHORD_POWERS)] if deltas[0] @ v0 > 0.0 else []   # (_candidates' order)
-    if n >= _SUBSET_FROM:
+    profile = _profile_timing(deltas, v0, a0)
+    if profile is not None:
+        kept.append(len(candidates))
+        candidates = np.vstack([candidates, profile])
+    if n >= _SUBSET_FROM and _USE_SUBSET and _smooth(deltas):
         inherited = _subset_timing(points, deltas, v0, a0)
         if inherited is not None:
             kept.append(len(candidates))
@@ -140,17 +151,27 @@ def _search(points, deltas, v0, a0):
     candidates = np.concatenate([candidates, reseeded])
     logs = np.concatenate([logs, np.log(reseeded)])
     cost = np.concatenate([cost, np.where(np.isfinite(more), more, np.inf)])
-    picked = _distinct_best(logs, cost, _BASINS.get(n, _MANY_BASINS))
+    picked = _distinct_best(logs, cost, 1 if rough else _BASINS.get(n, _MANY_BASINS))
     if not picked:
         raise PlanningError('no finite-cost passage times exist for this movement '
                             '(the request is beyond floating-point range)')
-    kept_picked = [row for row in kept if np.isfinite(cost[row]) and np.abs(
+    # (The inherited timing only where it is a good start: for via points
+    # scattered at random the curve through half of them passes nowhere
+    # near the others; the ballistic row only where it times a via point
+    # beside the start.)
+    useful = [row for row in kept if (candidates[row, 0] < _BESIDE_START if row == len(
+        _CHORD_POWERS) else cost[row] <= _INHERITED_MARGIN * cost[picked[0]])]
+    kept_picked = [row for row in useful if np.isfinite(cost[row]) and np.abs(
         logs[picked] - logs[row]).max(axis=1).min() > 1e-3]
     picked += kept_picked
     initial = (logs[picked],)
     gaps, cost, gradient, certified = _newton(
         *initial, deltas=deltas, v0=v0, a0=a0, abandon=n >= _ABANDON_FROM,
-        protected=range(len(picked) - len(kept_picked), len(picked)))
+        protected=range(len(picked) - len(kept_picked), len(picked)),
+        iterations=_ROUGH_ITERATIONS if rough else NEWTON_ITERATIONS,
+        extra=0 if rough else _EXTRA_ITERATIONS)
+    if rough:
+        return np.cumsum(gaps[int(np.argmin(cost))])[:-1]
     # The least-cost certified start, unless an uncertified one is cheaper
     # by more than round-off (then the search has not finished).
     best = int(np.argmin(np.where(certified, cost, np.inf)))
@@ -181,6 +202,19 @@ def _search(points, deltas, v0, a0):
     return np.cumsum(gaps)[:-1]
 
 
+def _smooth(deltas):
+    """
+    Whether the via points sample a smooth path: most chords turn by less than 60 degrees.
+
+    Only there is the optimum through half of them a good start for the
+    rest (for points scattered at random it passes nowhere near them, and
+    costs as much again as the search).
+    """
+    lengths = _lengths(deltas)
+    turning = (deltas[1:] * deltas[:-1]).sum(axis=1)
+    return np.count_nonzero(turning > 0.5 * lengths[1:] * lengths[:-1]) >= 0.5 * len(turning)
+
+
 def _subset_timing(points, deltas, v0, a0):
     """
     Return gaps ``(1, n + 1)`` inherited from the optimum through every other via point.
@@ -197,8 +231,11 @@ def _subset_timing(points, deltas, v0, a0):
     sums = np.concatenate([np.zeros((1, deltas.shape[1])), np.cumsum(deltas, axis=0)])
     sub_deltas = sums[knots[1:]] - sums[knots[:-1]]
     try:
-        taus = optimal_passage_times(points[knots], sub_deltas, v0, a0)
+        taus = (_one_via(points[knots], sub_deltas, v0, a0) if len(knots) == 3 else
+                _search(points[knots], sub_deltas, v0, a0, rough=True))
     except PlanningError:
+        return None
+    if not np.isfinite(taus).all() or (np.diff(np.concatenate([[0.0], taus, [1.0]])) <= 0.0).any():
         return None
     sub_gaps = np.diff(np.concatenate([[0.0], taus, [1.0]]))[None]
     states = knot_derivatives(sub_gaps, sub_deltas, v0, a0)[0]
@@ -231,7 +268,45 @@ def _subset_timing(points, deltas, v0, a0):
     return _normalised(np.diff(np.concatenate([[0.0], full, [1.0]]))[None])
 
 
+def _profile_timing(deltas, v0, a0):
+    """
+    Return gaps ``(1, n + 1)`` of a minimum-jerk speed profile along the polygon.
+
+    The 1-D minimum-jerk movement over the polygon's length (starting with
+    the start's velocity and acceleration along the first chord) times each
+    via point by the arc length it has covered: exact for via points on the
+    straight line from a start at rest, and a start in the right valley
+    for via points sampling a smooth path. None where that profile turns
+    back (a start moving away from the first via point).
+    """
+    chords = _lengths(deltas)
+    total = float(chords.sum())
+    direction = deltas[0] / max(chords[0], 1e-300)
+    u = float(v0 @ direction) / total
+    w = float(a0 @ direction) / total
+    # s(t) = u t + w t^2 / 2 + c3 t^3 + c4 t^4 + c5 t^5, s(1) = 1, s'(1) = s''(1) = 0.
+    c3 = 10.0 - 6.0 * u - 1.5 * w
+    c4 = -15.0 + 8.0 * u + 1.5 * w
+    c5 = 6.0 - 3.0 * u - 0.5 * w
+    grid = _PROFILE_GRID
+    s = grid * (u + grid * (0.5 * w + grid * (c3 + grid * (c4 + grid * c5))))
+    if (np.diff(s) <= 0.0).any():
+        return None
+    covered = np.cumsum(chords)[:-1] / total
+    tau = np.interp(covered, s, grid)
+    for _ in range(3):   # Newton on s(tau) = covered (np.interp is coarse near the ends)
+        value = tau * (u + tau * (0.5 * w + tau * (c3 + tau * (c4 + tau * c5)))) - covered
+        slope = u + tau * (w + tau * (3.0 * c3 + tau * (4.0 * c4 + tau * 5.0 * c5)))
+        tau = np.clip(tau - value / np.where(slope > 0.0, slope, np.inf), 0.0, 1.0)
+    return _normalised(np.diff(np.concatenate([[0.0], tau, [1.0]]))[None])
+
+
+_PROFILE_GRID = np.linspace(0.0, 1.0, 257)
 _SUBSET_FROM = 4
+_USE_SUBSET = True
+_BESIDE_START = 0.05
+_INHERITED_MARGIN = 4.0
+_ROUGH_ITERATIONS = 60
 _SUBSET_GRID = np.linspace(0.02, 0.98, 25)
 
 
@@ -359,7 +434,8 @@ def _distinct_best(logs, cost, count):
     return chosen
 
 
-def _newton(z, *evaluated, deltas, v0, a0, abandon=False, protected=()):
+def _newton(z, *evaluated, deltas, v0, a0, abandon=False, protected=(),
+            iterations=NEWTON_ITERATIONS, extra=_EXTRA_ITERATIONS):
     """
     Refine log-gap vectors ``z`` (rows, gaps = softmax(z)) to local minima of the cost.
 
@@ -398,8 +474,8 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False, protected=()):
     factor = [1.0] * count
     fresh = [True] * count   # at a new point: its step is not known yet
     active = list(range(count))
-    for iteration in range(NEWTON_ITERATIONS + _EXTRA_ITERATIONS):
-        if iteration == NEWTON_ITERATIONS:
+    for iteration in range(iterations + extra):
+        if iteration == iterations:
             # Nothing certified yet: only the cheapest start goes on.
             if any(certified) or not active:
                 break

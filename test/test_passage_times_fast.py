@@ -3,14 +3,14 @@ The passage-time search's fast paths against the general ones, on awkward cases.
 
 For two and three via points the search screens its starting grid by the
 velocity-acceleration solve (``fixed_times.screen_costs``), computes the
-Hessian from the dense system's inverse (``passage_times._dense_hessian``)
-and carries it to log gaps by small matrix products (``_dense_step``), and
-does not solve even and chord-length timing again when the optimum is far
-cheaper than their screened costs. Each is compared here with the general
-code (the knot-by-knot solve, ``fixed_times.state_sensitivities`` and
-``cost_hessian``, the partial-sum chain rule) or with the independent solver
-of ``reference_solver``, on crowded, beside-the-start, back-and-forth and
-moving-start geometry.
+Hessian from the dense system's inverse (``passage_times._dense_hessian``),
+and does not solve even and chord-length timing again when the optimum is
+far cheaper than their screened costs. Each is compared here with the
+general code (the knot-by-knot solve, ``fixed_times.state_sensitivities``
+and ``cost_hessian``) or with the independent solver of
+``reference_solver`` (also the Newton model in the search's coordinates,
+against differences of its cost), on crowded, beside-the-start,
+back-and-forth and moving-start geometry.
 """
 
 from crowding import crowded_points, KINDS
@@ -70,12 +70,13 @@ def test_screen_costs_match_the_knot_by_knot_solve_and_the_reference(problem):
 
 @SETTINGS
 @given(awkward_problems(vias=(2, 3, 5, 12)), st.integers(0, 2 ** 32 - 1))
-def test_dense_hessian_and_step_match_the_general_path(problem, seed):
+def test_dense_hessian_matches_the_general_path(problem, seed):
     _, deltas, v0, a0 = problem
     rng = np.random.default_rng(seed)
     candidates = _candidates(deltas, v0)
     rows = candidates[rng.choice(len(candidates), size=min(3, len(candidates)), replace=False)]
-    z = np.log(rows) + rng.normal(scale=0.3, size=rows.shape)
+    rows = rows * np.exp(rng.normal(scale=0.3, size=rows.shape))
+    z = np.log(rows / rows.sum(axis=1, keepdims=True))   # (log gaps of a timing)
     gaps, states, cost, gradient, inverse = passage_times._evaluate(z, deltas, v0, a0)
     assume(gaps.min() >= passage_times.MIN_GAP)
     # States, cost and gradient against fixed_times' dense solve (the same
@@ -97,40 +98,59 @@ def test_dense_hessian_and_step_match_the_general_path(problem, seed):
         gaps, states, fixed_times.state_sensitivities(gaps, deltas, states, inverse=inverse))
     scale = np.abs(reference).max(axis=(1, 2))[:, None, None]
     assert (np.abs(hessian - reference) <= 1e-11 * scale).all()
-    # The step by small products against the partial-sum chain rule, fed the
-    # same Hessian (the general path's own Hessian differs by round-off,
-    # which an ill-conditioned valley magnifies in the step).
-    fast = passage_times._dense_step(z, gaps, gradient, hessian)
-    slow = _general_step(z, gaps, gradient, hessian)
-    scale = np.abs(slow).max(axis=1)[:, None]
-    assert (np.abs(fast - slow) <= 1e-6 * scale + 1e-300).all()
 
 
-def _general_step(z, gaps, gradient, hessian_tau):
-    """passage_times._newton_step's chain rule for many via points, on a given Hessian."""
-    width = gaps.shape[1]
-    count = len(gaps)
-    after = np.concatenate([np.cumsum(gradient[:, ::-1], axis=1)[:, ::-1],
-                            np.zeros((count, 1))], axis=1)
-    weighted = after * gaps
-    mean = weighted.sum(axis=1)
-    log_gradient = weighted - mean[:, None] * gaps
-    summed = np.zeros((count, width, width))
-    summed[:, :-1, :-1] = np.cumsum(np.cumsum(hessian_tau[:, ::-1, ::-1], axis=1),
-                                    axis=2)[:, ::-1, ::-1]
-    row = (summed * gaps[:, None, :]).sum(axis=2)
-    column = (summed * gaps[:, :, None]).sum(axis=1)
-    middle = (row * gaps).sum(axis=1)
-    curvature = gaps[:, :, None] * gaps[:, None, :] * (
-        summed - row[:, :, None] - column[:, None, :] + middle[:, None, None])
-    diagonal = np.arange(width)
-    curvature[:, diagonal, diagonal] += weighted - mean[:, None] * gaps
-    outer = weighted[:, :, None] * gaps[:, None, :]
-    curvature += (2.0 * mean[:, None, None] * gaps[:, :, None] * gaps[:, None, :]
-                  - outer - np.swapaxes(outer, 1, 2))
-    step = np.zeros_like(z)
-    step[:, 1:] = passage_times._descent_step(curvature[:, 1:, 1:], log_gradient[:, 1:])
-    return step
+@SETTINGS
+@given(awkward_problems(vias=(2, 3, 5)), st.integers(0, 2 ** 32 - 1))
+def test_newton_step_is_the_newton_step_of_the_reference_cost(problem, seed):
+    # The search's coordinates are the log gaps but the largest (the slack,
+    # what the others leave of the duration). Its gradient and Hessian there
+    # (chain rule from d/dtau) against central differences of the reference
+    # solver's cost, which shares no code with the package; the slack's
+    # step must be zero.
+    points, deltas, v0, a0 = problem
+    rng = np.random.default_rng(seed)
+    gaps = rng.dirichlet(np.ones(len(deltas)) * 3.0)
+    assume(gaps.min() >= 0.05)
+    gaps, states, _, gradient, inverse = passage_times._evaluate(np.log(gaps)[None], deltas,
+                                                                 v0, a0)
+    slack = np.argmax(gaps, axis=1)
+    captured = {}
+    descent = passage_times._descent_step
+
+    def capture(hessian, grad):
+        captured.update(hessian=hessian[0], gradient=grad[0])
+        return descent(hessian, grad)
+
+    passage_times._descent_step = capture
+    try:
+        step, _ = passage_times._newton_step(gaps, states, gradient, deltas, slack, inverse)
+    finally:
+        passage_times._descent_step = descent
+    free = [k for k in range(gaps.shape[1]) if k != slack[0]]
+
+    def cost(z):
+        h = np.exp(z)
+        h[slack[0]] = 1.0 - (h.sum() - h[slack[0]])
+        return fixed_cost(points, h, v0, a0)
+
+    z = np.log(gaps[0])
+    e = 1e-4
+    unit = np.eye(len(z)) * e
+    numeric_gradient = np.zeros(len(z))
+    numeric_hessian = np.zeros((len(z), len(z)))
+    for i in free:
+        numeric_gradient[i] = (cost(z + unit[i]) - cost(z - unit[i])) / (2 * e)
+        for j in free:
+            numeric_hessian[i, j] = (cost(z + unit[i] + unit[j]) - cost(z + unit[i] - unit[j])
+                                     - cost(z - unit[i] + unit[j])
+                                     + cost(z - unit[i] - unit[j])) / (4 * e * e)
+    scale = np.abs(numeric_hessian).max()
+    np.testing.assert_allclose(captured['gradient'], numeric_gradient, rtol=0, atol=1e-6 * scale)
+    model = captured['hessian'].copy()
+    model[slack[0], slack[0]] = 0.0
+    np.testing.assert_allclose(model, numeric_hessian, rtol=0, atol=1e-5 * scale)
+    assert step[0, slack[0]] == 0.0
 
 
 @settings(max_examples=40, deadline=None,
