@@ -144,10 +144,35 @@ def knot_derivatives(steps, deltas, v0, a0, dense=False):
     dim = deltas.shape[1]
     if dense and batch == 1 and segments - 1 <= DENSE_VIA_LIMIT:
         return _dense_single(steps, deltas, v0, a0)
+    if batch == 1 and not dense and steps[0, -1] < steps[0, 0]:
+        return _time_reversed(steps, deltas, v0, a0)
     relations = np.zeros((batch, segments, 4, dim))
     relations[:, :, 3] = deltas[None] / steps[:, :, None]
     start = np.broadcast_to(np.stack([v0, a0])[None], (batch, 2, dim))
     return solve_relations(steps, relations, start, dense)
+
+
+def _time_reversed(steps, deltas, v0, a0):
+    """
+    ``knot_derivatives`` of one row, solved as the movement run backwards in time.
+
+    The knot-by-knot elimination is accurate to round-off next to the knot
+    it starts from whatever the segment lengths, but a short segment at the
+    far end loses digits (relative errors up to 1e-12 in the jerk for a last
+    segment 1e-3 long, against 1e-15 for the same segment first). Run
+    backwards (t -> T - t: the goal's rest is the start, the start's state
+    the end, velocity and jerk change sign) a short last segment is the
+    first one: the same arithmetic as the mirrored movement, exactly.
+    """
+    dim = deltas.shape[1]
+    backward = np.ascontiguousarray(steps[:, ::-1])
+    relations = np.zeros((1, steps.shape[1], 4, dim))
+    relations[0, :, 3] = -deltas[::-1] / backward[0, :, None]
+    end = np.stack([-v0, a0])[None]
+    states = _staircase(backward, relations, np.zeros((1, 2, dim)), end=end)[:, ::-1].copy()
+    states[:, :, 0] = -states[:, :, 0]
+    states[:, :, 2] = -states[:, :, 2]
+    return states
 
 
 def solve_relations(steps, relations, start, dense=False):
@@ -275,7 +300,7 @@ def _dense_pattern(segments):
     return flat, segment, power.astype(float), value
 
 
-def _staircase(steps, relations, start, diagonal=None):
+def _staircase(steps, relations, start, diagonal=None, end=None):
     """
     Eliminate the segment relations knot by knot: O(n), vectorised over the batch.
 
@@ -303,8 +328,9 @@ def _staircase(steps, relations, start, diagonal=None):
     substituting the first three leaves three relations in (s_k, knot k + 1);
     s_k is eliminated with partial pivoting among them, and the two left
     become the relations carried to knot k + 1 (each scaled to unit size).
-    At the goal they fix its jerk and snap (v = a = 0). Every multiplier is
-    at most 1 in size: the growth bound of partial pivoting.
+    At the goal they fix its jerk and snap (v = a = 0, or ``end`` ``(batch,
+    2, columns)``). Every multiplier is at most 1 in size: the growth bound
+    of partial pivoting.
     """
     batch, segments = steps.shape
     if diagonal is None:
@@ -403,8 +429,13 @@ def _staircase(steps, relations, start, diagonal=None):
     maps[:, :, :3, 4:] = sub_s
     maps[:, :, 3:, :4] = on_next
     maps[:, :, 3, 4] = 1.0
-    buffer[:, -1, :2] = 0.0
-    buffer[:, -1, 2:4] = np.linalg.solve(carry[:, :, 2:4], carry[:, :, 4:])
+    if end is None:
+        buffer[:, -1, :2] = 0.0
+        buffer[:, -1, 2:4] = np.linalg.solve(carry[:, :, 2:4], carry[:, :, 4:])
+    else:
+        buffer[:, -1, :2] = end
+        buffer[:, -1, 2:4] = np.linalg.solve(carry[:, :, 2:4],
+                                             carry[:, :, 4:] - carry[:, :, :2] @ end)
     for k in range(segments - 1, -1, -1):
         buffer[:, k, :4] = maps[:, k] @ buffer[:, k + 1]
         if fill is None:

@@ -23,7 +23,7 @@ from minjerk_ros.errors import PlanningError
 from minjerk_ros.fixed_times import coefficients_from_derivatives, cost_hessian, \
     costs_from_derivatives, dense_inverse, DENSE_VIA_LIMIT, gradient_from_derivatives, knot_derivatives, RELATION_RATES, screen_costs, \
     state_sensitivities
-from minjerk_ros.tau1 import tau1_polynomial, tau1_roots
+from minjerk_ros.tau1 import tau1_polynomial, tau1_polynomial_from_goal, tau1_roots
 import numpy as np
 
 # The shortest gap the search considers (the solver's limit, MIN_SEGMENT in
@@ -90,7 +90,11 @@ def optimal_passage_times(points, deltas, v0, a0):
 
 
 def _one_via(points, deltas, v0, a0):
-    coefficients = tau1_polynomial(points[0], points[2], points[1], v0, a0)
+    # A via point nearer the goal than the start: the polynomial in 1 - tau,
+    # whose roots near 0 are resolved (tau1_polynomial_from_goal).
+    from_goal = deltas[1] @ deltas[1] < (points[1] - points[0]) @ (points[1] - points[0])
+    coefficients = (tau1_polynomial_from_goal if from_goal else tau1_polynomial)(
+        points[0], points[2], points[1], v0, a0)
     values = coefficients.tolist()   # (Python floats: cheaper for these 11 values)
     if not (all(map(isfinite, values)) and any(values)):
         # (every product under- or overflowed: magnitudes 1e150 apart)
@@ -98,6 +102,8 @@ def _one_via(points, deltas, v0, a0):
                             'via point, goal and start state differ by too many orders of '
                             'magnitude')
     roots = tau1_roots(coefficients)
+    if from_goal:
+        roots = 1.0 - roots[::-1]
     if roots.size == 1:
         return roots
     if not roots.size:  # not seen; the polynomial changes sign on (0, 1)

@@ -8,7 +8,7 @@ from math import comb
 
 import numpy as np
 
-__all__ = ['tau1_polynomial', 'tau1_roots']
+__all__ = ['tau1_polynomial', 'tau1_polynomial_from_goal', 'tau1_roots']
 
 
 def tau1_polynomial(start, goal, via, start_velocity=None, start_acceleration=None,
@@ -50,6 +50,39 @@ def tau1_polynomial(start, goal, via, start_velocity=None, start_acceleration=No
     return product / 20.0
 
 
+def tau1_polynomial_from_goal(start, goal, via, start_velocity=None, start_acceleration=None,
+                              duration=1.0):
+    """
+    Return ``tau1_polynomial`` in ``sigma = 1 - tau``, negated: roots in (0, 1) are 1 - tau_1.
+
+    For a via point beside the goal. There ``via - start`` and ``goal -
+    start`` nearly coincide, and ``tau1_polynomial``'s coefficients, each a
+    sum of products of the two, cancel to the size of ``|via - goal|^2``:
+    the root near 1 is lost (for a via point 1e-6 from the goal of a 1 m
+    movement the passage time came out 4e-6 off; 1e-8 from it, no root was
+    found). Here the data are ``f`` and ``e = via - goal`` (taken from the
+    inputs directly), ``v = f + e`` substituted in V and P, and ``tau = 1 -
+    sigma`` in their coefficients, both in exact integer arithmetic: the
+    polynomial's low-order coefficients come from ``e`` itself. Negated so
+    that, like ``tau1_polynomial``, it is positive at 0 (``20 |e|^2``) and
+    negative at 1 (``-20 |via - start|^2``); divided by 20 likewise.
+    """
+    start = np.asarray(start, dtype=float)
+    data = np.zeros((4, start.shape[0]))
+    data[0] = np.asarray(goal, dtype=float) - start
+    data[1] = np.asarray(via, dtype=float) - np.asarray(goal, dtype=float)
+    if start_velocity is not None:
+        data[2] = np.asarray(start_velocity, dtype=float) * duration
+    if start_acceleration is not None:
+        data[3] = np.asarray(start_acceleration, dtype=float) * duration ** 2
+    velocity = _GOAL_VELOCITY @ data
+    jump = _GOAL_JUMP @ data
+    product = np.convolve(velocity[:, 0], jump[:, 0])
+    for axis in range(1, data.shape[1]):
+        product += np.convolve(velocity[:, axis], jump[:, axis])
+    return product / -20.0
+
+
 # Rows: powers of tau 0..5; columns: f, v, u, w.
 _VIA_VELOCITY = np.array([
     [0, 10, 0, 0], [0, -20, -6, 0], [0, 0, 16, -1],
@@ -57,6 +90,18 @@ _VIA_VELOCITY = np.array([
 _VIA_JUMP = np.array([
     [0, 2, 0, 0], [0, 0, -2, 0], [0, 0, 0, -1],
     [-20, 0, 12, 3], [30, 0, -16, -3], [-12, 0, 6, 1]], dtype=float)
+
+
+def _from_goal(table):
+    """Rows: powers of sigma = 1 - tau; columns: f, e = v - f, u, w (exact integers)."""
+    reflect = np.array([[comb(k, j) * (-1.0) ** j for k in range(6)] for j in range(6)])
+    substitute = np.eye(4)
+    substitute[1, 0] = 1.0   # v = f + e
+    return reflect @ table @ substitute
+
+
+_GOAL_VELOCITY = _from_goal(_VIA_VELOCITY)
+_GOAL_JUMP = _from_goal(_VIA_JUMP)
 
 
 def tau1_roots(coefficients):

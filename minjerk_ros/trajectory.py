@@ -41,6 +41,7 @@ MIN_SEGMENT = 1e-6
 # velocity-acceleration solve (cheaper, and as accurate there).
 _SHORTCUT_SEGMENT = 0.05
 _DENSE_SEGMENT = 1e-3
+_DENSE_LAST = 0.2
 # (A gap given as exactly MIN_SEGMENT of the duration may come out a few
 # ulps shorter after division by the duration.)
 _MIN_STEP = MIN_SEGMENT * (1.0 - 1e-9)
@@ -151,10 +152,14 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
             coefficients = segment_coefficients(offsets, velocities, accelerations, steps)
             cost = exact_cost(coefficients, steps)
         else:
-            # (LAPACK's dense solve where no segment is short: cheaper for few
-            # via points, and as accurate there.)
+            # (LAPACK's dense solve where no segment is short and the last is
+            # long: cheaper for few via points, and as accurate there. Its
+            # error grows as the last segment's length cubed shrinks: 1e-12
+            # of the cost at 0.02 of the duration, 1e-9 at 1e-3, where the
+            # knot-by-knot solve stays at 1e-15.)
             states = knot_derivatives(steps[None], deltas, v0, a0,
-                                      dense=shortest >= _DENSE_SEGMENT)
+                                      dense=shortest >= _DENSE_SEGMENT
+                                      and float(steps[-1]) >= _DENSE_LAST)
             coefficients = coefficients_from_derivatives(offsets, states[0], steps)
             cost = float(costs_from_derivatives(steps[None], states)[0])
         physical_cost = cost * (scale / duration ** 2.5) ** 2
