@@ -84,6 +84,29 @@ class Trajectory:
         self._rows = None     # evaluation tables, built at the first evaluation
         self._tables = None
 
+    @classmethod
+    def _owned(cls, knots, steps, coefficients, cost, start, goal, via_points,
+               start_velocity, start_acceleration):
+        """
+        Build from float arrays that nothing else refers to, without copying them.
+
+        For ``trajectory.plan``'s closed-form straight movement, whose whole
+        cost is a few microseconds: the arrays are made read-only, not copied.
+        """
+        self = cls.__new__(cls)
+        for array in (knots, steps, coefficients, start, goal, via_points, start_velocity,
+                      start_acceleration):
+            array.flags.writeable = False
+        self._knots, self._steps, self._coefficients = knots, steps, coefficients
+        self._cost = cost
+        self._start, self._goal, self._via_points = start, goal, via_points
+        self._start_velocity, self._start_acceleration = start_velocity, start_acceleration
+        self._end = float(knots[-1])
+        self._peaks = {}
+        self._rows = None
+        self._tables = None
+        return self
+
     def _build_tables(self):
         """Build the Python-float tables; return rows (see the module docstring)."""
         knots, steps, dim = self._knots, self._steps, self._goal.shape[0]

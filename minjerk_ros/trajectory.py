@@ -79,6 +79,11 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
         If any argument is malformed or the request cannot be represented.
 
     """
+    if via_times is None and (via_points is None or (
+            type(via_points) in (tuple, list) and not via_points)):
+        straight = _straight(start, goal, duration, start_velocity, start_acceleration)
+        if straight is not None:
+            return straight
     start = _point('start', start)
     dim = start.shape[0]
     goal = _point('goal', goal, dim)
@@ -143,10 +148,7 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
             if via_times is not None and shortest < _MIN_STEP:
                 _refuse_short_segment(via_times, steps, duration)
         if n == 0:
-            velocities = np.stack([v0, np.zeros(dim)])
-            accelerations = np.stack([a0, np.zeros(dim)])
-            coefficients = segment_coefficients(offsets, velocities, accelerations, steps)
-            cost = exact_cost(coefficients, steps)
+            coefficients, cost = _straight_coefficients(offsets[1], v0, a0)
         elif n == 1 and shortest >= _SHORTCUT_SEGMENT:
             velocities, accelerations = one_via_states(steps, offsets, v0, a0)
             coefficients = segment_coefficients(offsets, velocities, accelerations, steps)
@@ -172,6 +174,102 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
             f'(duration={float(duration)!r}, start={shown(start)}, goal={shown(goal)})')
     return Trajectory(knots, coefficients, physical_cost, start, goal, vias,
                       velocity0, acceleration0)
+
+
+# --- no via points: closed form ------------------------------------------------
+
+def _straight_coefficients(distance, u, w):
+    """
+    Return the quintic's coefficients ``(1, 6, dim)`` on [0, 1] and its cost there.
+
+    From position 0 with velocity ``u`` and acceleration ``w`` (in units of
+    the duration) to ``distance`` at rest: c = (0, u, w/2, 10 d - 6 u - 3w/2,
+    -15 d + 8 u + 3w/2, 6 d - 3 u - w/2). Its cost, the integral of
+    (6 c3 + 24 c4 s + 60 c5 s^2)^2, is the sum of squares of the jerk
+    Gram matrix's Cholesky factor times (c3, c4, c5) (6 c3 + 12 c4 + 20 c5
+    = -w, 2 c4 + 5 c5 = u + w/2): w^2 + 12 (u + w/2)^2 + 20 (6 d - 3 u -
+    w/2)^2, with no cancellation (720 d^2 at rest).
+    """
+    half = 0.5 * w
+    c5 = 6.0 * distance - 3.0 * u - half
+    coefficients = np.stack([np.zeros_like(u), u, half, 10.0 * distance - 6.0 * u - 3.0 * half,
+                             -15.0 * distance + 8.0 * u + 3.0 * half, c5])[None]
+    slope = u + half
+    return coefficients, float((w * w + 12.0 * slope * slope + 20.0 * c5 * c5).sum())
+
+
+def _clean_floats(value):
+    """Return ``value`` as a list of 1 to MAX_DIM finite floats, or None if it is anything else."""
+    kind = type(value)
+    if kind is list or kind is tuple:
+        if not 1 <= len(value) <= MAX_DIM:
+            return None
+        for x in value:
+            if type(x) is not float and type(x) is not int:
+                return None
+        try:
+            numbers = [float(x) for x in value]
+        except OverflowError:   # (an int beyond the doubles: the general path names it)
+            return None
+    elif kind is np.ndarray and value.dtype == np.float64 and value.ndim == 1 \
+            and 1 <= value.shape[0] <= MAX_DIM:
+        numbers = value.tolist()
+    else:
+        return None
+    for x in numbers:
+        if not -_PLAIN < x < _PLAIN:
+            return None
+    return numbers
+
+
+def _straight(start, goal, duration, start_velocity, start_acceleration):
+    """
+    Plan a movement without via points in closed form; None to leave it to plan()'s checks.
+
+    Only plain inputs (lists, tuples or float arrays of finite numbers of
+    moderate size, a duration between 1e-30 and 1e30 s): every other input,
+    valid or not, takes the general path, which validates it. The curve and
+    cost are the general path's (_straight_coefficients) in Python floats.
+    """
+    if type(duration) is not float and type(duration) is not int:
+        return None
+    duration = float(duration)
+    if not 1e-30 < duration < 1e30:
+        return None
+    p0, p1 = _clean_floats(start), _clean_floats(goal)
+    if p0 is None or p1 is None or len(p1) != len(p0):
+        return None
+    dim = len(p0)
+    v0 = [0.0] * dim if start_velocity is None else _clean_floats(start_velocity)
+    a0 = [0.0] * dim if start_acceleration is None else _clean_floats(start_acceleration)
+    if v0 is None or a0 is None or len(v0) != dim or len(a0) != dim:
+        return None
+    t2 = duration * duration
+    rows = [[], [], [], [], [], []]
+    cost = 0.0
+    for x0, x1, v, a in zip(p0, p1, v0, a0):
+        d, u, w = x1 - x0, v * duration, a * t2
+        half = 0.5 * w
+        c5 = 6.0 * d - 3.0 * u - half
+        slope = u + half
+        cost += w * w + 12.0 * slope * slope + 20.0 * c5 * c5
+        rows[0].append(x0)
+        rows[1].append(u)
+        rows[2].append(half)
+        rows[3].append(10.0 * d - 6.0 * u - 3.0 * half)
+        rows[4].append(-15.0 * d + 8.0 * u + 3.0 * half)
+        rows[5].append(c5)
+    cost /= t2 * t2 * duration
+    if not isfinite(cost):
+        return None
+    return Trajectory._owned(np.array([0.0, duration]), np.array([duration]), np.array([rows]),
+                             cost, np.array(p0), np.array(p1), np.empty((0, dim)),
+                             np.array(v0), np.array(a0))
+
+
+# (Inputs beyond this size take the general path, whose normalisation keeps
+# their squares and products representable.)
+_PLAIN = 1e100
 
 
 # --- validation --------------------------------------------------------------
