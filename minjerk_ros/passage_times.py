@@ -266,7 +266,7 @@ def _subset_timing(points, deltas, v0, a0):
         slope = (x * d1).sum(axis=1)
         curve = (d1 * d1 + x * d2).sum(axis=1)
         step = np.where(curve > 0.0, slope / np.where(curve > 0.0, curve, 1.0), 0.0)
-        s = np.clip(s - step, 0.02, 0.98)
+        s = np.clip(s - step, 1e-9, 1.0 - 1e-9)
     times = np.concatenate([[0.0], taus, [1.0]])
     full = np.empty(n)
     full[knots[1:-1] - 1] = taus
@@ -313,7 +313,10 @@ _USE_SUBSET = True
 _BESIDE_START = 0.05
 _INHERITED_MARGIN = 4.0
 _ROUGH_ITERATIONS = 60
-_SUBSET_GRID = np.linspace(0.02, 0.98, 25)
+# (Geometric near both ends: a left-out via point beside a kept one is
+# passed a tiny fraction of the segment from it.)
+_SUBSET_GRID = np.concatenate([10.0 ** np.linspace(-7.0, -1.75, 8), np.linspace(0.02, 0.98, 25),
+                               1.0 - 10.0 ** np.linspace(-1.75, -7.0, 8)])
 
 
 def _refuse_boundary(gaps):

@@ -1,0 +1,196 @@
+"""
+plan() against answers known without trusting it, at scale.
+
+Free passage times: via points on an unconstrained optimum (the straight
+line from rest, the quintic from a moving state), at every spacing the
+issue names, 1 to 100 via points, 1 to 3 axes; symmetric problems (scaled,
+translated, rotated, slowed down, run backwards) whose costs are related
+exactly. Fixed passage times: scipy's ``make_interp_spline(k=5)`` with the
+end derivatives (the same piecewise quintic, C4 at the via points), and
+mirror pairs beside the start and beside the goal against the 50-digit
+solve. Deterministic: numpy generators with fixed seeds.
+"""
+
+from known_optima import quintic_problem, representable, SPACINGS, straight_problem
+from minjerk_ros.trajectory import plan, PlanningError
+import numpy as np
+import pytest
+from reference_solver import evaluate_mp, solve_fixed_mp
+from scipy.interpolate import make_interp_spline
+
+pytestmark = pytest.mark.filterwarnings('error')
+
+# Round-off in the cost: the planner's optimum may cost no more than this
+# (relative) above the known one, and never measurably less.
+COST_TOLERANCE = 1e-9
+COUNTS = (1, 2, 3, 4, 5, 7, 10, 20)
+
+
+def _problems(family, seed, count):
+    make = straight_problem if family == 'straight' else quintic_problem
+    rng = np.random.default_rng(seed)
+    made = 0
+    while made < count:
+        n = int(rng.choice(COUNTS))
+        spacing = SPACINGS[made % len(SPACINGS)]
+        problem, cost, times = make(rng, n, spacing, int(rng.integers(1, 4)))
+        if representable(problem, times):
+            made += 1
+            yield f'{family} n={n} {spacing}', problem, cost, times
+
+
+def _check_known(label, problem, cost):
+    start, goal, duration, vias, kwargs = problem
+    try:
+        traj = plan(start, goal, duration, vias, **kwargs)
+    except PlanningError as error:
+        pytest.fail(f'{label}: refused ({error})')
+    ratio = traj.cost() / cost - 1.0
+    assert -COST_TOLERANCE <= ratio <= COST_TOLERANCE, f'{label}: cost {ratio:.3g} off'
+    np.testing.assert_allclose(traj.position(traj.via_times), vias, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_via_points_on_the_straight_line_cost_the_straight_line(seed):
+    for label, problem, cost, _ in _problems('straight', 100 + seed, 40):
+        _check_known(label, problem, cost)
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_via_points_on_the_free_quintic_of_a_moving_start_cost_that_quintic(seed):
+    for label, problem, cost, _ in _problems('quintic', 200 + seed, 40):
+        _check_known(label, problem, cost)
+
+
+@pytest.mark.parametrize('family, count, spacing', [
+    ('straight', 50, 'even'), ('straight', 100, 'random'), ('straight', 100, 'clusters'),
+    ('quintic', 50, 'beside start'), ('quintic', 100, 'even'), ('quintic', 100, 'random')])
+def test_long_runs_of_via_points_on_known_optima(family, count, spacing):
+    make = straight_problem if family == 'straight' else quintic_problem
+    rng = np.random.default_rng(count)
+    problem, cost, times = make(rng, count, spacing, 2)
+    assert representable(problem, times)
+    _check_known(f'{family} n={count} {spacing}', problem, cost)
+
+
+def test_the_issue_cases_reach_their_known_optima():
+    # Ten collinear via points from 0 to 1: the straight line, 720.
+    traj = plan([0.0], [1.0], 1.0, [[0.06], [0.13], [0.21], [0.53], [0.54], [0.55], [0.77],
+                                    [0.8], [0.87], [0.98]])
+    assert traj.cost() == pytest.approx(720.0, rel=COST_TOLERANCE)
+    # A via point beside the goal: the straight line too.
+    for offset in (1e-6, 1e-8):
+        traj = plan([0.0], [1.0], 1.0, [[1.0 - offset]])
+        assert traj.cost() == pytest.approx(720.0, rel=COST_TOLERANCE)
+    # Evenly spaced along a line, 100 of them: the straight line.
+    line = np.linspace(0.0, 1.0, 102)[1:-1, None] * np.array([[1.0, 0.5]])
+    traj = plan([0.0, 0.0], [1.0, 0.5], 2.0, line)
+    assert traj.cost() == pytest.approx(720.0 * 1.25 / 2.0 ** 5, rel=COST_TOLERANCE)
+
+
+# --- symmetries -------------------------------------------------------------------
+
+def _random_problem(rng, n, dim, moving):
+    start, goal = rng.uniform(-0.5, 0.5, dim), rng.uniform(-0.5, 0.5, dim)
+    vias = rng.uniform(-0.5, 0.5, (n, dim))
+    kwargs = {}
+    if moving:
+        kwargs = {'start_velocity': rng.uniform(-0.5, 0.5, dim),
+                  'start_acceleration': rng.uniform(-2.0, 2.0, dim)}
+    return start, goal, float(rng.uniform(0.5, 3.0)), vias, kwargs
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_scaled_translated_rotated_and_slowed_copies_cost_exactly_as_much_more(seed):
+    # x -> a R x + b, t -> lam t: the cost scales by a^2 / lam^5 and the
+    # passage times by lam, whatever the optimum is.
+    rng = np.random.default_rng(300 + seed)
+    for case in range(12):
+        dim = 1 + case % 3
+        start, goal, duration, vias, kwargs = _random_problem(rng, 2 + case % 4, dim,
+                                                              case % 2 == 1)
+        try:
+            base = plan(start, goal, duration, vias, **kwargs)
+        except PlanningError:
+            continue   # (a segment below 1e-6: checked elsewhere)
+        size, lam = float(rng.uniform(0.3, 3.0)), float(rng.uniform(0.3, 3.0))
+        rotation = np.linalg.qr(rng.normal(size=(dim, dim)))[0]
+        shift = rng.uniform(-2.0, 2.0, dim)
+
+        def moved(points):
+            return size * np.asarray(points) @ rotation.T + shift
+
+        moved_kwargs = {key: size * np.asarray(value) @ rotation.T
+                        / lam ** (1 if key == 'start_velocity' else 2)
+                        for key, value in kwargs.items()}
+        copy = plan(moved(start), moved(goal), lam * duration, moved(vias), **moved_kwargs)
+        assert copy.cost() == pytest.approx(base.cost() * size ** 2 / lam ** 5,
+                                            rel=COST_TOLERANCE)
+
+
+@pytest.mark.parametrize('seed', range(3))
+def test_a_movement_run_backwards_costs_the_same(seed):
+    # From rest to rest, t -> T - t maps the optimum through the via points
+    # to the optimum through them in reverse order.
+    rng = np.random.default_rng(400 + seed)
+    for case in range(10):
+        start, goal, duration, vias, _ = _random_problem(rng, 2 + case % 5, 1 + case % 3, False)
+        try:
+            forward = plan(start, goal, duration, vias)
+        except PlanningError:
+            continue
+        backward = plan(goal, start, duration, vias[::-1])
+        assert backward.cost() == pytest.approx(forward.cost(), rel=COST_TOLERANCE)
+        np.testing.assert_allclose(backward.via_times, duration - forward.via_times[::-1],
+                                   rtol=0, atol=1e-6 * duration)
+
+
+# --- fixed passage times -----------------------------------------------------------
+
+def _spline(traj):
+    """scipy's quintic interpolating spline with the plan's end derivatives."""
+    knots = traj.breakpoints
+    points = np.vstack([traj.start, traj.via_points, traj.goal])
+    rest = np.zeros(traj.dim)
+    return make_interp_spline(knots, points, k=5, bc_type=(
+        [(1, traj.start_velocity), (2, traj.start_acceleration)], [(1, rest), (2, rest)]))
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_fixed_times_are_scipys_quintic_interpolating_spline(seed):
+    rng = np.random.default_rng(500 + seed)
+    for case in range(25):
+        n, dim = int(rng.integers(1, 30)), int(rng.integers(1, 4))
+        start, goal, duration, vias, kwargs = _random_problem(rng, n, dim, case % 2 == 0)
+        gaps = rng.uniform(0.2, 1.0, n + 1)
+        times = np.cumsum(gaps / gaps.sum())[:-1] * duration
+        traj = plan(start, goal, duration, vias, via_times=times, **kwargs)
+        reference = _spline(traj)
+        t = np.linspace(0.0, duration, 401)
+        for order in range(4):
+            exact = reference(t, order)
+            error = np.abs(traj.derivative(t, order) - exact).max() / np.abs(exact).max()
+            assert error <= 1e-9, (case, order, error)
+
+
+@pytest.mark.parametrize('fraction', [1e-3, 1e-2, 0.04, 0.1])
+def test_fixed_times_beside_the_goal_are_as_accurate_as_beside_the_start(fraction):
+    # The mirror pair: a via point 'fraction' of the duration after the start
+    # and before the goal, each against the same problem in 50 digits.
+    errors = []
+    for time in (fraction, 1.0 - fraction):
+        traj = plan([0.0], [1.0], 1.0, [[2.0]], via_times=[time])
+        knots, coefficients, cost = solve_fixed_mp([0.0], [1.0], [[2.0]], [time], 1.0)
+        worst = 0.0
+        for k in range(2):
+            t0, t1 = traj.breakpoints[k], traj.breakpoints[k + 1]
+            for order in range(4):
+                s = np.linspace(1e-3, 1 - 1e-3, 7)
+                exact = np.array([evaluate_mp(knots, coefficients, k, x, order)[0] for x in s])
+                mine = traj.derivative(t0 + (t1 - t0) * s, order)[:, 0]
+                scale = max(abs(evaluate_mp(knots, coefficients, j, x, order)[0])
+                            for j in range(2) for x in (0.0, 0.5, 1.0))
+                worst = max(worst, np.abs(mine - exact).max() / scale)
+        assert traj.cost() == pytest.approx(float(cost), rel=1e-14)
+        errors.append(worst)
+    assert max(errors) <= 2e-13, errors
