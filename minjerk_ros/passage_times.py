@@ -157,7 +157,7 @@ def _search(points, deltas, v0, a0, rough=False):
     candidates = np.concatenate([candidates, reseeded])
     logs = np.concatenate([logs, np.log(reseeded)])
     cost = np.concatenate([cost, np.where(np.isfinite(more), more, np.inf)])
-    picked = _distinct_best(logs, cost, 1 if rough else _BASINS.get(n, _MANY_BASINS))
+    picked = _distinct_best(logs, cost, _BASINS.get(n, 1 if rough else _MANY_BASINS))
     if not picked:
         raise PlanningError('no finite-cost passage times exist for this movement '
                             '(the request is beyond floating-point range)')
@@ -478,6 +478,7 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False, protected=(),
     z = np.log(gaps)
     step = np.zeros_like(z)
     slack = np.zeros(count, dtype=int)
+    blocks = [None] * count
     step_size = [0.0] * count
     certified = [False] * count
     factor = [1.0] * count
@@ -503,9 +504,11 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False, protected=(),
         if need:
             rows = _rows(need, count)
             slack[rows] = np.argmax(gaps[rows], axis=1)
-            step[rows], at_floor = _newton_step(
+            step[rows], at_floor, found = _newton_step(
                 gaps[rows], states[rows], gradient[rows], deltas, slack[rows],
                 None if inverse is None else inverse[rows])
+            for i, block in zip(need, found):
+                blocks[i] = block
             for i, size, floor in zip(need, np.abs(step[rows]).max(axis=1).tolist(),
                                       at_floor.tolist()):
                 step_size[i] = 0.0 if floor else size
@@ -524,6 +527,20 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False, protected=(),
         t_gaps, t_states, t_cost, t_gradient, t_inverse = _evaluate(trial, deltas, v0, a0,
                                                                     slack[rows])
         trial = np.log(t_gaps)
+        stiff = [k for k, i in enumerate(active) if blocks[i] is not None]
+        if stiff:
+            # The stiff coordinates back on their valley floor: where that
+            # is cheaper, it is the trial point.
+            again = _corrected(trial[stiff], t_gaps[stiff], t_gradient[stiff],
+                               slack[rows][stiff], [blocks[active[k]] for k in stiff])
+            c_gaps, c_states, c_cost, c_gradient, c_inverse = _evaluate(
+                again, deltas, v0, a0, slack[rows][stiff])
+            for j, k in enumerate(stiff):
+                if c_cost[j] < t_cost[k] and c_gaps[j].min() >= MIN_GAP:
+                    trial[k], t_gaps[k], t_states[k] = np.log(c_gaps[j]), c_gaps[j], c_states[j]
+                    t_cost[k], t_gradient[k] = c_cost[j], c_gradient[j]
+                    if t_inverse is not None:
+                        t_inverse[k] = c_inverse[j]
         t_residual = stationarity(t_gaps, t_cost, t_gradient).tolist()
         t_costs = t_cost.tolist()
         inside = (t_gaps.min(axis=1) >= MIN_GAP).tolist()
@@ -673,7 +690,51 @@ def _newton_step(gaps, states, gradient, deltas, slack, inverse=None):
     moved = np.abs(np.cumsum(change[:, :-1], axis=1))
     times = np.cumsum(gaps[:, :-1], axis=1)
     at_floor = definite & (moved <= (_FLOOR_ULPS * np.finfo(float).eps) * times).all(axis=1)
-    return step, at_floor
+    return step, at_floor, _stiff_blocks(curvature, slack)
+
+
+def _stiff_blocks(curvature, slack):
+    """
+    Per row, the coordinates far stiffer than the rest and the inverse of their block (or None).
+
+    A gap far shorter than its neighbours next to a moving start or a
+    neighbouring via point has a valley so narrow that Newton steps along
+    the others leave it: after each trial step these coordinates are put
+    back on the valley floor (_corrected).
+    """
+    blocks = []
+    for row, matrix in enumerate(curvature):
+        diagonal = np.abs(np.diagonal(matrix)).copy()
+        diagonal[slack[row]] = 0.0
+        typical = np.delete(diagonal, slack[row]).min()
+        stiff = np.flatnonzero(diagonal > _STIFF * max(typical, 1e-300))
+        if not stiff.size or stiff.size == len(diagonal) - 1:
+            blocks.append(None)
+            continue
+        block = matrix[np.ix_(stiff, stiff)]
+        try:
+            blocks.append((stiff, np.linalg.inv(block)))
+        except np.linalg.LinAlgError:
+            blocks.append(None)
+    return blocks
+
+
+_STIFF = 1e6
+
+
+def _corrected(z, gaps, gradient, slack, blocks):
+    """Return ``z`` with each row's stiff coordinates moved by a Newton step of their block."""
+    after = np.zeros_like(gaps)
+    after[:, :-1] = np.cumsum(gradient[:, ::-1], axis=1)[:, ::-1]
+    rows = np.arange(len(z))
+    log_gradient = gaps * (after - after[rows, slack][:, None])
+    moved = z.copy()
+    for row, block in enumerate(blocks):
+        if block is not None:
+            stiff, inverse = block
+            step = inverse @ log_gradient[row, stiff]
+            moved[row, stiff] -= np.clip(step, -_MAX_STEP, _MAX_STEP)
+    return moved
 
 
 # Certificate at the rounding floor: the Newton step moves no passage time
