@@ -105,13 +105,48 @@ def _one_via(points, deltas, v0, a0):
     if from_goal:
         roots = 1.0 - roots[::-1]
     if roots.size == 1:
-        return roots
+        return _polished(roots, deltas, v0, a0)
     if not roots.size:  # not seen; the polynomial changes sign on (0, 1)
         raise PlanningError('no admissible passage time found for the via point')
     inside = np.clip(roots, MIN_GAP, 1.0 - MIN_GAP)
     steps = np.stack([inside, 1.0 - inside], axis=1)
     cost, _ = evaluate(steps, deltas, v0, a0)
-    return roots[[np.argmin(cost)]]
+    return _polished(roots[[np.argmin(cost)]], deltas, v0, a0)
+
+
+def _polished(tau, deltas, v0, a0):
+    """
+    Refine a root of the tau_1 polynomial by Newton steps on the cost itself.
+
+    Beside a moving start (or the goal) the cost is so stiff in tau that the
+    polynomial's root, good to a relative 1e-12 there, costs 1e-7 more than
+    the optimum: at most three Newton steps on d cost / d tau and its second
+    derivative from the knot-by-knot solve, kept while the cost decreases.
+    """
+    value = float(tau[0])
+    if min(value, 1.0 - value) >= _POLISH_BELOW:
+        return tau
+    steps = np.array([[value, 1.0 - value]])
+    states = knot_derivatives(steps, deltas, v0, a0)
+    cost = costs_from_derivatives(steps, states)[0]
+    for _ in range(3):
+        gradient = gradient_from_derivatives(steps, states)
+        curvature = cost_hessian(steps, states, state_sensitivities(steps, deltas, states))[0, 0, 0]
+        if not curvature > 0.0:
+            break
+        trial = value - float(gradient[0, 0]) / curvature
+        if not MIN_GAP <= trial <= 1.0 - MIN_GAP or trial == value:
+            break
+        trial_steps = np.array([[trial, 1.0 - trial]])
+        trial_states = knot_derivatives(trial_steps, deltas, v0, a0)
+        trial_cost = costs_from_derivatives(trial_steps, trial_states)[0]
+        if not trial_cost < cost:
+            break
+        value, steps, states, cost = trial, trial_steps, trial_states, trial_cost
+    return np.array([value])
+
+
+_POLISH_BELOW = 1e-3
 
 
 def _search(points, deltas, v0, a0, rough=False):
