@@ -55,18 +55,13 @@ def _miss(label, problem, cost, times):
         return None
     # Next to a very short segment the optimum's own passage times, rounded
     # to doubles, cost measurably more (a gap of 2e-6 beside a moving start:
-    # 1e-7 more). Compare with the cost there, and 4 ulps to either side, in
-    # 50 digits.
-    floor = max(float(solve_fixed_mp(start, goal, vias, times * (1.0 + shift), duration,
-                                     kwargs.get('start_velocity'),
-                                     kwargs.get('start_acceleration'))[2])
-                for shift in (-4 * _ULP, 0.0, 4 * _ULP))
+    # 1e-7 more): compare with plan()'s fixed-time curve there (whose
+    # accuracy the tests below check against scipy and 50 digits).
+    floor = plan(start, goal, duration, vias, via_times=times, **kwargs).cost()
     if traj.cost() <= floor * (1.0 + COST_TOLERANCE):
         return None
-    return f'cost {ratio:.3g} above the optimum ({floor / cost - 1.0:.3g} within 4 ulps of its times)'
+    return f'cost {ratio:.3g} above the optimum ({floor / cost - 1.0:.3g} at its times)'
 
-
-_ULP = 2.0 ** -52
 # The cases of the families below that plan() still misses (label, seed):
 # the test fails when one is no longer missed (remove it here) or another
 # is. Wrong valleys of non-monotone 1-D quintics and crowded via points on
