@@ -10,7 +10,9 @@ Each row plans random 2-axis movements (fixed seed, via points drawn in a
 percentile wall time per plan() call, and the median CPU time of the
 process (less disturbed when other programs share the cores). "crowded"
 rows put a second via point 0.1 mm beside the first. Evaluation throughput is
-position + velocity at 10 000 times, in samples per second.
+position + velocity at 10 000 times, in samples per second. A second table
+puts the fixed-passage-time rows beside scipy's ``make_interp_spline(k=5)``
+on the same data (the same curve), timed in the same run.
 
 ``--tree DIR`` compares another checkout with this one (for a before/after
 table: ``git archive <commit> | tar -x -C DIR``): both are imported into this
@@ -80,6 +82,31 @@ def time_pair(plans, vias, repeats, moving=False, fixed_times=False, crowded=Fal
     return cpu
 
 
+def time_splines(vias, repeats):
+    """
+    Return CPU times in seconds of scipy's ``make_interp_spline(k=5)`` on the fixed-times data.
+
+    The same cases as ``time_plans(..., fixed_times=True)``: knots at the
+    evenly spaced passage times, the start state and the goal at rest as
+    end derivatives (the curve plan() computes for fixed passage times).
+    """
+    from scipy.interpolate import make_interp_spline
+
+    rng = np.random.default_rng(2026 + vias)
+    cases = list(_cases(rng, vias, repeats))
+    cpu = []
+    for index, (start, goal, duration, points, _) in enumerate(cases):
+        knots = np.linspace(0, duration, vias + 2)
+        data = np.vstack([start, points, goal])
+        rest = np.zeros(2)
+        begin = time.process_time()
+        make_interp_spline(knots, data, k=5, bc_type=([(1, rest), (2, rest)],
+                                                      [(1, rest), (2, rest)]))
+        if index >= 2:   # (the first two warm caches, as in time_plans)
+            cpu.append(time.process_time() - begin)
+    return np.array(cpu)
+
+
 def load_plan(tree):
     """Import ``minjerk_ros.trajectory.plan`` from checkout ``tree`` (modules then forgotten)."""
     def forget():
@@ -108,7 +135,8 @@ def evaluation_rate(plan, vias, repeats=50):
 
 
 ROWS = [  # label, via points, moving start, fixed times, crowded, repeats divisor
-    ('0 (straight)', 0, False, False, False, 1), ('1', 1, False, False, False, 1),
+    ('0 (straight)', 0, False, False, False, 1),
+    ('0, moving start (a stop)', 0, True, False, False, 1), ('1', 1, False, False, False, 1),
     ('1, moving start', 1, True, False, False, 1), ('1, fixed time', 1, False, True, False, 1),
     ('2', 2, False, False, False, 1), ('2, crowded (0.1 mm pair)', 2, False, False, True, 1),
     ('3', 3, False, False, False, 1), ('3, fixed times', 3, False, True, False, 1),
@@ -139,6 +167,7 @@ def main(argv=None):
         print()
         print('| via points | plan() median | plan() p95 | CPU median | evaluation (pos+vel) |')
         print('|---|---:|---:|---:|---:|')
+        fixed_cpu = {}
         for label, vias, moving, fixed, crowded, divisor in ROWS:
             if vias > args.max_vias:
                 continue
@@ -149,6 +178,15 @@ def main(argv=None):
             rate_text = f'{rate / 1e6:.1f} M samples/s' if rate else ''
             print(f'| {label} | {np.median(wall):,.2f} ms | {np.percentile(wall, 95):,.2f} ms '
                   f'| {np.median(cpu):,.2f} ms | {rate_text} |', flush=True)
+            if fixed and vias >= 3:
+                fixed_cpu[vias] = np.median(cpu)
+        print()
+        print('| fixed passage times, via points | plan() CPU median '
+              '| scipy make_interp_spline(k=5) CPU median | ratio |')
+        print('|---|---:|---:|---:|')
+        for vias, plan_cpu in fixed_cpu.items():
+            spline = np.median(time_splines(vias, max(12, args.repeats // 10))) * 1e3
+            print(f'| {vias} | {plan_cpu:,.3f} ms | {spline:,.3f} ms | {plan_cpu / spline:.1f} |')
         return
     plans = (load_plan(args.tree), load_plan(here))
     print(f'{header}; before = {os.path.abspath(args.tree)}, now = {os.path.abspath(here)}, '

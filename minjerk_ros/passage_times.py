@@ -17,7 +17,7 @@ Normalised time and lengths throughout (docs/math.md).
 
 from functools import lru_cache
 from itertools import combinations
-from math import isfinite
+from math import inf, isfinite
 
 from minjerk_ros.errors import PlanningError
 from minjerk_ros.fixed_times import coefficients_from_derivatives, cost_hessian, \
@@ -322,9 +322,13 @@ def _profile_timing(deltas, v0, a0):
     """
     chords = _lengths(deltas)
     total = float(chords.sum())
-    direction = deltas[0] / max(chords[0], 1e-300)
+    if not (0.0 < total < inf and chords[0] > 0.0):
+        return None   # (lengths beyond the range of their squares)
+    direction = deltas[0] / chords[0]
     u = float(v0 @ direction) / total
     w = float(a0 @ direction) / total
+    if not (isfinite(u) and isfinite(w)):
+        return None
     # s(t) = u t + w t^2 / 2 + c3 t^3 + c4 t^4 + c5 t^5, s(1) = 1, s'(1) = s''(1) = 0.
     c3 = 10.0 - 6.0 * u - 1.5 * w
     c4 = -15.0 + 8.0 * u + 1.5 * w

@@ -124,7 +124,7 @@ def test_newton_step_is_the_newton_step_of_the_reference_cost(problem, seed):
 
     passage_times._descent_step = capture
     try:
-        step, _ = passage_times._newton_step(gaps, states, gradient, deltas, slack, inverse)
+        step, _, _ = passage_times._newton_step(gaps, states, gradient, deltas, slack, inverse)
     finally:
         passage_times._descent_step = descent
     free = [k for k in range(gaps.shape[1]) if k != slack[0]]
