@@ -5,24 +5,27 @@ The stationarity condition is the chapter's Hamiltonian condition
 ``pi_i . x'(t_i) = 0`` (eq. 5.13). For one via point it is a polynomial in
 tau_1 (``tau1``), whose admissible roots are all compared by cost. For
 several via points the cost is minimised over the segment lengths in
-logarithmic coordinates, where a gap of 1e-6 is as reachable as one of 0.3
-and the stiff valleys of crowded via points are as round as the others:
-candidates (a grid over the simplex, also weighted by the chord lengths, for
-up to three via points, screened by the cheaper velocity-acceleration solve
-where no segment is short; evenly spaced and chord-length timings for more)
-are refined by Newton's method on the analytic gradient, and the least-cost
-result must satisfy the Hamiltonian condition to HAMILTONIAN_TOLERANCE.
+logarithmic coordinates (every gap's log but the largest's, which is what
+the others leave), where a gap of 1e-6 is as reachable as one of 0.3 and a
+short gap is a coordinate of its own: starts (a grid over the simplex, also
+weighted by the chord lengths, for up to three via points, screened by the
+cheaper velocity-acceleration solve where no segment is short; evenly
+spaced and chord-length timings for more; the ballistic first gap of a
+moving start, a minimum-jerk profile along the polygon, and for smooth
+polylines the timing inherited from every other via point's optimum) are
+refined by Newton's method on the analytic gradient and exact Hessian, and
+the least-cost result must be certified stationary (the Hamiltonian
+condition to HAMILTONIAN_TOLERANCE, or a Newton step at the rounding floor).
 Normalised time and lengths throughout (docs/math.md).
 """
-
 from functools import lru_cache
 from itertools import combinations
 from math import inf, isfinite
 
 from minjerk_ros.errors import PlanningError
 from minjerk_ros.fixed_times import coefficients_from_derivatives, cost_hessian, \
-    costs_from_derivatives, dense_inverse, DENSE_VIA_LIMIT, gradient_from_derivatives, knot_derivatives, RELATION_RATES, screen_costs, \
-    state_sensitivities
+    costs_from_derivatives, dense_inverse, DENSE_VIA_LIMIT, gradient_from_derivatives, \
+    knot_derivatives, RELATION_RATES, screen_costs, state_sensitivities
 from minjerk_ros.tau1 import tau1_polynomial, tau1_polynomial_from_goal, tau1_roots
 import numpy as np
 
@@ -131,7 +134,8 @@ def _polished(tau, deltas, v0, a0):
     cost = costs_from_derivatives(steps, states)[0]
     for _ in range(3):
         gradient = gradient_from_derivatives(steps, states)
-        curvature = cost_hessian(steps, states, state_sensitivities(steps, deltas, states))[0, 0, 0]
+        sensitivities = state_sensitivities(steps, deltas, states)
+        curvature = cost_hessian(steps, states, sensitivities)[0, 0, 0]
         if not curvature > 0.0:
             break
         trial = value - float(gradient[0, 0]) / curvature
@@ -238,8 +242,8 @@ def _search(points, deltas, v0, a0, rough=False):
         residual = stationarity(gaps[None], np.array([cost]), gradient[None])[0]
         raise PlanningError(
             f'the passage-time search did not reach a stationary point within its budget '
-            f'({NEWTON_ITERATIONS + _EXTRA_ITERATIONS} Newton iterations; Hamiltonian residual {residual:.2g} > '
-            f'{HAMILTONIAN_TOLERANCE}); give via_times')
+            f'({NEWTON_ITERATIONS + _EXTRA_ITERATIONS} Newton iterations; Hamiltonian '
+            f'residual {residual:.2g} > {HAMILTONIAN_TOLERANCE}); give via_times')
     return np.cumsum(gaps)[:-1]
 
 
@@ -485,28 +489,31 @@ def _distinct_best(logs, cost, count):
 def _newton(z, *evaluated, deltas, v0, a0, abandon=False, protected=(),
             iterations=NEWTON_ITERATIONS, extra=_EXTRA_ITERATIONS):
     """
-    Refine log-gap vectors ``z`` (rows, gaps = softmax(z)) to local minima of the cost.
+    Refine rows of log gaps ``z`` (each row the logs of a timing's gaps) to local minima.
 
     Newton steps on the analytic gradient with the exact Hessian (made
-    positive definite), at most _MAX_STEP per coordinate, shortened until
-    the cost decreases (or, within the cost's round-off, the Hamiltonian
-    residual does); gaps stay at least MIN_GAP. The gauge (z up to a
-    constant) is fixed by keeping the first coordinate. Each iteration is
-    one batched evaluation of the active starts' trial points; the Hessian
-    (the costly part: (n + 1) * dim more right-hand sides) is computed only
-    at accepted points that are neither certified nor stopped. A start is
-    certified stationary when the Hamiltonian residual is below
-    HAMILTONIAN_TOLERANCE, or when the Newton step to the stationary point
-    changes no gap by more than a relative _STEP_TOLERANCE
-    (in the stiffest valleys the residual's round-off floor is above the
-    tolerance: there the point is as stationary as the gaps can be
-    represented). A start also stops when it has joined a cheaper start or
-    its cost can no longer decrease; with ``abandon`` (four or more via
-    points, where the result is a local optimum anyway), once a start is
-    certified every start costlier than it at its current point stops too,
-    but those in ``protected`` (indices of rows of ``z``).
-    ``evaluated``: _evaluate(z), if known. Returns gaps, costs, d cost / d tau
-    and the certificate of every start.
+    positive definite), in the coordinates of _newton_step (the largest gap
+    is the slack), at most _MAX_STEP per coordinate, shortened until the
+    cost decreases (or, within the cost's round-off, the Hamiltonian
+    residual does); gaps stay at least MIN_GAP. After each trial step the
+    stiff coordinates are put back on their valley floor (_corrected). Each
+    iteration is one batched evaluation of the active starts' trial points
+    (two where some are stiff); the Hessian (the costly part: (n + 1) * dim
+    more right-hand sides) is computed only at accepted points that are
+    neither certified nor stopped. A start is certified stationary when the
+    Hamiltonian residual is below HAMILTONIAN_TOLERANCE, or when the Newton
+    step to the stationary point changes no gap by more than a relative
+    _STEP_TOLERANCE, or (a convex model) moves no passage time by more than
+    _FLOOR_ULPS ulps (in the stiffest valleys the residual's round-off floor
+    is above the tolerance: there the point is as stationary as the passage
+    times can be represented). A start also stops when it has joined a
+    cheaper start or its cost can no longer decrease; with ``abandon`` (two
+    or more via points), once a start is certified every start costlier than
+    it at its current point stops too, but those in ``protected`` (indices
+    of rows of ``z``). After ``iterations`` with nothing certified, the
+    cheapest start goes on for up to ``extra`` more. ``evaluated``:
+    _evaluate(z), if known. Returns gaps, costs, d cost / d tau and the
+    certificate of every start.
     """
     # (The bookkeeping of the few starts is in Python lists: numpy calls on
     # arrays of three elements cost more than the arithmetic.)

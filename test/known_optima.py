@@ -92,7 +92,7 @@ def quintic_problem(rng, n, spacing, dim):
 
 
 def _term(t, power, order):
-    """The order-th derivative of t**power at t."""
+    """Return the order-th derivative of t**power at t."""
     if power < order:
         return 0.0
     factor = 1.0

@@ -62,6 +62,7 @@ def _miss(label, problem, cost, times):
         return None
     return f'cost {ratio:.3g} above the optimum ({floor / cost - 1.0:.3g} at its times)'
 
+
 # The cases of the families below that plan() still misses (label, seed):
 # the test fails when one is no longer missed (remove it here) or another
 # is. Wrong valleys of non-monotone 1-D quintics and crowded via points on
@@ -180,7 +181,7 @@ def test_a_movement_run_backwards_costs_the_same(seed):
 # --- fixed passage times -----------------------------------------------------------
 
 def _spline(traj):
-    """scipy's quintic interpolating spline with the plan's end derivatives."""
+    """Return scipy's quintic interpolating spline with the plan's end derivatives."""
     knots = traj.breakpoints
     points = np.vstack([traj.start, traj.via_points, traj.goal])
     rest = np.zeros(traj.dim)

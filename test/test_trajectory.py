@@ -419,7 +419,8 @@ _MANY = np.linspace(0.0, 1.0, 10002)[1:-1]
 
 @pytest.mark.parametrize('kwargs, rule', [
     ({'via_points': np.column_stack([_MANY, _MANY])}, 'via_points has 10000 points'),
-    ({'via_points': [[float(x), 0.1] for x in _MANY] + [[0.2, 'x']]}, 'via_points must be numbers'),
+    ({'via_points': [[float(x), 0.1] for x in _MANY] + [[0.2, 'x']]},
+     'via_points must be numbers'),
     ({'via_points': [[float(x), 0.1] for x in _MANY] + [[0.2]]}, 'via_points must be numbers'),
     ({'via_times': _MANY}, 'via_times must hold one time per via point (1)'),
     ({'via_points': [[0.05 + 0.9 * k / 99, 0.1] for k in range(100)],
@@ -433,8 +434,8 @@ _MANY = np.linspace(0.0, 1.0, 10002)[1:-1]
     ({'start_velocity': list(_MANY)}, 'start_velocity must have 2 components'),
     ({'duration': 'x' * 10000}, 'duration must be a number of seconds'),
 ])
-def test_refusals_of_huge_requests_state_the_rule_first_in_a_few_hundred_characters(kwargs,
-                                                                                     rule):
+def test_refusals_of_huge_requests_state_the_rule_first_in_a_few_hundred_characters(
+        kwargs, rule):
     arguments = {'start': [0.0, 0.0], 'goal': [1.0, 0.3], 'duration': 1.0,
                  'via_points': [[0.1, 0.2]]}
     arguments.update(kwargs)
