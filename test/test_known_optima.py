@@ -35,8 +35,8 @@ def _problems(family, seed, count):
         spacing = SPACINGS[made % len(SPACINGS)]
         problem, cost, times = make(rng, n, spacing, int(rng.integers(1, 4)))
         if representable(problem, times):
+            yield f'{family} #{made} n={n} {spacing}', problem, cost, times
             made += 1
-            yield f'{family} n={n} {spacing}', problem, cost, times
 
 
 def _miss(label, problem, cost, times):
@@ -68,8 +68,8 @@ def _miss(label, problem, cost, times):
 # is. Wrong valleys of non-monotone 1-D quintics and crowded via points on
 # a moving start's quintic; see docs/math.md, "What is guaranteed".
 KNOWN_MISSES = {
-    ('quintic n=5 random', 200), ('quintic n=10 clusters', 204),
-    ('quintic n=7 clusters', 202), ('quintic n=2 pair', 204),
+    ('quintic #24 n=5 random', 200), ('quintic #14 n=7 clusters', 202),
+    ('quintic #20 n=10 clusters', 204), ('quintic #21 n=2 pair', 204),
 }
 
 
