@@ -144,32 +144,40 @@ def knot_derivatives(steps, deltas, v0, a0, dense=False):
     dim = deltas.shape[1]
     if dense and batch == 1 and segments - 1 <= DENSE_VIA_LIMIT:
         return _dense_single(steps, deltas, v0, a0)
-    if batch == 1 and not dense and steps[0, -1] < steps[0, 0]:
-        return _time_reversed(steps, deltas, v0, a0)
     relations = np.zeros((batch, segments, 4, dim))
     relations[:, :, 3] = deltas[None] / steps[:, :, None]
     start = np.broadcast_to(np.stack([v0, a0])[None], (batch, 2, dim))
     return solve_relations(steps, relations, start, dense)
 
 
-def _time_reversed(steps, deltas, v0, a0):
+def curve_derivatives(steps, deltas, v0, a0, dense=False):
     """
-    ``knot_derivatives`` of one row, solved as the movement run backwards in time.
+    Return ``knot_derivatives`` of one row, solved from the end with the shorter segment.
 
-    The knot-by-knot elimination is accurate to round-off next to the knot
-    it starts from whatever the segment lengths, but a short segment at the
-    far end loses digits (relative errors up to 1e-12 in the jerk for a last
-    segment 1e-3 long, against 1e-15 for the same segment first). Run
-    backwards (t -> T - t: the goal's rest is the start, the start's state
-    the end, velocity and jerk change sign) a short last segment is the
-    first one: the same arithmetic as the mirrored movement, exactly.
+    Both solves are accurate to round-off next to the knot they start from
+    whatever the segment lengths, but a short segment at the far end loses
+    digits (the knot-by-knot solve's jerk off by 2e-13 for a last segment
+    1e-3 long, 1e-15 for the same segment first; the dense solve's cost off
+    by 1.4e-9 there). Where the last segment is the shorter, the movement is
+    solved run backwards in time (t -> T - t: the goal's rest is the start,
+    the start's state the end, velocity and jerk change sign): the same
+    arithmetic as the mirrored movement, exactly. ``dense``: as in
+    knot_derivatives.
     """
+    if not steps[0, -1] < steps[0, 0]:
+        return knot_derivatives(steps, deltas, v0, a0, dense)
     dim = deltas.shape[1]
     backward = np.ascontiguousarray(steps[:, ::-1])
-    relations = np.zeros((1, steps.shape[1], 4, dim))
-    relations[0, :, 3] = -deltas[::-1] / backward[0, :, None]
-    end = np.stack([-v0, a0])[None]
-    states = _staircase(backward, relations, np.zeros((1, 2, dim)), end=end)[:, ::-1].copy()
+    slopes = -deltas[::-1]
+    rest = np.zeros(dim)
+    end = np.stack([-v0, a0])
+    if dense and steps.shape[1] - 1 <= DENSE_VIA_LIMIT:
+        states = _dense_single(backward, slopes, rest, rest, end)
+    else:
+        relations = np.zeros((1, steps.shape[1], 4, dim))
+        relations[0, :, 3] = slopes / backward[0, :, None]
+        states = _staircase(backward, relations, np.zeros((1, 2, dim)), end=end[None])
+    states = states[:, ::-1].copy()
     states[:, :, 0] = -states[:, :, 0]
     states[:, :, 2] = -states[:, :, 2]
     return states
@@ -226,12 +234,14 @@ def _dense(steps, relations, start, inverse=None):
     return states
 
 
-def _dense_single(steps, deltas, v0, a0):
+def _dense_single(steps, deltas, v0, a0, end=None):
     """
     ``_dense`` for one row of ``steps`` (plan()'s case), with fewer numpy calls.
 
     The same right-hand sides, the same LAPACK solve and the same states bit
-    for bit (test_trajectory.py compares the two).
+    for bit (test_plan_fast_paths.py compares the two). ``end``: the last
+    knot's velocity and acceleration ``(2, dim)`` if not at rest (a movement
+    run backwards, curve_derivatives).
     """
     segments = steps.shape[1]
     dim = deltas.shape[1]
@@ -241,13 +251,16 @@ def _dense_single(steps, deltas, v0, a0):
     rhs[0, 1] += a0
     rhs[0, 2] += v0 + first * a0
     rhs[0, 3] -= v0 + 0.5 * first * a0
+    if end is not None:   # (the last knot's v and a: columns of _RIGHT's rows 2 and 1)
+        rhs[-1, 2] -= end[0]
+        rhs[-1, 1] -= end[1]
     unknowns = np.linalg.solve(_dense_matrix(steps)[0], rhs.reshape(4 * segments, dim))
     states = np.empty((1, segments + 1, 4, dim))
     flat_states = states.reshape(-1, dim)
     flat_states[0] = v0
     flat_states[1] = a0
     flat_states[2:-4] = unknowns[:-2]
-    flat_states[-4:-2] = 0.0
+    flat_states[-4:-2] = 0.0 if end is None else end
     flat_states[-2:] = unknowns[-2:]
     return states
 

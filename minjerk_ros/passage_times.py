@@ -24,7 +24,7 @@ from math import inf, isfinite
 
 from minjerk_ros.errors import PlanningError
 from minjerk_ros.fixed_times import coefficients_from_derivatives, cost_hessian, \
-    costs_from_derivatives, dense_inverse, DENSE_VIA_LIMIT, gradient_from_derivatives, \
+    costs_from_derivatives, curve_derivatives, dense_inverse, DENSE_VIA_LIMIT, gradient_from_derivatives, \
     knot_derivatives, RELATION_RATES, screen_costs, state_sensitivities
 from minjerk_ros.tau1 import tau1_polynomial, tau1_polynomial_from_goal, tau1_roots
 import numpy as np
@@ -130,7 +130,7 @@ def _polished(tau, deltas, v0, a0):
     if min(value, 1.0 - value) >= _POLISH_BELOW:
         return tau
     steps = np.array([[value, 1.0 - value]])
-    states = knot_derivatives(steps, deltas, v0, a0)
+    states = curve_derivatives(steps, deltas, v0, a0)
     cost = costs_from_derivatives(steps, states)[0]
     for _ in range(3):
         gradient = gradient_from_derivatives(steps, states)
@@ -142,7 +142,7 @@ def _polished(tau, deltas, v0, a0):
         if not MIN_GAP <= trial <= 1.0 - MIN_GAP or trial == value:
             break
         trial_steps = np.array([[trial, 1.0 - trial]])
-        trial_states = knot_derivatives(trial_steps, deltas, v0, a0)
+        trial_states = curve_derivatives(trial_steps, deltas, v0, a0)
         trial_cost = costs_from_derivatives(trial_steps, trial_states)[0]
         if not trial_cost < cost:
             break
@@ -192,7 +192,19 @@ def _search(points, deltas, v0, a0, rough=False):
     speed[:, 0] = _lengths(v0)
     speed[:, 1:-1] = _lengths(velocity[chosen])
     reseeded = _retimed(candidates[chosen], deltas, speed)
-    more, _ = evaluate(reseeded, deltas, v0, a0)
+    screened = len(candidates)
+    evaluated = None
+    if n <= DENSE_VIA_LIMIT:
+        # The reseeded timings, the best screened ones and the kept ones in
+        # one batch: the Newton search usually starts from these, evaluated
+        # already.
+        batch = np.concatenate([np.log(reseeded), logs[chosen], logs[kept]])
+        evaluated = _evaluate(batch, deltas, v0, a0)
+        more = evaluated[2][:len(reseeded)]
+        in_batch = {screened + k: k for k in range(len(reseeded))}
+        in_batch.update((row, len(reseeded) + k) for k, row in enumerate(chosen + kept))
+    else:
+        more, _ = evaluate(reseeded, deltas, v0, a0)
     candidates = np.concatenate([candidates, reseeded])
     logs = np.concatenate([logs, np.log(reseeded)])
     cost = np.concatenate([cost, np.where(np.isfinite(more), more, np.inf)])
@@ -210,6 +222,9 @@ def _search(points, deltas, v0, a0, rough=False):
         logs[picked] - logs[row]).max(axis=1).min() > 1e-3]
     picked += kept_picked
     initial = (logs[picked],)
+    if evaluated is not None and all(row in in_batch for row in picked):
+        rows = [in_batch[row] for row in picked]
+        initial = (batch[rows],) + tuple(None if a is None else a[rows] for a in evaluated)
     gaps, cost, gradient, certified = _newton(
         *initial, deltas=deltas, v0=v0, a0=a0, abandon=n >= _ABANDON_FROM,
         protected=range(len(picked) - len(kept_picked), len(picked)),
@@ -343,10 +358,11 @@ def _profile_timing(deltas, v0, a0):
         return None
     covered = np.cumsum(chords)[:-1] / total
     tau = np.interp(covered, s, grid)
-    for _ in range(3):   # Newton on s(tau) = covered (np.interp is coarse near the ends)
+    for _ in range(4):   # Newton on s(tau) = covered (np.interp is coarse near the ends)
         value = tau * (u + tau * (0.5 * w + tau * (c3 + tau * (c4 + tau * c5)))) - covered
         slope = u + tau * (w + tau * (3.0 * c3 + tau * (4.0 * c4 + tau * 5.0 * c5)))
-        tau = np.clip(tau - value / np.where(slope > 0.0, slope, np.inf), 0.0, 1.0)
+        tau = np.minimum(np.maximum(tau - value / np.where(slope > 0.0, slope, np.inf), 0.0),
+                         1.0)
     return _normalised(np.diff(np.concatenate([[0.0], tau, [1.0]]))[None])
 
 
@@ -727,6 +743,9 @@ def _newton_step(gaps, states, gradient, deltas, slack, inverse=None):
     curvature[:, diagonal, diagonal] += log_gradient
     curvature[rows, slack, slack] = 1.0   # (its row and column are zero)
     step, definite = _descent_step(curvature, log_gradient)
+    blocks = _stiff_blocks(curvature, slack, gaps)
+    if not (np.abs(step).max() < _FLOOR_STEP):
+        return step, np.zeros(count, dtype=bool), blocks
     # Stationary as far as doubles can tell: plan() passes the via points at
     # passage times in double precision, and the Newton step to the
     # stationary point (of a convex model) moves none of them by more than
@@ -736,10 +755,10 @@ def _newton_step(gaps, states, gradient, deltas, slack, inverse=None):
     moved = np.abs(np.cumsum(change[:, :-1], axis=1))
     times = np.cumsum(gaps[:, :-1], axis=1)
     at_floor = definite & (moved <= (_FLOOR_ULPS * np.finfo(float).eps) * times).all(axis=1)
-    return step, at_floor, _stiff_blocks(curvature, slack)
+    return step, at_floor, blocks
 
 
-def _stiff_blocks(curvature, slack):
+def _stiff_blocks(curvature, slack, gaps):
     """
     Per row, the coordinates far stiffer than the rest and the inverse of their block (or None).
 
@@ -748,24 +767,29 @@ def _stiff_blocks(curvature, slack):
     the others leave it: after each trial step these coordinates are put
     back on the valley floor (_corrected).
     """
-    blocks = []
-    for row, matrix in enumerate(curvature):
-        diagonal = np.abs(np.diagonal(matrix)).copy()
-        diagonal[slack[row]] = 0.0
-        typical = np.delete(diagonal, slack[row]).min()
-        stiff = np.flatnonzero(diagonal > _STIFF * max(typical, 1e-300))
-        if not stiff.size or stiff.size == len(diagonal) - 1:
-            blocks.append(None)
-            continue
-        block = matrix[np.ix_(stiff, stiff)]
+    if gaps.min() >= _STIFF_GAP:
+        return [None] * len(curvature)   # (nothing that short: nothing that stiff)
+    rows = np.arange(len(curvature))
+    diagonal = np.abs(np.diagonal(curvature, axis1=1, axis2=2))
+    free = diagonal.copy()
+    free[rows, slack] = np.inf
+    stiff = diagonal > _STIFF * np.maximum(free.min(axis=1), 1e-300)[:, None]
+    stiff[rows, slack] = False
+    count = stiff.sum(axis=1)
+    blocks = [None] * len(curvature)
+    for row in np.flatnonzero((count > 0) & (count < curvature.shape[1] - 1)).tolist():
+        chosen = np.flatnonzero(stiff[row])
         try:
-            blocks.append((stiff, np.linalg.inv(block)))
+            blocks[row] = (chosen, np.linalg.inv(curvature[row][np.ix_(chosen, chosen)]))
         except np.linalg.LinAlgError:
-            blocks.append(None)
+            pass
     return blocks
 
 
 _STIFF = 1e6
+# (The curvature in a log gap grows as the gap's length cubed shrinks: below
+# a ratio of 1e6 while every gap is at least this long.)
+_STIFF_GAP = 1e-2
 
 
 def _corrected(z, gaps, gradient, slack, blocks):
@@ -786,6 +810,10 @@ def _corrected(z, gaps, gradient, slack, blocks):
 # Certificate at the rounding floor: the Newton step moves no passage time
 # by more than this many ulps.
 _FLOOR_ULPS = 8.0
+# (Only tried where some row's step is already this small: a step of 8 ulps
+# in every passage time is a relative change of no more than 8 ulps / MIN_GAP
+# in the log gaps.)
+_FLOOR_STEP = 1e-6
 
 
 @lru_cache(maxsize=32)

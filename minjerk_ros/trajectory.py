@@ -22,7 +22,7 @@ from math import frexp, inf, isfinite, ldexp
 from minjerk_ros.curve import Trajectory
 from minjerk_ros.errors import PlanningError, shown
 from minjerk_ros.fixed_times import coefficients_from_derivatives, costs_from_derivatives, \
-    exact_cost, knot_derivatives, one_via_states, segment_coefficients
+    curve_derivatives, exact_cost, knot_derivatives, one_via_states, segment_coefficients
 from minjerk_ros.passage_times import MAX_VIA_POINTS, optimal_passage_times
 from minjerk_ros.tau1 import tau1_polynomial
 import numpy as np
@@ -41,7 +41,7 @@ MIN_SEGMENT = 1e-6
 # velocity-acceleration solve (cheaper, and as accurate there).
 _SHORTCUT_SEGMENT = 0.05
 _DENSE_SEGMENT = 1e-3
-_DENSE_LAST = 0.2
+_DENSE_END = 0.05
 # (A gap given as exactly MIN_SEGMENT of the duration may come out a few
 # ulps shorter after division by the duration.)
 _MIN_STEP = MIN_SEGMENT * (1.0 - 1e-9)
@@ -80,7 +80,8 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
 
     """
     if via_times is None and (via_points is None or (
-            type(via_points) in (tuple, list) and not via_points)):
+            type(via_points) in (tuple, list) and not via_points) or (
+            type(via_points) is np.ndarray and via_points.size == 0)):
         straight = _straight(start, goal, duration, start_velocity, start_acceleration)
         if straight is not None:
             return straight
@@ -154,14 +155,14 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
             coefficients = segment_coefficients(offsets, velocities, accelerations, steps)
             cost = exact_cost(coefficients, steps)
         else:
-            # (LAPACK's dense solve where no segment is short and the last is
-            # long: cheaper for few via points, and as accurate there. Its
-            # error grows as the last segment's length cubed shrinks: 1e-12
+            # (LAPACK's dense solve where no segment is short and the far end's
+            # is long: cheaper for few via points, and as accurate there. Its
+            # error grows as the far end segment's length cubed shrinks: 1e-12
             # of the cost at 0.02 of the duration, 1e-9 at 1e-3, where the
             # knot-by-knot solve stays at 1e-15.)
-            states = knot_derivatives(steps[None], deltas, v0, a0,
-                                      dense=shortest >= _DENSE_SEGMENT
-                                      and float(steps[-1]) >= _DENSE_LAST)
+            states = curve_derivatives(steps[None], deltas, v0, a0, dense=(
+                shortest >= _DENSE_SEGMENT and max(float(steps[0]), float(steps[-1]))
+                >= _DENSE_END))
             coefficients = coefficients_from_derivatives(offsets, states[0], steps)
             cost = float(costs_from_derivatives(steps[None], states)[0])
         physical_cost = cost * (scale / duration ** 2.5) ** 2
