@@ -129,6 +129,13 @@ def _polished(tau, deltas, v0, a0):
     value = float(tau[0])
     if min(value, 1.0 - value) >= _POLISH_BELOW:
         return tau
+    try:
+        return np.array([_polish(value, deltas, v0, a0)])
+    except np.linalg.LinAlgError:   # (magnitudes beyond the doubles: the root as it is)
+        return tau
+
+
+def _polish(value, deltas, v0, a0):
     steps = np.array([[value, 1.0 - value]])
     states = curve_derivatives(steps, deltas, v0, a0)
     cost = costs_from_derivatives(steps, states)[0]
@@ -147,7 +154,7 @@ def _polished(tau, deltas, v0, a0):
         if not trial_cost < cost:
             break
         value, steps, states, cost = trial, trial_steps, trial_states, trial_cost
-    return np.array([value])
+    return value
 
 
 _POLISH_BELOW = 1e-3

@@ -289,3 +289,33 @@ def hamiltonian_residual_mp(start, goal, vias, times, duration, v0=None, a0=None
         shorter = min(knots[i] - knots[i - 1], knots[i + 1] - knots[i])
         worst = max(worst, float(abs(gradient) * shorter / cost))
     return worst, float(cost)
+
+
+def stationary_gain_mp(start, goal, vias, times, duration, v0=None, a0=None):
+    """
+    Return the most one passage time's own Newton step could still gain, relative, in 50 digits.
+
+    For each via point the cost at its passage time and 1e-9 of its shorter
+    neighbouring gap to either side (a stiff valley is too narrow for a
+    wider parabola; 50 digits resolve the change) gives d J / d t_i and
+    d^2 J / d t_i^2; the gain of moving t_i to the parabola's minimum is
+    (dJ/dt_i)^2 / (2 d^2J/dt_i^2). In a stiff valley the Hamiltonian
+    residual stays large at a point where no representable move gains
+    anything: this measures the gain itself.
+    """
+    times = np.asarray(times, dtype=float)
+    knots = np.concatenate([[0.0], times, [duration]])
+    _, _, centre = solve_fixed_mp(start, goal, vias, times, duration, v0, a0)
+    worst = 0.0
+    for i in range(len(times)):
+        delta = 1e-9 * min(knots[i + 1] - knots[i], knots[i + 2] - knots[i + 1])
+        values = []
+        for sign in (-1.0, 1.0):
+            moved = times.copy()
+            moved[i] += sign * delta
+            values.append(solve_fixed_mp(start, goal, vias, moved, duration, v0, a0)[2])
+        slope = (values[1] - values[0]) / (2 * delta)
+        curvature = (values[1] - 2 * centre + values[0]) / delta ** 2
+        gain = float(slope ** 2 / (2 * curvature)) if curvature > 0 else float('inf')
+        worst = max(worst, gain / float(centre))
+    return worst

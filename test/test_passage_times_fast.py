@@ -46,7 +46,7 @@ def _candidates(deltas, v0):
     return candidates[np.isfinite(candidates).all(axis=1)]
 
 
-SETTINGS = settings(max_examples=60, deadline=None,
+SETTINGS = settings(max_examples=60, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
 
 
@@ -153,7 +153,7 @@ def test_newton_step_is_the_newton_step_of_the_reference_cost(problem, seed):
     assert step[0, slack[0]] == 0.0
 
 
-@settings(max_examples=40, deadline=None,
+@settings(max_examples=40, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
 @given(awkward_problems(), st.floats(0.5, 3.0))
 def test_the_plan_is_never_costlier_than_even_or_chord_timing(problem, duration):

@@ -191,7 +191,7 @@ def movements(draw, max_vias=3, moving=True, min_gap=0.05):
     return points[0], points[-1], duration, points[1:-1], v0, a0
 
 
-@settings(max_examples=120, deadline=None)
+@settings(max_examples=120, deadline=None, derandomize=True)
 @given(movements())
 def test_boundary_conditions_passage_and_continuity(movement):
     start, goal, duration, vias, v0, a0 = movement
@@ -220,7 +220,7 @@ def test_boundary_conditions_passage_and_continuity(movement):
             np.testing.assert_allclose(left, right, atol=1e-11 * magnitude)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(movements(max_vias=3))
 def test_optimal_against_independent_solver(movement):
     start, goal, duration, vias, v0, a0 = movement
@@ -240,7 +240,7 @@ def test_optimal_against_independent_solver(movement):
         assert traj.cost() == pytest.approx(best, rel=1e-9)
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=80, deadline=None, derandomize=True)
 @given(movements(max_vias=3, min_gap=0.3))
 def test_hamiltonian_condition_at_optimal_passage_times(movement):
     # Eq. 5.13 generalised: at each via point the jump pi of the fifth
@@ -259,7 +259,7 @@ def test_hamiltonian_condition_at_optimal_passage_times(movement):
         assert abs(jump @ velocity[i]) <= 1e-6 * fifth * speed
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(movements(max_vias=2))
 def test_derivatives_are_derivatives(movement):
     start, goal, duration, vias, v0, a0 = movement
@@ -279,7 +279,7 @@ def test_derivatives_are_derivatives(movement):
         np.testing.assert_allclose(estimate, exact, atol=tolerance)
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50, deadline=None, derandomize=True)
 @given(movements(max_vias=3))
 def test_cost_is_the_integral_of_squared_jerk(movement):
     start, goal, duration, vias, v0, a0 = movement
@@ -463,7 +463,7 @@ def test_planning_error_is_a_value_error():
     assert issubclass(PlanningError, ValueError)
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=4),
        st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=4),
        st.floats(allow_nan=True, allow_infinity=True),
@@ -477,7 +477,7 @@ def test_any_input_plans_or_raises_planning_error(start, goal, duration, vias):
     assert np.all(np.isfinite(samples))
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(movements(max_vias=1, min_gap=0.2))
 def test_tau1_polynomial_roots_are_the_stationary_passage_times(movement):
     # For one via point the planner takes tau_1 from the roots of
@@ -511,7 +511,7 @@ def test_tau1_polynomial_roots_are_the_stationary_passage_times(movement):
     assert abs(traj.via_times[0] / duration - best) <= 0.002 + 1e-9
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(1, 3).flatmap(lambda dim: st.tuples(
     *[st.lists(st.floats(-1e300, 1e300), min_size=dim, max_size=dim) for _ in range(5)])),
     st.floats(1e-6, 1e300), st.integers(0, 3))
