@@ -24,8 +24,9 @@ from math import inf, isfinite
 
 from minjerk_ros.errors import PlanningError
 from minjerk_ros.fixed_times import coefficients_from_derivatives, cost_hessian, \
-    costs_from_derivatives, curve_derivatives, dense_inverse, DENSE_VIA_LIMIT, gradient_from_derivatives, \
-    knot_derivatives, RELATION_RATES, screen_costs, state_sensitivities
+    costs_from_derivatives, curve_derivatives, dense_inverse, DENSE_VIA_LIMIT, \
+    gradient_from_derivatives, knot_derivatives, RELATION_RATES, screen_costs, \
+    state_sensitivities
 from minjerk_ros.tau1 import tau1_polynomial, tau1_polynomial_from_goal, tau1_roots
 import numpy as np
 

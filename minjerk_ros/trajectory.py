@@ -22,7 +22,7 @@ from math import frexp, inf, isfinite, ldexp
 from minjerk_ros.curve import Trajectory
 from minjerk_ros.errors import PlanningError, shown
 from minjerk_ros.fixed_times import coefficients_from_derivatives, costs_from_derivatives, \
-    curve_derivatives, exact_cost, knot_derivatives, one_via_states, segment_coefficients
+    curve_derivatives, exact_cost, one_via_states, segment_coefficients
 from minjerk_ros.passage_times import MAX_VIA_POINTS, optimal_passage_times
 from minjerk_ros.tau1 import tau1_polynomial
 import numpy as np

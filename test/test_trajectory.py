@@ -463,7 +463,8 @@ def test_planning_error_is_a_value_error():
     assert issubclass(PlanningError, ValueError)
 
 
-@settings(max_examples=300, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=4),
        st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=4),
        st.floats(allow_nan=True, allow_infinity=True),
@@ -511,7 +512,8 @@ def test_tau1_polynomial_roots_are_the_stationary_passage_times(movement):
     assert abs(traj.via_times[0] / duration - best) <= 0.002 + 1e-9
 
 
-@settings(max_examples=300, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(1, 3).flatmap(lambda dim: st.tuples(
     *[st.lists(st.floats(-1e300, 1e300), min_size=dim, max_size=dim) for _ in range(5)])),
     st.floats(1e-6, 1e300), st.integers(0, 3))
