@@ -107,6 +107,18 @@ def time_splines(vias, repeats):
     return np.array(cpu)
 
 
+def _print_splines(fixed_cpu, repeats):
+    """Print the fixed-passage-time rows' CPU medians (ms) beside scipy's on the same data."""
+    print()
+    print('| fixed passage times, via points | plan() CPU median '
+          '| scipy make_interp_spline(k=5) CPU median | ratio |')
+    print('|---|---:|---:|---:|')
+    for vias, plan_cpu in fixed_cpu.items():
+        spline = np.median(time_splines(vias, max(12, repeats // 10))) * 1e3
+        print(f'| {vias} | {plan_cpu:,.3f} ms | {spline:,.3f} ms | {plan_cpu / spline:.1f} |',
+              flush=True)
+
+
 def load_plan(tree):
     """Import ``minjerk_ros.trajectory.plan`` from checkout ``tree`` (modules then forgotten)."""
     def forget():
@@ -180,13 +192,7 @@ def main(argv=None):
                   f'| {np.median(cpu):,.2f} ms | {rate_text} |', flush=True)
             if fixed and vias >= 3:
                 fixed_cpu[vias] = np.median(cpu)
-        print()
-        print('| fixed passage times, via points | plan() CPU median '
-              '| scipy make_interp_spline(k=5) CPU median | ratio |')
-        print('|---|---:|---:|---:|')
-        for vias, plan_cpu in fixed_cpu.items():
-            spline = np.median(time_splines(vias, max(12, args.repeats // 10))) * 1e3
-            print(f'| {vias} | {plan_cpu:,.3f} ms | {spline:,.3f} ms | {plan_cpu / spline:.1f} |')
+        _print_splines(fixed_cpu, args.repeats)
         return
     plans = (load_plan(args.tree), load_plan(here))
     print(f'{header}; before = {os.path.abspath(args.tree)}, now = {os.path.abspath(here)}, '
@@ -195,6 +201,7 @@ def main(argv=None):
     print('| via points | before: CPU median | now: CPU median | now / before '
           '| now: CPU p95 |')
     print('|---|---:|---:|---:|---:|')
+    fixed_cpu = {}
     for label, vias, moving, fixed, crowded, divisor in ROWS:
         repeats = max(5, args.repeats // divisor)
         if vias > args.max_vias:
@@ -207,6 +214,9 @@ def main(argv=None):
             ratio = f'{np.median(cpu[-1]) / np.median(cpu[0]):.2f}'
         print(f'| {label} | {before} | {np.median(cpu[-1]):,.2f} ms | {ratio} '
               f'| {np.percentile(cpu[-1], 95):,.2f} ms |', flush=True)
+        if fixed and vias >= 3:
+            fixed_cpu[vias] = np.median(cpu[-1])
+    _print_splines(fixed_cpu, args.repeats)
     print()
     print(f'load average after: {os.getloadavg()[0]:.1f}')
 
