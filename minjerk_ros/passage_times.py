@@ -528,9 +528,10 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False, protected=(),
     Hamiltonian residual is below HAMILTONIAN_TOLERANCE, or when the Newton
     step to the stationary point changes no gap by more than a relative
     _STEP_TOLERANCE, or (a convex model) moves no passage time by more than
-    _FLOOR_ULPS ulps (in the stiffest valleys the residual's round-off floor
-    is above the tolerance: there the point is as stationary as the passage
-    times can be represented). A start also stops when it has joined a
+    _FLOOR_ULPS ulps or would gain less than _DECREMENT of the cost (in the
+    stiffest valleys the residual's round-off floor is above the tolerance:
+    there the point is as stationary as the passage times and the cost can
+    be represented). A start also stops when it has joined a
     cheaper start or its cost can no longer decrease; with ``abandon`` (two
     or more via points), once a start is certified every start costlier than
     it at its current point stops too, but those in ``protected`` (indices
@@ -575,7 +576,7 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False, protected=(),
             rows = _rows(need, count)
             slack[rows] = np.argmax(gaps[rows], axis=1)
             step[rows], at_floor, found = _newton_step(
-                gaps[rows], states[rows], gradient[rows], deltas, slack[rows],
+                gaps[rows], states[rows], gradient[rows], deltas, slack[rows], cost[rows],
                 None if inverse is None else inverse[rows])
             for i, block in zip(need, found):
                 blocks[i] = block
@@ -716,7 +717,7 @@ def _dense_states(gaps, deltas, v0, a0, inverse):
 _STEP_TOLERANCE = 1e-10
 
 
-def _newton_step(gaps, states, gradient, deltas, slack, inverse=None):
+def _newton_step(gaps, states, gradient, deltas, slack, cost, inverse=None):
     """
     Return the Newton step in log gaps at each row (the ``slack`` gap not a coordinate).
 
@@ -752,8 +753,12 @@ def _newton_step(gaps, states, gradient, deltas, slack, inverse=None):
     curvature[rows, slack, slack] = 1.0   # (its row and column are zero)
     step, definite = _descent_step(curvature, log_gradient)
     blocks = _stiff_blocks(curvature, slack, gaps)
+    # Converged to round-off in the cost: the full Newton step of a convex
+    # model (the Newton decrement) would gain less than the cost's own
+    # rounding error.
+    converged = definite & ((log_gradient * step).sum(axis=1) <= _DECREMENT * cost)
     if not (np.abs(step).max() < _FLOOR_STEP):
-        return step, np.zeros(count, dtype=bool), blocks
+        return step, converged, blocks
     # Stationary as far as doubles can tell: plan() passes the via points at
     # passage times in double precision, and the Newton step to the
     # stationary point (of a convex model) moves none of them by more than
@@ -763,7 +768,7 @@ def _newton_step(gaps, states, gradient, deltas, slack, inverse=None):
     moved = np.abs(np.cumsum(change[:, :-1], axis=1))
     times = np.cumsum(gaps[:, :-1], axis=1)
     at_floor = definite & (moved <= (_FLOOR_ULPS * np.finfo(float).eps) * times).all(axis=1)
-    return step, at_floor, blocks
+    return step, at_floor | converged, blocks
 
 
 def _stiff_blocks(curvature, slack, gaps):
@@ -818,6 +823,9 @@ def _corrected(z, gaps, gradient, slack, blocks):
 # Certificate at the rounding floor: the Newton step moves no passage time
 # by more than this many ulps.
 _FLOOR_ULPS = 8.0
+# Certificate of convergence in the cost: the Newton decrement below this
+# fraction of the cost (a few ulps of it).
+_DECREMENT = 1e-15
 # (Only tried where some row's step is already this small: a step of 8 ulps
 # in every passage time is a relative change of no more than 8 ulps / MIN_GAP
 # in the log gaps.)

@@ -68,8 +68,8 @@ def _miss(label, problem, cost, times):
 # is. Wrong valleys of non-monotone 1-D quintics and crowded via points on
 # a moving start's quintic; see docs/math.md, "What is guaranteed".
 KNOWN_MISSES = {
-    ('quintic #24 n=5 random', 200), ('quintic #14 n=7 clusters', 202),
-    ('quintic #20 n=10 clusters', 204), ('quintic #21 n=2 pair', 204),
+    ('quintic #24 n=5 random', 200), ('quintic #20 n=10 clusters', 204),
+    ('quintic #21 n=2 pair', 204),
 }
 
 

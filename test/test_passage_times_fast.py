@@ -112,8 +112,8 @@ def test_newton_step_is_the_newton_step_of_the_reference_cost(problem, seed):
     rng = np.random.default_rng(seed)
     gaps = rng.dirichlet(np.ones(len(deltas)) * 3.0)
     assume(gaps.min() >= 0.05)
-    gaps, states, _, gradient, inverse = passage_times._evaluate(np.log(gaps)[None], deltas,
-                                                                 v0, a0)
+    gaps, states, cost, gradient, inverse = passage_times._evaluate(np.log(gaps)[None], deltas,
+                                                                    v0, a0)
     slack = np.argmax(gaps, axis=1)
     captured = {}
     descent = passage_times._descent_step
@@ -124,7 +124,8 @@ def test_newton_step_is_the_newton_step_of_the_reference_cost(problem, seed):
 
     passage_times._descent_step = capture
     try:
-        step, _, _ = passage_times._newton_step(gaps, states, gradient, deltas, slack, inverse)
+        step, _, _ = passage_times._newton_step(gaps, states, gradient, deltas, slack, cost,
+                                                inverse)
     finally:
         passage_times._descent_step = descent
     free = [k for k in range(gaps.shape[1]) if k != slack[0]]
