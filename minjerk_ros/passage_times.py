@@ -5,25 +5,29 @@ The stationarity condition is the chapter's Hamiltonian condition
 ``pi_i . x'(t_i) = 0`` (eq. 5.13). For one via point it is a polynomial in
 tau_1 (``tau1``), whose admissible roots are all compared by cost. For
 several via points the cost is minimised over the segment lengths in
-logarithmic coordinates, where a gap of 1e-6 is as reachable as one of 0.3
-and the stiff valleys of crowded via points are as round as the others:
-candidates (a grid over the simplex, also weighted by the chord lengths, for
-up to three via points, screened by the cheaper velocity-acceleration solve
-where no segment is short; evenly spaced and chord-length timings for more)
-are refined by Newton's method on the analytic gradient, and the least-cost
-result must satisfy the Hamiltonian condition to HAMILTONIAN_TOLERANCE.
+logarithmic coordinates (every gap's log but the largest's, which is what
+the others leave), where a gap of 1e-6 is as reachable as one of 0.3 and a
+short gap is a coordinate of its own: starts (a grid over the simplex, also
+weighted by the chord lengths, for up to three via points, screened by the
+cheaper velocity-acceleration solve where no segment is short; evenly
+spaced and chord-length timings for more; the ballistic first gap of a
+moving start, a minimum-jerk profile along the polygon, and for smooth
+polylines the timing inherited from every other via point's optimum) are
+refined by Newton's method on the analytic gradient and exact Hessian, and
+the least-cost result must be certified stationary (the Hamiltonian
+condition to HAMILTONIAN_TOLERANCE, or a Newton step at the rounding floor).
 Normalised time and lengths throughout (docs/math.md).
 """
-
 from functools import lru_cache
 from itertools import combinations
-from math import isfinite
+from math import inf, isfinite
 
 from minjerk_ros.errors import PlanningError
-from minjerk_ros.fixed_times import cost_hessian, costs_from_derivatives, dense_inverse, \
-    DENSE_VIA_LIMIT, gradient_from_derivatives, knot_derivatives, RELATION_RATES, screen_costs, \
+from minjerk_ros.fixed_times import coefficients_from_derivatives, cost_hessian, \
+    costs_from_derivatives, curve_derivatives, dense_inverse, DENSE_VIA_LIMIT, \
+    gradient_from_derivatives, knot_derivatives, RELATION_RATES, screen_costs, \
     state_sensitivities
-from minjerk_ros.tau1 import tau1_polynomial, tau1_roots
+from minjerk_ros.tau1 import tau1_polynomial, tau1_polynomial_from_goal, tau1_roots
 import numpy as np
 
 # The shortest gap the search considers (the solver's limit, MIN_SEGMENT in
@@ -38,6 +42,9 @@ HAMILTONIAN_TOLERANCE = 1e-8
 # search's work budget (Newton iterations; each is one batched evaluation).
 MAX_VIA_POINTS = 100
 NEWTON_ITERATIONS = 60
+# When no start is certified within NEWTON_ITERATIONS, the cheapest goes on
+# for up to this many more.
+_EXTRA_ITERATIONS = 240
 
 # Grid resolution per number of via points (interior points of a uniform
 # grid on the simplex of gaps), and the chord-length weights' exponents.
@@ -87,7 +94,11 @@ def optimal_passage_times(points, deltas, v0, a0):
 
 
 def _one_via(points, deltas, v0, a0):
-    coefficients = tau1_polynomial(points[0], points[2], points[1], v0, a0)
+    # A via point nearer the goal than the start: the polynomial in 1 - tau,
+    # whose roots near 0 are resolved (tau1_polynomial_from_goal).
+    from_goal = deltas[1] @ deltas[1] < (points[1] - points[0]) @ (points[1] - points[0])
+    coefficients = (tau1_polynomial_from_goal if from_goal else tau1_polynomial)(
+        points[0], points[2], points[1], v0, a0)
     values = coefficients.tolist()   # (Python floats: cheaper for these 11 values)
     if not (all(map(isfinite, values)) and any(values)):
         # (every product under- or overflowed: magnitudes 1e150 apart)
@@ -95,19 +106,85 @@ def _one_via(points, deltas, v0, a0):
                             'via point, goal and start state differ by too many orders of '
                             'magnitude')
     roots = tau1_roots(coefficients)
+    if from_goal:
+        roots = 1.0 - roots[::-1]
     if roots.size == 1:
-        return roots
+        return _polished(roots, deltas, v0, a0)
     if not roots.size:  # not seen; the polynomial changes sign on (0, 1)
         raise PlanningError('no admissible passage time found for the via point')
     inside = np.clip(roots, MIN_GAP, 1.0 - MIN_GAP)
     steps = np.stack([inside, 1.0 - inside], axis=1)
     cost, _ = evaluate(steps, deltas, v0, a0)
-    return roots[[np.argmin(cost)]]
+    return _polished(roots[[np.argmin(cost)]], deltas, v0, a0)
 
 
-def _search(points, deltas, v0, a0):
+def _polished(tau, deltas, v0, a0):
+    """
+    Refine a root of the tau_1 polynomial by Newton steps on the cost itself.
+
+    Beside a moving start (or the goal) the cost is so stiff in tau that the
+    polynomial's root, good to a relative 1e-12 there, costs 1e-7 more than
+    the optimum: at most three Newton steps on d cost / d tau and its second
+    derivative from the knot-by-knot solve, kept while the cost decreases.
+    """
+    value = float(tau[0])
+    if min(value, 1.0 - value) >= _POLISH_BELOW:
+        return tau
+    try:
+        return np.array([_polish(value, deltas, v0, a0)])
+    except np.linalg.LinAlgError:   # (magnitudes beyond the doubles: the root as it is)
+        return tau
+
+
+def _polish(value, deltas, v0, a0):
+    steps = np.array([[value, 1.0 - value]])
+    states = curve_derivatives(steps, deltas, v0, a0)
+    cost = costs_from_derivatives(steps, states)[0]
+    for _ in range(3):
+        gradient = gradient_from_derivatives(steps, states)
+        sensitivities = state_sensitivities(steps, deltas, states)
+        curvature = cost_hessian(steps, states, sensitivities)[0, 0, 0]
+        if not curvature > 0.0:
+            break
+        trial = value - float(gradient[0, 0]) / curvature
+        if not MIN_GAP <= trial <= 1.0 - MIN_GAP or trial == value:
+            break
+        trial_steps = np.array([[trial, 1.0 - trial]])
+        trial_states = curve_derivatives(trial_steps, deltas, v0, a0)
+        trial_cost = costs_from_derivatives(trial_steps, trial_states)[0]
+        if not trial_cost < cost:
+            break
+        value, steps, states, cost = trial, trial_steps, trial_states, trial_cost
+    return value
+
+
+_POLISH_BELOW = 1e-3
+
+
+def _search(points, deltas, v0, a0, rough=False):
+    """
+    Return the least-cost passage times (see the module docstring).
+
+    ``rough``: only a start for a larger problem (_subset_timing): fewer
+    starts and iterations, the best point reached, neither certified nor
+    refused.
+    """
     n = len(points) - 2
     candidates = _candidates(deltas, v0)
+    # Starts refined whatever their screened cost: the ballistic row (a via
+    # point where the start's motion carries the movement) and the timing
+    # inherited from every other via point's optimum. Both sit in narrow
+    # valleys whose floor no screen reaches.
+    kept = [len(_CHORD_POWERS)] if deltas[0] @ v0 > 0.0 else []   # (_candidates' order)
+    profile = _profile_timing(deltas, v0, a0)
+    if profile is not None:
+        kept.append(len(candidates))
+        candidates = np.vstack([candidates, profile])
+    if n >= _SUBSET_FROM and _USE_SUBSET and _smooth(deltas):
+        inherited = _subset_timing(points, deltas, v0, a0)
+        if inherited is not None:
+            kept.append(len(candidates))
+            candidates = np.vstack([candidates, inherited])
     cost, velocity = _screen(candidates, deltas, v0, a0)
     # Even and chord-length timing as screened (inf: not trusted to 1e-11,
     # a segment shorter than 1e-3; then they are solved again at the end).
@@ -126,30 +203,43 @@ def _search(points, deltas, v0, a0):
     screened = len(candidates)
     evaluated = None
     if n <= DENSE_VIA_LIMIT:
-        # The reseeded timings and the best screened ones in one batch: the
-        # Newton search usually starts from these, evaluated already.
-        batch = np.concatenate([logs[chosen], np.log(reseeded)])
+        # The reseeded timings, the best screened ones and the kept ones in
+        # one batch: the Newton search usually starts from these, evaluated
+        # already.
+        batch = np.concatenate([np.log(reseeded), logs[chosen], logs[kept]])
         evaluated = _evaluate(batch, deltas, v0, a0)
-        more = evaluated[2][len(chosen):]
+        more = evaluated[2][:len(reseeded)]
+        in_batch = {screened + k: k for k in range(len(reseeded))}
+        in_batch.update((row, len(reseeded) + k) for k, row in enumerate(chosen + kept))
     else:
         more, _ = evaluate(reseeded, deltas, v0, a0)
     candidates = np.concatenate([candidates, reseeded])
     logs = np.concatenate([logs, np.log(reseeded)])
     cost = np.concatenate([cost, np.where(np.isfinite(more), more, np.inf)])
-    picked = _distinct_best(logs, cost, _BASINS.get(n, _MANY_BASINS))
+    picked = _distinct_best(logs, cost, _BASINS.get(n, 1 if rough else _MANY_BASINS))
     if not picked:
         raise PlanningError('no finite-cost passage times exist for this movement '
                             '(the request is beyond floating-point range)')
-    initial = None
-    if evaluated is not None:
-        rows = [len(chosen) + i - screened if i >= screened else
-                chosen.index(i) if i in chosen else None for i in picked]
-        if None not in rows:
-            initial = (batch[rows],) + tuple(None if a is None else a[rows] for a in evaluated)
-    if initial is None:
-        initial = (logs[picked],)
-    gaps, cost, gradient, certified = _newton(*initial, deltas=deltas, v0=v0, a0=a0,
-                                              abandon=n >= _ABANDON_FROM)
+    # (The inherited timing only where it is a good start: for via points
+    # scattered at random the curve through half of them passes nowhere
+    # near the others; the ballistic row only where it times a via point
+    # beside the start.)
+    useful = [row for row in kept if (candidates[row, 0] < _BESIDE_START if row == len(
+        _CHORD_POWERS) else cost[row] <= _INHERITED_MARGIN * cost[picked[0]])]
+    kept_picked = [row for row in useful if np.isfinite(cost[row]) and np.abs(
+        logs[picked] - logs[row]).max(axis=1).min() > 1e-3]
+    picked += kept_picked
+    initial = (logs[picked],)
+    if evaluated is not None and all(row in in_batch for row in picked):
+        rows = [in_batch[row] for row in picked]
+        initial = (batch[rows],) + tuple(None if a is None else a[rows] for a in evaluated)
+    gaps, cost, gradient, certified = _newton(
+        *initial, deltas=deltas, v0=v0, a0=a0, abandon=n >= _ABANDON_FROM,
+        protected=range(len(picked) - len(kept_picked), len(picked)),
+        iterations=_ROUGH_ITERATIONS if rough else NEWTON_ITERATIONS,
+        extra=0 if rough else _EXTRA_ITERATIONS)
+    if rough:
+        return np.cumsum(gaps[int(np.argmin(cost))])[:-1]
     # The least-cost certified start, unless an uncertified one is cheaper
     # by more than round-off (then the search has not finished).
     best = int(np.argmin(np.where(certified, cost, np.inf)))
@@ -175,9 +265,125 @@ def _search(points, deltas, v0, a0):
         residual = stationarity(gaps[None], np.array([cost]), gradient[None])[0]
         raise PlanningError(
             f'the passage-time search did not reach a stationary point within its budget '
-            f'({NEWTON_ITERATIONS} Newton iterations; Hamiltonian residual {residual:.2g} > '
-            f'{HAMILTONIAN_TOLERANCE}); give via_times')
+            f'({NEWTON_ITERATIONS + _EXTRA_ITERATIONS} Newton iterations; Hamiltonian '
+            f'residual {residual:.2g} > {HAMILTONIAN_TOLERANCE}); give via_times')
     return np.cumsum(gaps)[:-1]
+
+
+def _smooth(deltas):
+    """
+    Whether the via points sample a smooth path: most chords turn by less than 60 degrees.
+
+    Only there is the optimum through half of them a good start for the
+    rest (for points scattered at random it passes nowhere near them, and
+    costs as much again as the search).
+    """
+    lengths = _lengths(deltas)
+    turning = (deltas[1:] * deltas[:-1]).sum(axis=1)
+    return np.count_nonzero(turning > 0.5 * lengths[1:] * lengths[:-1]) >= 0.5 * len(turning)
+
+
+def _subset_timing(points, deltas, v0, a0):
+    """
+    Return gaps ``(1, n + 1)`` inherited from the optimum through every other via point.
+
+    The optimum through via points 0, 2, 4, ... (found by the same search,
+    recursively) is a curve close to the full optimum wherever the via
+    points sample a smooth path; each left-out via point gets the time at
+    which that curve passes closest to it, within the segment it falls in.
+    None if the smaller problem has no answer.
+    """
+    n = len(points) - 2
+    keep = np.arange(0, n, 2)
+    knots = np.concatenate([[0], keep + 1, [n + 1]])
+    sums = np.concatenate([np.zeros((1, deltas.shape[1])), np.cumsum(deltas, axis=0)])
+    sub_deltas = sums[knots[1:]] - sums[knots[:-1]]
+    try:
+        taus = (_one_via(points[knots], sub_deltas, v0, a0) if len(knots) == 3 else
+                _search(points[knots], sub_deltas, v0, a0, rough=True))
+    except PlanningError:
+        return None
+    if not np.isfinite(taus).all() or (np.diff(np.concatenate([[0.0], taus, [1.0]])) <= 0.0).any():
+        return None
+    sub_gaps = np.diff(np.concatenate([[0.0], taus, [1.0]]))[None]
+    states = knot_derivatives(sub_gaps, sub_deltas, v0, a0)[0]
+    coefficients = coefficients_from_derivatives(points[knots], states, sub_gaps[0])
+    # Via point i lies in the segment that starts at the last kept knot before it.
+    inside = np.arange(1, n + 1)
+    segment = np.searchsorted(knots, inside, side='right') - 1
+    left_out = knots[segment] != inside
+    segment, inside = segment[left_out], inside[left_out]
+    c = coefficients[segment]                                    # (m, 6, dim)
+    target = points[inside]
+    grid = _SUBSET_GRID
+    powers = grid[:, None] ** np.arange(6)                       # (g, 6)
+    distance = (((powers @ c) - target[:, None]) ** 2).sum(axis=-1)   # (m, g)
+    s = grid[np.argmin(distance, axis=1)]
+    rates = np.arange(6.0)
+    for _ in range(4):   # Newton on (x - p) . x' = 0, kept inside the segment
+        p = s[:, None] ** np.arange(6)
+        x = np.einsum('mk,mkd->md', p, c) - target
+        d1 = np.einsum('mk,mkd->md', p[:, :5] * rates[1:], c[:, 1:])
+        d2 = np.einsum('mk,mkd->md', p[:, :4] * (rates[1:5] * rates[2:]), c[:, 2:])
+        slope = (x * d1).sum(axis=1)
+        curve = (d1 * d1 + x * d2).sum(axis=1)
+        step = np.where(curve > 0.0, slope / np.where(curve > 0.0, curve, 1.0), 0.0)
+        s = np.clip(s - step, 1e-9, 1.0 - 1e-9)
+    times = np.concatenate([[0.0], taus, [1.0]])
+    full = np.empty(n)
+    full[knots[1:-1] - 1] = taus
+    full[inside - 1] = times[segment] + s * sub_gaps[0, segment]
+    return _normalised(np.diff(np.concatenate([[0.0], full, [1.0]]))[None])
+
+
+def _profile_timing(deltas, v0, a0):
+    """
+    Return gaps ``(1, n + 1)`` of a minimum-jerk speed profile along the polygon.
+
+    The 1-D minimum-jerk movement over the polygon's length (starting with
+    the start's velocity and acceleration along the first chord) times each
+    via point by the arc length it has covered: exact for via points on the
+    straight line from a start at rest, and a start in the right valley
+    for via points sampling a smooth path. None where that profile turns
+    back (a start moving away from the first via point).
+    """
+    chords = _lengths(deltas)
+    total = float(chords.sum())
+    if not (0.0 < total < inf and chords[0] > 0.0):
+        return None   # (lengths beyond the range of their squares)
+    direction = deltas[0] / chords[0]
+    u = float(v0 @ direction) / total
+    w = float(a0 @ direction) / total
+    if not (isfinite(u) and isfinite(w)):
+        return None
+    # s(t) = u t + w t^2 / 2 + c3 t^3 + c4 t^4 + c5 t^5, s(1) = 1, s'(1) = s''(1) = 0.
+    c3 = 10.0 - 6.0 * u - 1.5 * w
+    c4 = -15.0 + 8.0 * u + 1.5 * w
+    c5 = 6.0 - 3.0 * u - 0.5 * w
+    grid = _PROFILE_GRID
+    s = grid * (u + grid * (0.5 * w + grid * (c3 + grid * (c4 + grid * c5))))
+    if (np.diff(s) <= 0.0).any():
+        return None
+    covered = np.cumsum(chords)[:-1] / total
+    tau = np.interp(covered, s, grid)
+    for _ in range(4):   # Newton on s(tau) = covered (np.interp is coarse near the ends)
+        value = tau * (u + tau * (0.5 * w + tau * (c3 + tau * (c4 + tau * c5)))) - covered
+        slope = u + tau * (w + tau * (3.0 * c3 + tau * (4.0 * c4 + tau * 5.0 * c5)))
+        tau = np.minimum(np.maximum(tau - value / np.where(slope > 0.0, slope, np.inf), 0.0),
+                         1.0)
+    return _normalised(np.diff(np.concatenate([[0.0], tau, [1.0]]))[None])
+
+
+_PROFILE_GRID = np.linspace(0.0, 1.0, 257)
+_SUBSET_FROM = 4
+_USE_SUBSET = True
+_BESIDE_START = 0.05
+_INHERITED_MARGIN = 4.0
+_ROUGH_ITERATIONS = 60
+# (Geometric near both ends: a left-out via point beside a kept one is
+# passed a tiny fraction of the segment from it.)
+_SUBSET_GRID = np.concatenate([10.0 ** np.linspace(-7.0, -1.75, 8), np.linspace(0.02, 0.98, 25),
+                               1.0 - 10.0 ** np.linspace(-1.75, -7.0, 8)])
 
 
 def _refuse_boundary(gaps):
@@ -304,29 +510,35 @@ def _distinct_best(logs, cost, count):
     return chosen
 
 
-def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
+def _newton(z, *evaluated, deltas, v0, a0, abandon=False, protected=(),
+            iterations=NEWTON_ITERATIONS, extra=_EXTRA_ITERATIONS):
     """
-    Refine log-gap vectors ``z`` (rows, gaps = softmax(z)) to local minima of the cost.
+    Refine rows of log gaps ``z`` (each row the logs of a timing's gaps) to local minima.
 
     Newton steps on the analytic gradient with the exact Hessian (made
-    positive definite), at most _MAX_STEP per coordinate, shortened until
-    the cost decreases (or, within the cost's round-off, the Hamiltonian
-    residual does); gaps stay at least MIN_GAP. The gauge (z up to a
-    constant) is fixed by keeping the first coordinate. Each iteration is
-    one batched evaluation of the active starts' trial points; the Hessian
-    (the costly part: (n + 1) * dim more right-hand sides) is computed only
-    at accepted points that are neither certified nor stopped. A start is
-    certified stationary when the Hamiltonian residual is below
-    HAMILTONIAN_TOLERANCE, or when the Newton step to the stationary point
-    changes no gap by more than a relative _STEP_TOLERANCE
-    (in the stiffest valleys the residual's round-off floor is above the
-    tolerance: there the point is as stationary as the gaps can be
-    represented). A start also stops when it has joined a cheaper start or
-    its cost can no longer decrease; with ``abandon`` (four or more via
-    points, where the result is a local optimum anyway), once a start is
-    certified every start costlier than it at its current point stops too.
-    ``evaluated``: _evaluate(z), if known. Returns gaps, costs, d cost / d tau
-    and the certificate of every start.
+    positive definite), in the coordinates of _newton_step (the largest gap
+    is the slack), at most _MAX_STEP per coordinate, shortened until the
+    cost decreases (or, within the cost's round-off, the Hamiltonian
+    residual does); gaps stay at least MIN_GAP. After each trial step the
+    stiff coordinates are put back on their valley floor (_corrected). Each
+    iteration is one batched evaluation of the active starts' trial points
+    (two where some are stiff); the Hessian (the costly part: (n + 1) * dim
+    more right-hand sides) is computed only at accepted points that are
+    neither certified nor stopped. A start is certified stationary when the
+    Hamiltonian residual is below HAMILTONIAN_TOLERANCE, or when the Newton
+    step to the stationary point changes no gap by more than a relative
+    _STEP_TOLERANCE, or (a convex model) moves no passage time by more than
+    _FLOOR_ULPS ulps or would gain less than _DECREMENT of the cost (in the
+    stiffest valleys the residual's round-off floor is above the tolerance:
+    there the point is as stationary as the passage times and the cost can
+    be represented). A start also stops when it has joined a
+    cheaper start or its cost can no longer decrease; with ``abandon`` (two
+    or more via points), once a start is certified every start costlier than
+    it at its current point stops too, but those in ``protected`` (indices
+    of rows of ``z``). After ``iterations`` with nothing certified, the
+    cheapest start goes on for up to ``extra`` more. ``evaluated``:
+    _evaluate(z), if known. Returns gaps, costs, d cost / d tau and the
+    certificate of every start.
     """
     # (The bookkeeping of the few starts is in Python lists: numpy calls on
     # arrays of three elements cost more than the arithmetic.)
@@ -334,13 +546,21 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
     gaps, states, cost, gradient, inverse = evaluated or _evaluate(z, deltas, v0, a0)
     residual = stationarity(gaps, cost, gradient).tolist()
     costs = cost.tolist()
+    z = np.log(gaps)
     step = np.zeros_like(z)
+    slack = np.zeros(count, dtype=int)
+    blocks = [None] * count
     step_size = [0.0] * count
     certified = [False] * count
     factor = [1.0] * count
     fresh = [True] * count   # at a new point: its step is not known yet
     active = list(range(count))
-    for _ in range(NEWTON_ITERATIONS):
+    for iteration in range(iterations + extra):
+        if iteration == iterations:
+            # Nothing certified yet: only the cheapest start goes on.
+            if any(certified) or not active:
+                break
+            active = [min(active, key=costs.__getitem__)]
         done = {i for i in active if residual[i] <= HAMILTONIAN_TOLERANCE}
         for i in done:
             certified[i] = True
@@ -349,15 +569,20 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
             done.update(_joined_cheaper(z, costs, active))
         if abandon and any(certified):
             least = min(c for c, ok in zip(costs, certified) if ok)
-            done.update(i for i in active if costs[i] > least)
+            done.update(i for i in active if costs[i] > least and i not in protected)
         # The Hessian (the costly part) only where a step will be taken.
         need = [i for i in active if i not in done and fresh[i]]
         if need:
             rows = _rows(need, count)
-            step[rows] = _newton_step(z[rows], gaps[rows], states[rows], gradient[rows],
-                                      deltas, None if inverse is None else inverse[rows])
-            for i, size in zip(need, np.abs(step[rows]).max(axis=1).tolist()):
-                step_size[i] = size
+            slack[rows] = np.argmax(gaps[rows], axis=1)
+            step[rows], at_floor, found = _newton_step(
+                gaps[rows], states[rows], gradient[rows], deltas, slack[rows], cost[rows],
+                None if inverse is None else inverse[rows])
+            for i, block in zip(need, found):
+                blocks[i] = block
+            for i, size, floor in zip(need, np.abs(step[rows]).max(axis=1).tolist(),
+                                      at_floor.tolist()):
+                step_size[i] = 0.0 if floor else size
                 fresh[i] = False
         for i in active:
             if i not in done and step_size[i] <= _STEP_TOLERANCE:
@@ -370,7 +595,23 @@ def _newton(z, *evaluated, deltas, v0, a0, abandon=False):
         shrink = [factor[i] for i in active]
         trial = z[rows] - (step[rows] if shrink.count(1.0) == len(shrink) else
                            np.array(shrink)[:, None] * step[rows])
-        t_gaps, t_states, t_cost, t_gradient, t_inverse = _evaluate(trial, deltas, v0, a0)
+        t_gaps, t_states, t_cost, t_gradient, t_inverse = _evaluate(trial, deltas, v0, a0,
+                                                                    slack[rows])
+        trial = np.log(t_gaps)
+        stiff = [k for k, i in enumerate(active) if blocks[i] is not None]
+        if stiff:
+            # The stiff coordinates back on their valley floor: where that
+            # is cheaper, it is the trial point.
+            again = _corrected(trial[stiff], t_gaps[stiff], t_gradient[stiff],
+                               slack[rows][stiff], [blocks[active[k]] for k in stiff])
+            c_gaps, c_states, c_cost, c_gradient, c_inverse = _evaluate(
+                again, deltas, v0, a0, slack[rows][stiff])
+            for j, k in enumerate(stiff):
+                if c_cost[j] < t_cost[k] and c_gaps[j].min() >= MIN_GAP:
+                    trial[k], t_gaps[k], t_states[k] = np.log(c_gaps[j]), c_gaps[j], c_states[j]
+                    t_cost[k], t_gradient[k] = c_cost[j], c_gradient[j]
+                    if t_inverse is not None:
+                        t_inverse[k] = c_inverse[j]
         t_residual = stationarity(t_gaps, t_cost, t_gradient).tolist()
         t_costs = t_cost.tolist()
         inside = (t_gaps.min(axis=1) >= MIN_GAP).tolist()
@@ -406,21 +647,32 @@ def _rows(indices, count):
     return slice(None) if len(indices) == count else indices
 
 
-def _evaluate(z, deltas, v0, a0):
+def _evaluate(z, deltas, v0, a0, slack=None):
     """
     Gaps, knot states, cost and d cost / d tau at each row of log gaps ``z``.
 
-    For few via points also the inverse of the dense system (reused for the
-    Hessian's sensitivities), else None.
+    Every gap is ``exp(z)`` but the row's ``slack`` one (by default its
+    largest), which is what the others leave of the duration; a row where
+    that is below MIN_GAP costs inf. For few via points also the inverse of
+    the dense system (reused for the Hessian's sensitivities), else None.
     """
-    weights = np.exp(z - z.max(axis=-1, keepdims=True))   # gaps = softmax(z)
-    gaps = weights / weights.sum(axis=-1, keepdims=True)
+    gaps = np.exp(z)
+    rows = np.arange(len(z))
+    if slack is None:
+        slack = np.argmax(z, axis=1)
+    gaps[rows, slack] = 0.0
+    gaps[rows, slack] = 1.0 - gaps.sum(axis=1)
+    valid = gaps[rows, slack] >= MIN_GAP
+    if not valid.all():   # (solved as evenly spaced, then costed inf)
+        gaps[~valid] = 1.0 / gaps.shape[1]
     if gaps.shape[1] - 1 <= DENSE_VIA_LIMIT:
         inverse = dense_inverse(gaps)
         states = _dense_states(gaps, deltas, v0, a0, inverse)
     else:
         states, inverse = knot_derivatives(gaps, deltas, v0, a0), None
     cost, gradient = _cost_and_gradient(gaps, states)
+    if not valid.all():
+        cost[~valid] = np.inf
     return gaps, states, cost, gradient, inverse
 
 
@@ -465,70 +717,119 @@ def _dense_states(gaps, deltas, v0, a0, inverse):
 _STEP_TOLERANCE = 1e-10
 
 
-def _newton_step(z, gaps, states, gradient, deltas, inverse=None):
+def _newton_step(gaps, states, gradient, deltas, slack, cost, inverse=None):
     """
-    Return the Newton step in z at each row (gaps = softmax(z), knot states given).
+    Return the Newton step in log gaps at each row (the ``slack`` gap not a coordinate).
 
+    The coordinates are z_k = log h_k of every gap but the slack one,
+    h_b = 1 - (sum of the others): a short gap is then a coordinate of its
+    own, and its stiff valley is not bent by a normalisation of all gaps.
     The Hessian is exact: d^2 cost / d tau^2 from the sensitivities of the
-    knot states (fixed_times.cost_hessian), carried to z = log gaps through
-    the softmax by the chain rule.
+    knot states, carried to z by the chain rule: with G = dJ/dh and
+    H = d^2 J / dh^2 (tau_i = sum over k <= i of h_k), dJ/dz_k =
+    h_k (G_k - G_b) and d^2 J / dz_k dz_l = h_k h_l (H_kl - H_kb - H_bl +
+    H_bb) + [k = l] h_k (G_k - G_b). Partial sums and elementwise products
+    only: O(n^2), and no matrix product that would wake BLAS threads for
+    many via points. The slack coordinate's step is zero.
     """
     if inverse is not None:   # few via points: fewer, larger operations
-        return _dense_step(z, gaps, gradient, _dense_hessian(gaps, deltas, states, inverse))
-    sensitivities = state_sensitivities(gaps, deltas, states)
-    hessian_tau = cost_hessian(gaps, states, sensitivities)
-    # d tau_i / d z_a = sum over k <= i of A[k, a], A = diag(h) - h h^T: the
-    # Jacobian is C A with C the partial-sum operator, so both the gradient
-    # (A C^T g) and J^T H J = A (C^T H C) A come from partial sums and
-    # elementwise products: O(n^2), and no matrix product that would wake
-    # BLAS threads for many via points.
-    width = gaps.shape[1]
-    count = len(gaps)
-    after = np.concatenate([np.cumsum(gradient[:, ::-1], axis=1)[:, ::-1],
-                            np.zeros((count, 1))], axis=1)     # C^T g = d cost / d h_k
-    weighted = after * gaps
-    mean = weighted.sum(axis=1)
-    log_gradient = weighted - mean[:, None] * gaps
-    summed = np.zeros((count, width, width))                   # C^T H C
+        hessian_tau = _dense_hessian(gaps, deltas, states, inverse)
+    else:
+        hessian_tau = cost_hessian(gaps, states, state_sensitivities(gaps, deltas, states))
+    count, width = gaps.shape
+    rows = np.arange(count)
+    after = np.zeros((count, width))                          # G = C^T g
+    after[:, :-1] = np.cumsum(gradient[:, ::-1], axis=1)[:, ::-1]
+    summed = np.zeros((count, width, width))                  # H = C^T H_tau C
     summed[:, :-1, :-1] = np.cumsum(np.cumsum(hessian_tau[:, ::-1, ::-1], axis=1),
                                     axis=2)[:, ::-1, ::-1]
-    row = (summed * gaps[:, None, :]).sum(axis=2)             # (C^T H C) h
-    column = (summed * gaps[:, :, None]).sum(axis=1)          # h^T (C^T H C)
-    middle = (row * gaps).sum(axis=1)
+    by_slack = summed[rows, slack]                             # H_b., (count, width)
+    log_gradient = gaps * (after - after[rows, slack][:, None])
     curvature = gaps[:, :, None] * gaps[:, None, :] * (
-        summed - row[:, :, None] - column[:, None, :] + middle[:, None, None])
+        summed - by_slack[:, None, :] - by_slack[:, :, None]
+        + summed[rows, slack, slack][:, None, None])
     diagonal = np.arange(width)
-    curvature[:, diagonal, diagonal] += weighted - mean[:, None] * gaps
-    outer = weighted[:, :, None] * gaps[:, None, :]
-    curvature += (2.0 * mean[:, None, None] * gaps[:, :, None] * gaps[:, None, :]
-                  - outer - np.swapaxes(outer, 1, 2))
-    step = np.zeros_like(z)
-    step[:, 1:] = _descent_step(curvature[:, 1:, 1:], log_gradient[:, 1:])
-    return step
+    curvature[:, diagonal, diagonal] += log_gradient
+    curvature[rows, slack, slack] = 1.0   # (its row and column are zero)
+    step, definite = _descent_step(curvature, log_gradient)
+    blocks = _stiff_blocks(curvature, slack, gaps)
+    # Converged to round-off in the cost: the full Newton step of a convex
+    # model (the Newton decrement) would gain less than the cost's own
+    # rounding error.
+    converged = definite & ((log_gradient * step).sum(axis=1) <= _DECREMENT * cost)
+    if not (np.abs(step).max() < _FLOOR_STEP):
+        return step, converged, blocks
+    # Stationary as far as doubles can tell: plan() passes the via points at
+    # passage times in double precision, and the Newton step to the
+    # stationary point (of a convex model) moves none of them by more than
+    # a few ulps.
+    change = gaps * np.expm1(-step)
+    change[rows, slack] = -(change.sum(axis=1) - change[rows, slack])
+    moved = np.abs(np.cumsum(change[:, :-1], axis=1))
+    times = np.cumsum(gaps[:, :-1], axis=1)
+    at_floor = definite & (moved <= (_FLOOR_ULPS * np.finfo(float).eps) * times).all(axis=1)
+    return step, at_floor | converged, blocks
 
 
-def _dense_step(z, gaps, gradient, hessian_tau):
+def _stiff_blocks(curvature, slack, gaps):
     """
-    Return _newton_step's step from d^2 cost / d tau^2, by small matrix products.
+    Per row, the coordinates far stiffer than the rest and the inverse of their block (or None).
 
-    The same chain rule (J = C A, C the partial sums, A = diag(h) - h h^T)
-    as products with C and A: J^T H J = A^T (C^T H C) A, and the second
-    derivatives of the softmax add diag(u) - u h^T - h u^T with u the
-    gradient in z; only the columns of z_1 .. z_n (the gauge keeps z_0).
+    A gap far shorter than its neighbours next to a moving start or a
+    neighbouring via point has a valley so narrow that Newton steps along
+    the others leave it: after each trial step these coordinates are put
+    back on the valley floor (_corrected).
     """
-    count, width = gaps.shape
-    partial = _partial_sums(width)                                # C, (n, n + 1)
-    weighted = (gradient @ partial) * gaps                        # h * C^T g
-    log_gradient = weighted - weighted.sum(axis=1, keepdims=True) * gaps
-    eye = _EYES[width]
-    jacobian = (eye * gaps[:, None, :] - gaps[:, :, None] * gaps[:, None, :])[:, :, 1:]   # A
-    u, h = log_gradient[:, 1:], gaps[:, 1:]
-    outer = u[:, :, None] * h[:, None, :]
-    curvature = (np.swapaxes(jacobian, 1, 2) @ (partial.T @ hessian_tau @ partial) @ jacobian
-                 + _EYES[width - 1] * u[:, None, :] - outer - np.swapaxes(outer, 1, 2))
-    step = np.zeros_like(z)
-    step[:, 1:] = _descent_step(curvature, u)
-    return step
+    if gaps.min() >= _STIFF_GAP:
+        return [None] * len(curvature)   # (nothing that short: nothing that stiff)
+    rows = np.arange(len(curvature))
+    diagonal = np.abs(np.diagonal(curvature, axis1=1, axis2=2))
+    free = diagonal.copy()
+    free[rows, slack] = np.inf
+    stiff = diagonal > _STIFF * np.maximum(free.min(axis=1), 1e-300)[:, None]
+    stiff[rows, slack] = False
+    count = stiff.sum(axis=1)
+    blocks = [None] * len(curvature)
+    for row in np.flatnonzero((count > 0) & (count < curvature.shape[1] - 1)).tolist():
+        chosen = np.flatnonzero(stiff[row])
+        try:
+            blocks[row] = (chosen, np.linalg.inv(curvature[row][np.ix_(chosen, chosen)]))
+        except np.linalg.LinAlgError:
+            pass
+    return blocks
+
+
+_STIFF = 1e6
+# (The curvature in a log gap grows as the gap's length cubed shrinks: below
+# a ratio of 1e6 while every gap is at least this long.)
+_STIFF_GAP = 1e-2
+
+
+def _corrected(z, gaps, gradient, slack, blocks):
+    """Return ``z`` with each row's stiff coordinates moved by a Newton step of their block."""
+    after = np.zeros_like(gaps)
+    after[:, :-1] = np.cumsum(gradient[:, ::-1], axis=1)[:, ::-1]
+    rows = np.arange(len(z))
+    log_gradient = gaps * (after - after[rows, slack][:, None])
+    moved = z.copy()
+    for row, block in enumerate(blocks):
+        if block is not None:
+            stiff, inverse = block
+            step = inverse @ log_gradient[row, stiff]
+            moved[row, stiff] -= np.clip(step, -_MAX_STEP, _MAX_STEP)
+    return moved
+
+
+# Certificate at the rounding floor: the Newton step moves no passage time
+# by more than this many ulps.
+_FLOOR_ULPS = 8.0
+# Certificate of convergence in the cost: the Newton decrement below this
+# fraction of the cost (a few ulps of it).
+_DECREMENT = 1e-15
+# (Only tried where some row's step is already this small: a step of 8 ulps
+# in every passage time is a relative change of no more than 8 ulps / MIN_GAP
+# in the log gaps.)
+_FLOOR_STEP = 1e-6
 
 
 @lru_cache(maxsize=32)
@@ -605,9 +906,12 @@ def _descent_step(hessian, grad):
     """
     Newton step, the Hessian made positive definite if it is not; at most _MAX_STEP.
 
-    Jacobi-scaled, then shifted by mu I (mu = 0, 1e-10, 1e-8, ... of the unit
-    diagonal) until its Cholesky factor exists: the exact Newton step near a
-    minimum, a shorter step along the gradient far from one.
+    Also whether it is the plain Newton step (the Hessian positive definite,
+    the step not shortened).
+
+    Jacobi-scaled; where its Cholesky factor does not exist, shifted by
+    twice its least eigenvalue's magnitude (_shifted_steps): the exact
+    Newton step near a minimum, a damped one where the cost is not convex.
     """
     diagonal = np.abs(np.diagonal(hessian, axis1=1, axis2=2))
     norm = 1.0 / np.sqrt(np.where(diagonal > 0.0, diagonal, 1.0))
@@ -615,31 +919,29 @@ def _descent_step(hessian, grad):
     try:
         np.linalg.cholesky(scaled)   # positive definite: plain Newton, all rows at once
         step = _solve(scaled, grad * norm) * norm
+        definite = np.ones(len(grad), dtype=bool)
     except np.linalg.LinAlgError:
-        step = _shifted_steps(scaled, grad, norm)
+        step, definite = _shifted_steps(scaled, grad, norm)
     largest = np.abs(step).max(axis=1, keepdims=True)
     if not (largest > _MAX_STEP).any():
-        return step   # (the factor below is 1 in every row)
-    return step * np.minimum(1.0, _MAX_STEP / np.maximum(largest, 1e-300))
+        return step, definite   # (the factor below is 1 in every row)
+    return step * np.minimum(1.0, _MAX_STEP / np.maximum(largest, 1e-300)), \
+        definite & (largest[:, 0] <= _MAX_STEP)
 
 
 def _shifted_steps(scaled, grad, norm):
-    """Return _descent_step's steps row by row, each shifted until positive definite."""
-    step = np.zeros_like(grad)
+    """
+    Return _descent_step's steps where the scaled Hessian is not positive definite.
+
+    Shifted by twice the magnitude of its least eigenvalue (its condition
+    is then at most 3 times that of its positive part): a shift much
+    larger than that would shrink the step towards a tiny gradient step and
+    the search would crawl down a non-convex region.
+    """
+    least = np.linalg.eigvalsh(scaled)[:, 0]
+    shift = 2.0 * np.maximum(-least, 0.0) + 1e-10
     eye = np.eye(grad.shape[1])
-    for row in range(len(grad)):
-        for shift in _SHIFTS:
-            try:
-                np.linalg.cholesky(scaled[row] + shift * eye)
-            except np.linalg.LinAlgError:
-                continue
-            step[row] = _solve((scaled[row] + shift * eye)[None],
-                               (grad[row] * norm[row])[None])[0] * norm[row]
-            break
-    return step
-
-
-_SHIFTS = (0.0,) + tuple(10.0 ** np.arange(-10.0, 7.0, 2.0))
+    return _solve(scaled + shift[:, None, None] * eye, grad * norm) * norm, least > 0.0
 
 
 def _solve(matrix, rhs):
