@@ -45,17 +45,21 @@ from minjerk_ros.trajectory import plan  # noqa: E402, I100
 
 
 def load_before(commit):
-    """Return the Trajectory class of ``minjerk_ros/curve.py`` at ``commit``, or None."""
-    try:
-        source = subprocess.run(['git', 'show', f'{commit}:minjerk_ros/curve.py'], cwd=ROOT,
-                                check=True, capture_output=True, text=True).stdout
-    except (OSError, subprocess.CalledProcessError):
+    """Return the Trajectory class of the curve module at ``commit``, or None."""
+    for path in ('minjerk_ros/planning/curve.py', 'minjerk_ros/curve.py'):  # where it was
+        try:
+            source = subprocess.run(['git', 'show', f'{commit}:{path}'], cwd=ROOT, check=True,
+                                    capture_output=True, text=True).stdout
+            break
+        except (OSError, subprocess.CalledProcessError):
+            continue
+    else:
         return None
     with tempfile.TemporaryDirectory() as folder:
-        path = os.path.join(folder, 'curve_before.py')
-        with open(path, 'w') as stream:
+        copy = os.path.join(folder, 'curve_before.py')
+        with open(copy, 'w') as stream:
             stream.write(source)
-        spec = importlib.util.spec_from_file_location('curve_before', path)
+        spec = importlib.util.spec_from_file_location('curve_before', copy)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
     return module.Trajectory

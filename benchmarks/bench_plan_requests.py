@@ -24,10 +24,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from minjerk_ros.limits import Limits, shortest_duration, violation  # noqa: E402, I100
+from minjerk_ros.planning.limits import Limits, shortest_duration, violation  # noqa: E402, I100
+from minjerk_ros.planning.stopping import plan_stop  # noqa: E402
+from minjerk_ros.planning.timegrid import on_nanosecond_grid, shortest_on_grid  # noqa: E402
 from minjerk_ros.ros.messages import plan_message, trajectory_from_message  # noqa: E402
-from minjerk_ros.stopping import plan_stop  # noqa: E402
-from minjerk_ros.timegrid import on_nanosecond_grid, shortest_on_grid  # noqa: E402
 from minjerk_ros.trajectory import plan  # noqa: E402
 
 LIMITS = Limits(1.0, 6.0)

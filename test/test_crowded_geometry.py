@@ -231,7 +231,7 @@ def test_stopping_costlier_starts_early_loses_nothing(movement):
     # Once a start is certified, the search stops every start that costs more
     # at that moment (passage_times._ABANDON_FROM); refining every start to
     # the end must not have found anything cheaper.
-    from minjerk_ros import passage_times
+    from minjerk_ros.planning import passage_times
 
     start, goal, duration, vias, v0, a0 = movement
     costs = []

@@ -2,7 +2,7 @@
 
 import math
 
-from minjerk_ros import curve
+from minjerk_ros.planning import curve
 from minjerk_ros.trajectory import plan
 import numpy as np
 import pytest
@@ -317,7 +317,7 @@ def test_tied_peaks_give_the_first_instant_whatever_the_root_order(reverse, monk
     # The two acceleration peaks of a straight movement (s = 1/2 -+ sqrt(3)/6)
     # have equal values up to round-off; the root finder's order of the
     # candidates (which differs between CPUs) must not choose between them.
-    from minjerk_ros import curve
+    from minjerk_ros.planning import curve
     real = curve._real_parts_of_roots
 
     def ordered(slope):

@@ -18,8 +18,8 @@ import math
 
 from conftest import call_future, wait_until
 from hypothesis import given, HealthCheck, settings, strategies as st
-from minjerk_ros.limits import Limits, violation
 from minjerk_ros.motion import params
+from minjerk_ros.planning.limits import Limits, violation
 from minjerk_ros.trajectory import plan, PlanningError
 import numpy as np
 import pytest

@@ -2,7 +2,7 @@
 
 import math
 
-from minjerk_ros.limits import bounded_stop, excess, Limits, shortest_duration, Stop, \
+from minjerk_ros.planning.limits import bounded_stop, excess, Limits, shortest_duration, Stop, \
     violation
 from minjerk_ros.trajectory import plan, PlanningError
 import numpy as np

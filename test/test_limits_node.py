@@ -4,9 +4,9 @@ import re
 import time
 
 from conftest import wait_until
+from minjerk_ros.planning.stopping import plan_stop
 from minjerk_ros.ros import messages
 from minjerk_ros.ros.client import MinJerkClient, MinJerkError
-from minjerk_ros.stopping import plan_stop
 from minjerk_ros.trajectory import plan
 import numpy as np
 import pytest

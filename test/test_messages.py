@@ -2,7 +2,7 @@
 
 from builtin_interfaces.msg import Duration, Time
 from hypothesis import given, settings, strategies as st
-from minjerk_ros import timegrid
+from minjerk_ros.planning import timegrid
 from minjerk_ros.ros import messages
 from minjerk_ros.trajectory import plan, PlanningError
 import numpy as np

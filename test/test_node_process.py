@@ -15,7 +15,7 @@ import time
 
 from conftest import call_future, PACKAGE, REPO, wait_until
 from geometry_msgs.msg import Twist, TwistStamped
-from minjerk_ros.timegrid import on_nanosecond_grid
+from minjerk_ros.planning.timegrid import on_nanosecond_grid
 from minjerk_ros.trajectory import plan
 from nav_msgs.msg import Path
 import numpy as np

@@ -15,7 +15,7 @@ back-and-forth and moving-start geometry.
 
 from crowding import crowded_points, KINDS
 from hypothesis import assume, given, HealthCheck, settings, strategies as st
-from minjerk_ros import fixed_times, passage_times
+from minjerk_ros.planning import fixed_times, passage_times
 from minjerk_ros.trajectory import plan, PlanningError
 import numpy as np
 import pytest

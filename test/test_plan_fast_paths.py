@@ -11,7 +11,7 @@ match the knot-derivative one to round-off, including the knots plan()
 computes in Python floats for one via point.
 """
 
-from minjerk_ros import fixed_times
+from minjerk_ros.planning import fixed_times
 from minjerk_ros.trajectory import plan
 import numpy as np
 import pytest

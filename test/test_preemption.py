@@ -20,7 +20,7 @@ running one. Properties, for every chain:
 """
 
 from hypothesis import example, given, Phase, settings, strategies as st
-from minjerk_ros.timegrid import on_nanosecond_grid
+from minjerk_ros.planning.timegrid import on_nanosecond_grid
 from minjerk_ros.trajectory import COINCIDENCE_TOLERANCE, plan as _plan
 import numpy as np
 import pytest

@@ -2,9 +2,9 @@
 
 import re
 
-from minjerk_ros.limits import Limits
 from minjerk_ros.motion import params, request_plans
-from minjerk_ros.timegrid import nanoseconds, seconds
+from minjerk_ros.planning.limits import Limits
+from minjerk_ros.planning.timegrid import nanoseconds, seconds
 from minjerk_ros.trajectory import plan
 import pytest
 

@@ -9,7 +9,7 @@ taken), that is ``now + period``, and its first sample is its start state.
 import time
 
 from conftest import wait_until
-from minjerk_ros.timegrid import on_nanosecond_grid
+from minjerk_ros.planning.timegrid import on_nanosecond_grid
 from minjerk_ros.trajectory import plan as _plan
 import numpy as np
 import pytest

@@ -14,8 +14,8 @@ import re
 
 from hypothesis import event, given, settings, strategies as st
 from hypothesis.errors import InvalidArgument
-from minjerk_ros.stopping import braking, peak_factor, plan_stop, Stop
-from minjerk_ros.timegrid import ceil_nanoseconds, nanoseconds, seconds
+from minjerk_ros.planning.stopping import braking, peak_factor, plan_stop, Stop
+from minjerk_ros.planning.timegrid import ceil_nanoseconds, nanoseconds, seconds
 from minjerk_ros.trajectory import plan, PlanningError
 import numpy as np
 from numpy.polynomial import polynomial as poly

@@ -12,8 +12,8 @@ import subprocess
 from conftest import call_future, PACKAGE, wait_until
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from minjerk_ros.planning.timegrid import on_nanosecond_grid
 from minjerk_ros.ros.messages import plan_message, trajectory_from_message
-from minjerk_ros.timegrid import on_nanosecond_grid
 from minjerk_ros.trajectory import plan
 import numpy as np
 import pytest

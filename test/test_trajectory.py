@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 from hypothesis import assume, example, given, HealthCheck, settings, strategies as st
-from minjerk_ros.errors import shown
+from minjerk_ros.planning.errors import shown
 from minjerk_ros.trajectory import plan, PlanningError, tau1_polynomial
 import numpy as np
 from numpy.polynomial import Polynomial
@@ -137,7 +137,7 @@ def test_straight_velocity_is_eq_5_3_with_the_missing_factors():
 def test_segment_cost_matrix_from_exact_integration():
     # z = (p0, v0, a0, p1, v1, a1) on [0, 1]: quintic through z, then the
     # integral of its squared third derivative, all in exact rationals.
-    from minjerk_ros import fixed_times
+    from minjerk_ros.planning import fixed_times
 
     def quintic(z):
         p0, v0, a0, p1, v1, a1 = z

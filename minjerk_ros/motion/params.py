@@ -17,7 +17,7 @@ import difflib
 import math
 import re
 
-from minjerk_ros.limits import MAX_DURATION, MAX_STOP_DURATION, MIN_DURATION
+from minjerk_ros.planning.limits import MAX_DURATION, MAX_STOP_DURATION, MIN_DURATION
 import yaml
 
 MAX_DIM = 3

@@ -7,9 +7,9 @@ breakpoints on whole nanoseconds, the resolution of ROS time, so that
 ``~/plan`` carries it exactly (``timegrid``, ``messages``).
 """
 
-from minjerk_ros.limits import Limits, shortest_duration, violation
 from minjerk_ros.motion import params
-from minjerk_ros.timegrid import ceil_nanoseconds, on_nanosecond_grid, seconds, \
+from minjerk_ros.planning.limits import Limits, shortest_duration, violation
+from minjerk_ros.planning.timegrid import ceil_nanoseconds, on_nanosecond_grid, seconds, \
     shortest_on_grid
 from minjerk_ros.trajectory import plan
 

@@ -33,10 +33,10 @@ import re
 
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Transform, Twist
-from minjerk_ros.curve import Trajectory
-from minjerk_ros.fixed_times import exact_cost, segment_coefficients
 from minjerk_ros.motion.reference import NS
-from minjerk_ros.timegrid import nanoseconds, on_nanosecond_grid, seconds
+from minjerk_ros.planning.curve import Trajectory
+from minjerk_ros.planning.fixed_times import exact_cost, segment_coefficients
+from minjerk_ros.planning.timegrid import nanoseconds, on_nanosecond_grid, seconds
 import numpy as np
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 

@@ -47,12 +47,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from minjerk_ros.motion import params, request_plans
 from minjerk_ros.motion.reference import fmt, Movement, NS, Reference, Rest
+from minjerk_ros.planning.stopping import plan_stop
 from minjerk_ros.ros.declare import canonical, declare_parameters
 from minjerk_ros.ros.messages import hold_message, JOINT_NAME, plan_message, set_stamp, \
     set_xyz, stamp_nanoseconds, stamp_text, trajectory_from_message
 from minjerk_ros.ros.program import run_node, spin_until
 from minjerk_ros.ros.realtime import helper_priority, use_cpus, use_fifo, use_normal
-from minjerk_ros.stopping import plan_stop
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration

@@ -23,7 +23,7 @@ import sys
 import threading
 import time
 
-from minjerk_ros.timegrid import nanoseconds, seconds
+from minjerk_ros.planning.timegrid import nanoseconds, seconds
 from minjerk_ros.tools import plot_cli
 from minjerk_ros.tools.processes import interrupt
 import numpy as np

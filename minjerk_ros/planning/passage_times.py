@@ -22,12 +22,12 @@ from functools import lru_cache
 from itertools import combinations
 from math import inf, isfinite
 
-from minjerk_ros.errors import PlanningError
-from minjerk_ros.fixed_times import coefficients_from_derivatives, cost_hessian, \
+from minjerk_ros.planning.errors import PlanningError
+from minjerk_ros.planning.fixed_times import coefficients_from_derivatives, cost_hessian, \
     costs_from_derivatives, curve_derivatives, dense_inverse, DENSE_VIA_LIMIT, \
     gradient_from_derivatives, knot_derivatives, RELATION_RATES, screen_costs, \
     state_sensitivities
-from minjerk_ros.tau1 import tau1_polynomial, tau1_polynomial_from_goal, tau1_roots
+from minjerk_ros.planning.tau1 import tau1_polynomial, tau1_polynomial_from_goal, tau1_roots
 import numpy as np
 
 # The shortest gap the search considers (the solver's limit, MIN_SEGMENT in

@@ -31,7 +31,7 @@ to a movement that ``violation`` accepts.
 from collections import namedtuple
 import math
 
-from minjerk_ros.trajectory import plan, PlanningError
+from minjerk_ros.planning.trajectory import plan, PlanningError
 import numpy as np
 
 __all__ = ['Limits', 'Stop', 'bounded_stop', 'excess', 'shortest_duration', 'violation']

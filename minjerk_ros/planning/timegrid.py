@@ -9,9 +9,9 @@ instants are exact ROS times. ``on_nanosecond_grid`` makes any plan so.
 
 import math
 
-from minjerk_ros.errors import PlanningError
-from minjerk_ros.limits import excess
-from minjerk_ros.trajectory import plan
+from minjerk_ros.planning.errors import PlanningError
+from minjerk_ros.planning.limits import excess
+from minjerk_ros.planning.trajectory import plan
 import numpy as np
 
 __all__ = ['ceil_nanoseconds', 'nanoseconds', 'on_nanosecond_grid', 'seconds',

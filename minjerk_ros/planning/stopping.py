@@ -32,8 +32,8 @@ reasons for the rule are in ``docs/stopping.md``. In short:
 from collections import namedtuple
 import math
 
-from minjerk_ros.timegrid import ceil_nanoseconds, seconds
-from minjerk_ros.trajectory import plan, PlanningError
+from minjerk_ros.planning.timegrid import ceil_nanoseconds, seconds
+from minjerk_ros.planning.trajectory import plan, PlanningError
 import numpy as np
 
 __all__ = ['BRAKING_MAX', 'Stop', 'braking', 'peak_factor', 'plan_stop']
