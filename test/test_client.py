@@ -128,12 +128,27 @@ def test_refusals_raise_with_the_node_reason_and_change_nothing(harness):
     assert client.latest_plan is first.plan
 
 
-def test_via_times_is_refused_clearly(harness):
+def test_via_times_reach_the_node_and_are_cleared_by_the_next_move(harness):
     h = harness()
     client = MinJerkClient(h.client, 'minjerk')
-    with pytest.raises(MinJerkError, match='no via_times parameter'):
-        client.move([0.0, 0.3], [[0.1, 0.2]], 1.0, via_times=[0.5])
-    assert _running(h) is None
+    # A recorded demonstration's own timing: the via point passed at 0.3 s, exactly.
+    fixed = client.move([0.0, 0.3], [[0.1, 0.2]], 1.0, via_times=[0.3])
+    assert h.node.get_parameter('via_times').value.tolist() == [0.3]
+    assert fixed.trajectory.via_times.tolist() == [0.3]
+    expected = plan([0.0, 0.0], [0.0, 0.3], 1.0, [[0.1, 0.2]], via_times=[0.3])
+    times = np.linspace(0.0, 1.0, 101)
+    np.testing.assert_allclose(fixed.trajectory.position(times), expected.position(times),
+                               rtol=0.0, atol=1e-12)
+    np.testing.assert_array_equal(fixed.trajectory.position(0.3), [0.1, 0.2])
+    assert client.wait_until_done(timeout=15.0)
+    # Refused with the reason, nothing changed: one time for two via points.
+    with pytest.raises(MinJerkError, match=r'via_times=\[0\.3\]: has 1 times for 2 via'):
+        client.move([0.0, 0.0], [[0.1, 0.2], [0.2, 0.1]], 1.0, via_times=[0.3])
+    # None: chosen by the node again (the chapter's tau1 from the goal back at the origin).
+    back = client.move([0.0, 0.0], [[0.1, 0.2]], 1.0)
+    assert list(h.node.get_parameter('via_times').value) == []
+    chosen = plan([0.0, 0.3], [0.0, 0.0], 1.0, [[0.1, 0.2]])
+    assert back.trajectory.via_times[0] == pytest.approx(chosen.via_times[0], abs=1e-9)
 
 
 def test_no_node_raises_within_the_timeout(ros_context, spin_thread):

@@ -6,6 +6,7 @@ from minjerk_ros.motion import params, request_plans
 from minjerk_ros.planning.limits import Limits
 from minjerk_ros.planning.timegrid import nanoseconds, seconds
 from minjerk_ros.trajectory import plan
+import numpy as np
 import pytest
 
 
@@ -75,3 +76,39 @@ def test_refusal_names_the_shortest_duration_that_the_limits_allow():
 def test_describe_limits_names_only_the_limits_set():
     assert request_plans.describe_limits(Limits(max_velocity=0.5)) == 'max_velocity=0.5 m/s'
     assert request_plans.describe_limits(Limits(0.0, 2.0)) == 'max_acceleration=2.0 m/s^2'
+
+
+def test_via_times_fix_the_passage_times():
+    values = _snapshot(goal=(0.0, 0.3), via_points=(0.1, 0.2), via_times=(0.3,), duration=1.0,
+                       max_velocity=0.0, max_acceleration=0.0)
+    assert params.check_snapshot(values) == ''
+    trajectory = request_plans.movement_within_limits(values, [0.0, 0.0])
+    assert trajectory.via_times.tolist() == [0.3]
+    # The curve through the via point at 0.3 s: scipy's quintic interpolating spline
+    # with the end derivatives (zero velocity and acceleration at both ends).
+    from scipy.interpolate import make_interp_spline
+    knots = [0.0, 0.3, 1.0]
+    points = [[0.0, 0.0], [0.1, 0.2], [0.0, 0.3]]
+    spline = make_interp_spline(knots, points, k=5,
+                                bc_type=([(1, [0.0, 0.0]), (2, [0.0, 0.0])],
+                                         [(1, [0.0, 0.0]), (2, [0.0, 0.0])]))
+    times = np.linspace(0.0, 1.0, 201)
+    np.testing.assert_allclose(trajectory.position(times), spline(times), rtol=0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize('changes, match', [
+    ({'via_points': (0.1, 0.2, 0.2, 0.1), 'via_times': (0.3,)}, 'has 1 times for 2 via points'),
+    ({'via_times': (0.3,), 'duration': 0.0}, 'need a duration in seconds'),
+])
+def test_via_times_that_do_not_fit_are_refused_with_the_reason(changes, match):
+    assert match in params.check_snapshot(_snapshot(**changes))
+
+
+def test_via_times_values_are_checked_like_every_list():
+    assert params.check_value('via_times', [0.2, 0.5]) == ((0.2, 0.5), '')
+    assert 'expected a list of numbers' in params.check_value('via_times', 'abc')[1]
+    assert 'finite' in params.check_value('via_times', [float('nan')])[1]
+    with pytest.raises(ValueError, match='via_times'):  # the planner's own rule
+        request_plans.movement_within_limits(_snapshot(via_times=(1.5,), duration=1.0,
+                                                       max_velocity=0.0,
+                                                       max_acceleration=0.0), [0.0, 0.0])

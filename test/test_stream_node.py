@@ -118,6 +118,14 @@ def test_minjerk_stream_alone_runs_a_trajectory_from_another_planner_exactly(str
     assert s.stop.wait_for_service(timeout_sec=20.0)
     reply = call_future(s.stop.call_async(Trigger.Request()))
     assert reply.message == 'already at rest at [0.2, 0.1] m', reply.message
+    # A plan stamped before that stop (sent before it, arriving after it) never runs.
+    late = plan_message(on_nanosecond_grid(plan([0.2, 0.1], [0.0, 0.0], 0.5)), 'world',
+                        start_ns)
+    count = len(s.active)
+    s.plans.publish(late)
+    assert wait_until(lambda: len(s.active) > count, 20.0)
+    assert s.active[-1].points == s.active[count - 1].points
+    assert wait_until(lambda: 'before the last stop' in s.log.read_text(), 20.0)
 
 
 def test_minjerk_stream_reports_its_health_on_diagnostics(stream):

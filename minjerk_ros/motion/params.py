@@ -39,6 +39,11 @@ SPECS = {
         'points', (0.1, 0.2), False, 'm', None,
         'Via points as a flat list, len(goal) values per point, in metres; '
         'empty for a straight movement. Passage times are chosen by the planner.'),
+    'via_times': Spec(
+        'times', (), False, 's', None,
+        'Fixed passage times of the via points in seconds from the start of the '
+        'movement, one per via point, increasing; empty = chosen by the planner (the '
+        'minimum-jerk optimum).'),
     'duration': Spec(
         'duration', 1.0, False, 's', (0.0, MAX_DURATION),
         'Movement time t_f in seconds, from 0.01 to 3600; 0 = the shortest duration '
@@ -101,7 +106,8 @@ SPECS = {
 LIMITS = ('max_velocity', 'max_acceleration')
 
 # Parameters whose change needs a new plan (the limits: checked against it again).
-MOVEMENT = ('goal', 'via_points', 'duration', 'start', 'max_velocity', 'max_acceleration')
+MOVEMENT = ('goal', 'via_points', 'via_times', 'duration', 'start', 'max_velocity',
+            'max_acceleration')
 
 
 def _is_number(value):
@@ -172,7 +178,7 @@ _WHAT = {'number': 'a number', 'duration': 'a number', 'bool': 'true or false',
          'frame': 'a frame id (string)', 'integer': 'an integer', 'priority': 'an integer',
          'choice': 'one of its values', 'node_name': 'a node name (string)',
          'cpus': 'a list of CPU indices (integer[]), e.g. [1] or []'}
-LISTS = ('point', 'optional_point', 'points', 'cpus')
+LISTS = ('point', 'optional_point', 'points', 'times', 'cpus')
 
 
 def _cpus(name, value, spec):
@@ -197,11 +203,11 @@ def _cpus(name, value, spec):
 def check_value(name, value, specs=SPECS):
     """Validate one parameter of ``specs`` on its own; return ``(canonical_value, reason)``."""
     spec = specs[name]
-    if spec.kind in ('point', 'optional_point', 'points'):
+    if spec.kind in ('point', 'optional_point', 'points', 'times'):
         numbers, reason = _numbers(name, value)
         if reason:
             return None, reason
-        if spec.kind == 'points' or (spec.kind == 'optional_point' and not numbers):
+        if spec.kind in ('points', 'times') or (spec.kind == 'optional_point' and not numbers):
             return numbers, ''
         if not 1 <= len(numbers) <= MAX_DIM:
             return None, (f'{name}={_show(numbers)}: must have 1 to {MAX_DIM} coordinates '
@@ -292,6 +298,14 @@ def check_snapshot(values):
     if start and len(start) != dim:
         return (f'start={_show(start)}: has {len(start)} coordinates but goal has {dim}; '
                 f'give {dim} values or [] to continue from the current reference position')
+    times = values.get('via_times', ())
+    if times and len(times) != len(via) // dim:
+        return (f'via_times={_show(times)}: has {len(times)} times for {len(via) // dim} via '
+                f'points (one passage time per via point, or [] to have them chosen; set '
+                f'via_points and via_times together with set_parameters_atomically)')
+    if times and values['duration'] == 0.0:
+        return (f'via_times={_show(times)}: fixed passage times need a duration in seconds, '
+                f'not 0.0 (the shortest duration); set duration, or via_times to []')
     duration, rate = values['duration'], values['rate_hz']
     if 0.0 < duration < 2.0 / rate:
         return (f'duration={duration!r} s: shorter than two sample periods at '

@@ -46,9 +46,11 @@ def movement_within_limits(values, start, velocity=None, acceleration=None):
     goal, via = values['goal'], params.via_point_list(values)
     limits = limits_of(values)
 
+    via_times = list(values.get('via_times', ())) or None
+
     def make(duration):
         return plan_on_grid(start, goal, duration, via, start_velocity=velocity,
-                            start_acceleration=acceleration)
+                            start_acceleration=acceleration, via_times=via_times)
 
     def shortest():
         return shortest_on_grid(make, shortest_duration(

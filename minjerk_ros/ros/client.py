@@ -171,9 +171,8 @@ class MinJerkClient:
             ``max_velocity`` / ``max_acceleration``; None = the node's current
             ``duration``.
         via_times : sequence of float, optional
-            Fixed passage times. Only if the node has a ``via_times``
-            parameter; today's node chooses them itself, and a value here
-            raises MinJerkError.
+            Fixed passage times, s from the movement's start, one per via
+            point (the node's ``via_times``); None = chosen by the node.
         start : sequence of float, optional
             Start position, m; None = from where the reference is (sets the
             node's ``start`` to ``[]``). Ignored by the node while moving: a
@@ -209,13 +208,15 @@ class MinJerkClient:
         deadline = time.monotonic() + timeout
         self._dim = dim
         self._wait_for_services(deadline)
-        if via_times is not None:
-            if not self._node_has_via_times(deadline):
-                raise MinJerkError(
-                    f'via_times={via_times!r}: node {self._name!r} has no via_times '
-                    f'parameter; it always chooses the least-cost passage times '
-                    f'(leave via_times=None)')
-            parameters.append(Parameter('via_times', Parameter.Type.DOUBLE_ARRAY, via_times))
+        if self._node_has_via_times(deadline):
+            # None: chosen by the node ([]), also after a move that fixed them.
+            parameters.append(Parameter('via_times', Parameter.Type.DOUBLE_ARRAY,
+                                        [] if via_times is None else via_times))
+        elif via_times is not None:
+            raise MinJerkError(
+                f'via_times={via_times!r}: node {self._name!r} has no via_times '
+                f'parameter; it always chooses the least-cost passage times '
+                f'(leave via_times=None)')
         request = SetParametersAtomically.Request(
             parameters=[p.to_parameter_msg() for p in parameters])
         result = self._required(self._set_atomically, request, deadline, resend=True).result

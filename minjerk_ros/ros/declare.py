@@ -18,6 +18,7 @@ CANONICAL_TYPE = {
     'point': Parameter.Type.DOUBLE_ARRAY,
     'optional_point': Parameter.Type.DOUBLE_ARRAY,
     'points': Parameter.Type.DOUBLE_ARRAY,
+    'times': Parameter.Type.DOUBLE_ARRAY,
     'number': Parameter.Type.DOUBLE,
     'duration': Parameter.Type.DOUBLE,
     'integer': Parameter.Type.INTEGER,

@@ -76,6 +76,7 @@ DELIVERY_NS = 2_000_000  # shortest lead for a re-plan to reach the stream
 DELIVERY_MAX_NS = 500_000_000  # (a loaded machine: each refusal triples the lead)
 CONFIRM_TIMEOUT = 2.0  # s, longest wait for the stream to confirm a plan or answer a stop
 CONFIRM_NS = int(CONFIRM_TIMEOUT * NS)
+IN_FLIGHT_WAIT = 0.05  # s, longest a stop waits for the confirmation of a plan sent before it
 STREAM_START_TIMEOUT = 30.0  # s for a started stream to come up
 EXIT_TIMEOUT = 1.5  # s for the stream process to exit when asked, then it is killed
 # Parameters the stream node needs, forwarded to it when they change here.
@@ -198,7 +199,8 @@ class MinJerkNode(Node):
         self._plan_pub = self.create_publisher(MultiDOFJointTrajectory, '~/plan', PLAN_QOS)
         self._plan_last = None  # (trajectory or msg, start_ns) of the last ~/plan message
         self._preview_pub = self.create_publisher(
-            MultiDOFJointTrajectory, '~/plan_preview', PLAN_QOS)
+            MultiDOFJointTrajectory, '~/plan_preview',
+            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._echo_sub = self.create_subscription(
             MultiDOFJointTrajectory, f'{self._stream_name}/active_plan', self._on_echo,
             PLAN_QOS, callback_group=self._link_group)
@@ -613,7 +615,9 @@ class MinJerkNode(Node):
             self._generation += 1  # a start still planning never sends its plan
             sent = self._sent
         if sent is not None:  # sent before this stop: it runs first, then stops
-            self._reference.wait_for(lambda: sent.result is not None, CONFIRM_TIMEOUT)
+            # Bounded: one still unconfirmed after that is refused by the stream
+            # (stamped before the stop) or no longer continues the reference.
+            self._reference.wait_for(lambda: sent.result is not None, IN_FLIGHT_WAIT)
         if not self._stream_stop.service_is_ready() and \
                 not self._stream_stop.wait_for_service(CONFIRM_TIMEOUT):
             return self._refused(response, (

@@ -75,7 +75,9 @@ ACK_TIMEOUT = 0.1  # s, longest wait at exit for subscribers to acknowledge the 
 # /diagnostics levels: WARN above these, ERROR if the largest gap exceeds GAP_ERROR periods.
 LATE_WARN = 0.01  # fraction of samples published late (more than a period after due)
 GAP_ERROR = 10.0
-PLAN_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Latched for late joiners; deep enough that a burst of changes arrives whole (a
+# reliable writer of depth 1 replaces a sample its reader has not acknowledged yet).
+PLAN_QOS = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Reliable and deep enough that a plan followed at once by a stop is not lost.
 COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -108,6 +110,7 @@ class StreamNode(Node):
             MultiDOFJointTrajectory, '~/active_plan', PLAN_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._active = None  # the message of the plan in force
+        self._stopped_ns = 0  # node clock when the last stop was asked for
         self._wake = threading.Event()  # set on every change the loop should see at once
         self._echo(self.reference.state)
         self._plan_sub = self.create_subscription(
@@ -164,6 +167,13 @@ class StreamNode(Node):
                 msg.header.stamp == self._active.header.stamp:
             self._active_pub.publish(self._active)  # the plan in force, sent again: runs on
             return
+        stamp_ns = stamp_nanoseconds(msg.header.stamp)
+        if stamp_ns and stamp_ns < self._stopped_ns:
+            # Sent before a stop that has been carried out (it may arrive after it).
+            log.warning(f'plan refused: stamped {stamp_ns / NS!r} s, before the last stop '
+                        f'(asked at {self._stopped_ns / NS!r} s)')
+            self._active_pub.publish(self._active)
+            return
         try:
             trajectory = self._trajectory(msg)
         except ValueError as error:
@@ -202,6 +212,7 @@ class StreamNode(Node):
         """Stop from the state in force; return (Outcome, text saying what happens)."""
         values = self._values
         stops = []
+        self._stopped_ns = self._clock.now().nanoseconds
 
         def stopper(p, v, a):
             stop = plan_stop(p, v, a, values['stop_duration'], values['max_velocity'],
