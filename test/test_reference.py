@@ -315,3 +315,34 @@ def test_a_clock_that_goes_back_ends_the_movement_at_rest_where_it_was():
     # Nothing replays as the clock catches up past the old movement's end.
     after = [world.ref.sample(back.t_ns + k * PERIOD) for k in range(1, 1000)]
     assert all(s.velocity == (0.0, 0.0, 0.0) and s.position == last.position for s in after)
+
+
+def test_stop_now_takes_effect_at_the_next_instant_from_the_state_there():
+    world = World()
+    running, _ = world.ref.run_plan(plan([0.0, 0.0], [0.3, 0.1], 1.0), world.now)
+    world.run(100 * PERIOD + PERIOD // 3)
+    due = world.ref.next_due_ns()
+    seen = []
+
+    def stopper(p, v, a):
+        seen.append((p, v, a))
+        return plan(p, p + v * 0.1, 0.2, start_velocity=v, start_acceleration=a)
+
+    outcome = world.ref.stop_now(stopper)
+    assert outcome.replanned and outcome.state.kind == 'stopping'
+    assert outcome.state.start_ns == due
+    for got, want in zip(seen[0], Reference.state_at(running, due)):
+        np.testing.assert_array_equal(got, want[:2])
+    # At rest: nothing changes, the stopper is not asked.
+    world.run(NS)
+    seen.clear()
+    outcome = world.ref.stop_now(stopper)
+    assert not outcome.replanned and isinstance(outcome.state, Rest) and seen == []
+    # None from the stopper: rest at once where the reference is at the next instant.
+    moving, _ = world.ref.run_plan(plan(list(outcome.state.position[:2]), [0.0, 0.0], 1.0),
+                                   world.now + PERIOD)
+    world.run(50 * PERIOD)
+    due = world.ref.next_due_ns()
+    held = world.ref.stop_now(lambda p, v, a: None).state
+    assert isinstance(held, Rest) and held.start_ns == due
+    np.testing.assert_array_equal(held.position, Reference.state_at(moving, due)[0])

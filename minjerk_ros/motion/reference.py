@@ -340,6 +340,33 @@ class Reference:
 
         return self._replace(make, 'moving', predict=True)
 
+    def stop_now(self, stopper):
+        """
+        Stop from the state at the next instant not yet sampled; return an Outcome.
+
+        The stream node's stop: ``stopper(p, v, a)`` (``dim`` values each) is
+        closed form (microseconds), so it runs under the lock, and the stop
+        always takes effect at the next sample; it returns the stop's
+        Trajectory, or None for rest at once. At rest nothing changes
+        (``Outcome.state`` is the Rest, ``replanned`` False).
+        """
+        with self._lock:
+            current = self._state
+            t_ns = self.due_after(self._clock_ns())
+            if self.ends_by(current, t_ns):
+                return Outcome(self.rest_of(current, t_ns), False, 1)
+            p, v, a = self.state_at(current, t_ns)
+            held = self.in_effect(current, t_ns)
+            dim = held.trajectory.dim
+            trajectory = stopper(p[:dim], v[:dim], a[:dim])
+            before = self._pruned(current, self._last_ns)
+            if trajectory is None:
+                new = Rest(_tuple3(p), dim, held, t_ns, before)
+            else:
+                new = Movement(trajectory, t_ns, 'stopping', before)
+            self._state = new
+            return Outcome(new, True, 1)
+
     def stop(self, stop_duration, stopper=None):
         """
         Bring the reference to rest; return an Outcome.

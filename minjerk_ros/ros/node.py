@@ -96,6 +96,88 @@ def _yaml(value):
     return json.dumps(list(value) if isinstance(value, tuple) else value)
 
 
+class ForkedStream:
+    """
+    A stream process forked before rclpy starts, given its command line later.
+
+    ``main()`` forks it first, so that the stream node does not import Python,
+    numpy and rclpy again once the planner has checked its parameters (half
+    of the time to the first sample); ``start(argv, env)`` lets it run
+    ``stream_node.main(argv)``, and a planner that never starts it closes it
+    (``discard``). The same calls as ``subprocess.Popen`` otherwise.
+    """
+
+    def __init__(self):
+        read, write = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the stream process
+            os.close(write)
+            status = 1
+            try:
+                with os.fdopen(read, 'rb') as pipe:
+                    data = pipe.read()
+                if not data:
+                    status = 0  # not needed
+                else:
+                    argv, env = json.loads(data)
+                    os.environ.clear()
+                    os.environ.update(env)
+                    from minjerk_ros.ros import stream_node
+                    status = stream_node.main(argv)
+            finally:
+                sys.stdout.flush()
+                sys.stderr.flush()
+                os._exit(status)
+        os.close(read)
+        self.pid = pid
+        self.returncode = None
+        self._write = write
+        self._lock = threading.Lock()
+
+    def start(self, argv, env):
+        """Run the stream node with ``argv`` (its command line) in environment ``env``."""
+        with os.fdopen(self._write, 'wb') as pipe:
+            pipe.write(json.dumps([argv, env]).encode())
+        self._write = None
+
+    def discard(self):
+        """End a stream process that was never started."""
+        if self._write is not None:
+            os.close(self._write)
+            self._write = None
+            self.wait(EXIT_TIMEOUT)
+
+    def poll(self):
+        """Return the exit status, or None while it runs."""
+        with self._lock:
+            if self.returncode is None:
+                try:
+                    pid, status = os.waitpid(self.pid, os.WNOHANG)
+                except ChildProcessError:
+                    return self.returncode
+                if pid:
+                    self.returncode = os.waitstatus_to_exitcode(status)
+            return self.returncode
+
+    def wait(self, timeout=None):
+        """Wait for the exit status (``subprocess.TimeoutExpired`` after ``timeout`` s)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None:
+            if deadline is not None and time.monotonic() > deadline:
+                raise subprocess.TimeoutExpired('minjerk_stream', timeout)
+            time.sleep(0.005)
+        return self.returncode
+
+    def send_signal(self, signum):
+        """Send ``signum`` unless it has ended."""
+        if self.poll() is None:
+            os.kill(self.pid, signum)
+
+    def kill(self):
+        """Kill it unless it has ended."""
+        self.send_signal(signal.SIGKILL)
+
+
 class _UnknownParameters(ParameterNotDeclaredException):
     """rclpy's refusal of undeclared parameters, with a message naming them."""
 
@@ -125,7 +207,7 @@ class _Sent:
 class MinJerkNode(Node):
     """Plan minimum-jerk movements on request; a stream node runs them."""
 
-    def __init__(self, node_name=NODE_NAME, **kwargs):
+    def __init__(self, node_name=NODE_NAME, forked_stream=None, **kwargs):
         # The command lines this node's parameters come from: its own cli_args and,
         # as rclpy.init takes them by default, the process's arguments. rclpy keeps no
         # copy of the arguments a context was initialised with (no upstream issue
@@ -133,7 +215,9 @@ class MinJerkNode(Node):
         # them. The stream process is given the same ROS arguments.
         self._global_argv = list(sys.argv) if kwargs.get('use_global_arguments', True) else []
         self._cli_argv = list(kwargs.get('cli_args') or ())
-        self._ros_argv = self._cli_argv + self._global_argv
+        # Two command lines: '--' closes a --ros-args section of cli_args before
+        # sys.argv's own words (a pytest's '-p no:cacheprovider' is no ROS rule).
+        self._ros_argv = self._cli_argv + ['--'] + self._global_argv
         try:
             super().__init__(node_name, **kwargs)
         except RuntimeError as error:  # rcl refused a params file or -p rule of cli_args
@@ -146,6 +230,7 @@ class MinJerkNode(Node):
         self._path_poses = []
         self._staged = {}  # thread id -> what _validate_parameters accepted, to commit
         self._process = None
+        self._forked = forked_stream  # a ForkedStream to start, or None: a new process
         self._profile = None  # the DDS profile file written for the stream process
         self._closing = False
         self._stream_lost = False  # the exit status once the stream ended unasked
@@ -256,9 +341,13 @@ class MinJerkNode(Node):
         self._transport = 'the middleware as configured'
         if values['stream_transport'] == 'udp':
             self._transport, self._profile = dds_transport.use_udp(env)
-        self._process = subprocess.Popen(
-            [sys.executable, '-m', 'minjerk_ros.ros.stream_node', '--exit-with-parent', *ros_args],
-            env=env, stdin=subprocess.DEVNULL)
+        if self._forked is not None:
+            self._process = self._forked
+            self._process.start(['minjerk_stream', '--exit-with-parent', *ros_args], env)
+        else:
+            self._process = subprocess.Popen(
+                [sys.executable, '-m', 'minjerk_ros.ros.stream_node', '--exit-with-parent',
+                 *ros_args], env=env, stdin=subprocess.DEVNULL)
         threading.Thread(target=self._watch_stream, name='stream watch', daemon=True).start()
 
     def _watch_stream(self):
@@ -369,7 +458,7 @@ class MinJerkNode(Node):
         # What rcl changed or dropped before the node saw it (the node's own -p rules
         # win over the process's: they come last).
         handed = {name: _plain(p.value) for name, p in self._parameter_overrides.items()}
-        reasons = params.scan_arguments(self._global_argv + self._cli_argv,
+        reasons = params.scan_arguments(self._global_argv + ['--'] + self._cli_argv,
                                         self.get_fully_qualified_name(), handed)
         if reasons:
             raise ValueError('; '.join(reasons))
@@ -805,12 +894,17 @@ def main(args=None):
             node._generation += 1  # a plan being computed never starts
         node.stop_stream()  # its final zero first
 
+    # Before rclpy starts: the stream process then needs no imports of its own.
+    forked = ForkedStream()
     # Threads: one start or parameter set, one stop, and the link group's
     # confirmations and replies that both wait for.
-    status = run_node(NODE_NAME, MinJerkNode, args=args,
-                      executor=lambda: MultiThreadedExecutor(num_threads=6), body=spin,
-                      errors=(Exception,), on_error=refused, last_words=last_words,
-                      shutdown_timeout=0.5)
+    try:
+        status = run_node(NODE_NAME, lambda: MinJerkNode(forked_stream=forked), args=args,
+                          executor=lambda: MultiThreadedExecutor(num_threads=6), body=spin,
+                          errors=(Exception,), on_error=refused, last_words=last_words,
+                          shutdown_timeout=0.5)
+    finally:
+        forked.discard()  # a node that did not start never started it
     busy = [t for t in threading.enumerate() if t is not threading.main_thread() and
             not t.daemon and t.is_alive()]
     if busy:

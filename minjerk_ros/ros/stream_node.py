@@ -220,7 +220,12 @@ class StreamNode(Node):
             stops.append(stop)
             return stop.trajectory  # None: rest at once
 
-        outcome = self.reference.stop(values['stop_duration'], stopper)
+        try:
+            outcome = self.reference.stop_now(stopper)
+        except ValueError as error:  # PlanningError: no stop trajectory, so rest at once
+            self.get_logger().error(f'no stop trajectory ({error}): the reference rests at once')
+            stops.clear()
+            outcome = self.reference.stop_now(lambda p, v, a: None)
         state = outcome.state
         how = ''
         if stops:
