@@ -42,6 +42,7 @@ import gc
 import os
 import sys
 import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
@@ -71,6 +72,7 @@ SIM_CLOCK_POLL = 0.1  # s, longest sleep of the loop on a simulated clock (woken
 SWITCH_INTERVAL = 0.0002  # s: the loop gets the interpreter soon after it wakes
 DIAGNOSTICS_PERIOD = 1.0  # s
 EVENTS_PERIOD = 0.02  # s, how soon the loop's events are logged
+EXIT_GRACE = 3.0  # s from the final zero to the process's end at the latest
 ACK_TIMEOUT = 0.1  # s, longest wait at exit for subscribers to acknowledge the final zero
 # /diagnostics levels: WARN above these, ERROR if the largest gap exceeds GAP_ERROR periods.
 LATE_WARN = 0.01  # fraction of samples published late (more than a period after due)
@@ -462,6 +464,9 @@ def main(args=None):
         finally:
             stop.set()
             use_normal()
+            # The final zero is out; whatever the teardown does next (DDS may hang
+            # in it), the process ends within EXIT_GRACE s: never left behind.
+            threading.Thread(target=_exit_after, args=(EXIT_GRACE,), daemon=True).start()
             try:
                 node.publish_zero()
             except Exception:  # the context is gone already
@@ -469,6 +474,13 @@ def main(args=None):
             spinner.join(2.0)
 
     return run_node(NODE_NAME, StreamNode, args=args, body=run)
+
+
+def _exit_after(seconds):
+    time.sleep(seconds)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 if __name__ == '__main__':
