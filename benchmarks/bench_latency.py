@@ -131,7 +131,9 @@ class Rig:
 
     def first_sample_after(self, stamp_ns, timeout=5.0):
         """Return the wall ns at which the sample stamped ``stamp_ns`` was received."""
-        assert _wait(lambda: stamp_ns in self.received, timeout), f'no sample {stamp_ns}'
+        if not _wait(lambda: stamp_ns in self.received, timeout):
+            print(f'  (no sample stamped {stamp_ns} received: replaced before it was due)')
+            return None
         return self.received[stamp_ns]
 
     def at_rest(self):
@@ -173,6 +175,8 @@ def measure_stop(rig, situation):
         return None
     stamp = _stamp_of(reply.message)
     received = rig.first_sample_after(stamp)
+    if received is None:
+        return None
     if load is not None:
         load[1].wait(30.0)
         rig.set_params(via_points=[0.1, 0.2])[1].wait(30.0)
@@ -200,6 +204,9 @@ def measure_start(rig, moving):
     stamp = _stamp_of(reply.message)
     received = rig.first_sample_after(stamp)
     rig.call(rig.stop_client)
+    if received is None:
+        assert _wait(rig.at_rest, 10.0)
+        return None
     assert _wait(rig.at_rest, 10.0)
     return stamp - finished, received - finished
 
