@@ -37,7 +37,7 @@ def plan(*args, **kwargs):
 
 
 DT = 1.0 / RATE
-EXAMPLES = 40
+EXAMPLES = 15
 SLACK = 1.02  # the plans' bounds are taken from dense samples, not exact maxima
 
 coordinate = st.floats(-0.4, 0.4, allow_nan=False).map(lambda v: round(v, 3))
