@@ -37,7 +37,7 @@ def plan(*args, **kwargs):
 
 
 DT = 1.0 / RATE
-EXAMPLES = 15
+EXAMPLES = 20
 SLACK = 1.02  # the plans' bounds are taken from dense samples, not exact maxima
 
 coordinate = st.floats(-0.4, 0.4, allow_nan=False).map(lambda v: round(v, 3))
@@ -98,23 +98,29 @@ def test_starts_at_random_moments_keep_the_stream_smooth(harness):
         # A movement starts at the next sample: with the clock paused, one period on.
         start_ns = clock.now_ns + clock.period_ns
         assert h.node.running_motion.start_ns == start_ns
+        previous = None  # (trajectory, start_ns) in force until a re-plan's start
         for spec, when in chain + [(None, None)]:
             trajectories.append(trajectory)
             steps = int(round(trajectory.duration * RATE))
-            stop_at = steps + 1 if spec is None else int(when * steps)
+            # Counted from the movement's start, which may be a period or more ahead
+            # of the clock (the planner's lead: a re-plan after a refused one).
+            ahead = (start_ns - clock.now_ns) // clock.period_ns - 1
+            stop_at = ahead + (steps + 1 if spec is None else int(when * steps))
             if spec is not None:
                 # A re-plan from a via point passed exactly at its instant is rightly
                 # refused (it coincides with the new start): preempt one sample later.
-                passing = trajectory.position(stop_at * DT)
+                passing = trajectory.position((stop_at - ahead) * DT)
                 if any(np.sum((passing - via) ** 2) <= COINCIDENCE_TOLERANCE ** 2
                        for via in trajectory.via_points):
                     stop_at += 1
             for _ in range(stop_at):
                 msg = clock.tick()
-                t = (clock.now_ns - start_ns) * 1e-9
+                ours, since = (trajectory, start_ns) if clock.now_ns >= start_ns or \
+                    previous is None else previous
+                t = (clock.now_ns - since) * 1e-9
                 samples.append((stamp_ns(msg), linear(msg)))
-                expected.append((clock.now_ns, pad3(trajectory.velocity(t))[0],
-                                 pad3(trajectory.position(t))[0]))
+                expected.append((clock.now_ns, pad3(ours.velocity(t))[0],
+                                 pad3(ours.position(t))[0]))
             if spec is None:
                 break
             # Preempt after this sample: the node re-plans from the state at the next one.
@@ -124,8 +130,11 @@ def test_starts_at_random_moments_keep_the_stream_smooth(harness):
             assert 're-planned' in response.message, response.message
             state['preemptions'] += 1
             running = h.node.running_motion
-            assert running.start_ns == clock.now_ns + clock.period_ns
+            # At the next instant, or on the grid a few later (the planner's lead).
+            assert running.start_ns >= clock.now_ns + clock.period_ns
+            assert (running.start_ns - start_ns) % clock.period_ns == 0
             p, v, a = trajectory.state((running.start_ns - start_ns) * 1e-9)
+            previous = (trajectory, start_ns)
             trajectory = plan(p, values['goal'], values['duration'], _via(values),
                               start_velocity=v, start_acceleration=a)
             start_ns = running.start_ns
