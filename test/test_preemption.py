@@ -144,7 +144,9 @@ def test_starts_at_random_moments_keep_the_stream_smooth(harness):
         # from its ~/plan message: quintic Hermite through the knots' p, v, a).
         assert [s for s, _ in samples] == [s for s, _, _ in expected]
         for (stamp, got), (_, want, _) in zip(samples, expected):
-            np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-9,
+            # (Round-off of each rebuilt plan's start state carries through the chain's
+            # passage-time optima: 1e-9 relative after several re-plans.)
+            np.testing.assert_allclose(got, want, rtol=1e-7, atol=1e-9,
                                        err_msg=f'{(stamp - samples[0][0]) / NS} s')
         velocities = np.array([v[:2] for _, v in samples])
         acc, jerk = _bounds(trajectories)
