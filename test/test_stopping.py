@@ -382,6 +382,43 @@ def test_durations_are_whole_nanoseconds():
     assert stop.trajectory.duration == seconds(200000001)
 
 
+# Magnitudes far outside any robot's (the node accepts max_acceleration down to
+# the smallest positive double): a stop, checked as above, or a PlanningError.
+EXTREME = [5e-324, 1e-300, 1e-12, 1.0, 1e300, 1.7e308]
+
+
+@pytest.mark.parametrize('max_acceleration', [0.0, *EXTREME])
+@pytest.mark.parametrize('speed', [5e-324, 1e-300, 1e-3, 1.0, 1e300])
+@pytest.mark.parametrize('stop_duration', [0.0, 5e-324, 1e-9, 0.5, 3600.0])
+def test_extreme_magnitudes_give_a_checked_stop_or_a_planning_error(
+        max_acceleration, speed, stop_duration):
+    p, v, a = [0.0, 0.3], [speed, 0.0], [0.0, 0.0]
+    try:
+        result = plan_stop(p, v, a, stop_duration, 0.0, max_acceleration)
+    except PlanningError as error:
+        _event('refused')
+        assert 'raise max_acceleration' in str(error) or 'represent' in str(error) or \
+            'not finite' in str(error), str(error)
+        return
+    if result.trajectory is None:
+        assert stop_duration == 0.0
+        return
+    if speed * result.trajectory.duration < 1e-250:  # (too small for check_stop's slack)
+        times = np.linspace(0.0, result.trajectory.duration, 11)
+        speeds = np.linalg.norm(result.trajectory.velocity(times), axis=1)
+        assert speeds.max() <= speed * (1.0 + SPEED_TOLERANCE)
+        return
+    check_stop(p, v, a, stop_duration, 0.0, max_acceleration)
+
+
+def test_a_limit_too_small_for_any_stop_is_named():
+    with pytest.raises(PlanningError, match=r'max_acceleration=1e-300 m/s\^2 lasts 3600.0 s '
+                                            r'or less: raise max_acceleration'):
+        plan_stop([0.0], [1.0], [0.0], 0.2, 0.0, 1e-300)
+    with pytest.raises(PlanningError, match='stop_duration must be at most 3600.0 s'):
+        plan_stop([0.0], [1.0], [0.0], 1e300)
+
+
 @pytest.mark.parametrize('arguments, match', [
     (([0.0, 0.0], [1.0], [0.0], 0.2), 'same number of coordinates'),
     (([0.0], [1.0], [0.0], -0.1), 'stop_duration must be finite and >= 0'),

@@ -128,6 +128,27 @@ def test_minjerk_stream_alone_runs_a_trajectory_from_another_planner_exactly(str
     assert wait_until(lambda: 'before the last stop' in s.log.read_text(), 20.0)
 
 
+def test_a_stop_that_cannot_be_planned_rests_at_once_and_the_stream_goes_on(stream):
+    # No stop within max_acceleration=1e-300 lasts an hour or less: the stop rests at
+    # once, says why, and the stream keeps publishing.
+    s = stream('-r', 'plan:=/other_planner/trajectory', '-p', 'stamped:=true',
+               '-p', 'initial_position:=[0.0]', '-p', 'publish_when_idle:=true',
+               '-p', 'max_velocity:=0.0', '-p', 'max_acceleration:=1e-300')
+    assert wait_until(lambda: s.plans.get_subscription_count() > 0, 20.0)
+    s.plans.publish(plan_message(on_nanosecond_grid(plan([0.0], [1.0], 30.0)), 'world', 0))
+    assert wait_until(lambda: len(s.active) >= 2 and s.active[-1].points, 20.0)
+    assert wait_until(lambda: s.velocities and linear(s.velocities[-1])[0] > 0.0, 20.0)
+    assert s.stop.wait_for_service(timeout_sec=20.0)
+    reply = call_future(s.stop.call_async(Trigger.Request()))
+    assert reply.success and reply.message.startswith('stopped at'), reply.message
+    log = s.log.read_text()
+    assert 'no stop trajectory (no stop from' in log and 'raise max_acceleration' in log, log
+    count = len(s.velocities)
+    assert wait_until(lambda: len(s.velocities) > count + 10, 20.0), s.log.read_text()
+    assert s.process.poll() is None
+    assert linear(s.velocities[-1])[0] == 0.0
+
+
 def test_minjerk_stream_reports_its_health_on_diagnostics(stream):
     s = stream('-p', 'stream_priority:=0')
     assert wait_until(lambda: any(

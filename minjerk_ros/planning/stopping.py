@@ -32,6 +32,7 @@ reasons for the rule are in ``docs/stopping.md``. In short:
 from collections import namedtuple
 import math
 
+from minjerk_ros.planning.limits import MAX_DURATION
 from minjerk_ros.planning.timegrid import ceil_nanoseconds, seconds
 from minjerk_ros.planning.trajectory import plan, PlanningError
 import numpy as np
@@ -103,7 +104,7 @@ def plan_stop(position, velocity, acceleration, stop_duration, max_velocity=0.0,
     position, velocity, acceleration : sequence of float
         The state at the request (m, m/s, m/s^2), 1 to 3 coordinates each.
     stop_duration : float
-        The stop's length (s, finite, >= 0). 0 means at rest at once: the
+        The stop's length (s, 0 to ``limits.MAX_DURATION``). 0 means at rest at once: the
         velocity steps to zero and there is no stop trajectory.
     max_velocity, max_acceleration : float
         Limits (m/s, m/s^2, finite, >= 0); 0 means not set. A stop that never
@@ -133,6 +134,9 @@ def plan_stop(position, velocity, acceleration, stop_duration, max_velocity=0.0,
         raise PlanningError(f'position, velocity and acceleration need the same number of '
                             f'coordinates, got {len(p)}, {len(v)} and {len(a)}')
     stop_duration = _non_negative('stop_duration', stop_duration, 's')
+    if stop_duration > MAX_DURATION:
+        raise PlanningError(f'stop_duration must be at most {MAX_DURATION!r} s, got '
+                            f'{stop_duration!r}')
     v_max = _non_negative('max_velocity', max_velocity, 'm/s')
     a_max = _non_negative('max_acceleration', max_acceleration, 'm/s^2')
     speed = math.hypot(*v)
@@ -146,10 +150,17 @@ def plan_stop(position, velocity, acceleration, stop_duration, max_velocity=0.0,
         # accelerates up to 5.8 |e| / T^2 more (the shape 10 u^3 - 15 u^4 +
         # 6 u^5), on top of round-off. (Half the limit is kept only where the
         # travel is a few ulps of the coordinates; there the guard lapses.)
-        first = max(stop_duration, PEAK_FACTOR_MIN * speed / (a_max * (1.0 - _MARGIN)))
+        first = max(stop_duration, PEAK_FACTOR_MIN * (speed / a_max) / (1.0 - _MARGIN))
         resolution = 2.0 * math.ulp(max(abs(x) for x in p) + speed * first)
-        allowed = max(a_max * (1.0 - _MARGIN) - 6.0 * resolution / first ** 2, 0.5 * a_max)
-        shortest = PEAK_FACTOR_MIN * speed / allowed
+        guard = 6.0 * resolution / first / first if first > 0.0 else math.inf
+        allowed = max(a_max * (1.0 - _MARGIN) - guard, 0.5 * a_max)
+        # (Ordered so that nothing overflows or divides by zero: a limit so small that
+        # the stop would outlast every movement is refused, and the caller rests at once.)
+        shortest = PEAK_FACTOR_MIN * (speed / allowed) if allowed > 0.0 else math.inf
+        if not max(first, shortest) <= MAX_DURATION:
+            raise PlanningError(
+                f'no stop from {speed!r} m/s within max_acceleration={a_max!r} m/s^2 lasts '
+                f'{MAX_DURATION!r} s or less: raise max_acceleration')
     else:
         shortest = 0.0
     if stop_duration == 0.0:
@@ -176,8 +187,12 @@ def plan_stop(position, velocity, acceleration, stop_duration, max_velocity=0.0,
         if (end - x) * math.copysign(1.0, y) < abs(y * travel):
             end = math.nextafter(end, math.copysign(math.inf, y))
         goal.append(end)
+    braking_acceleration = [y * (-k / duration) for y in v]
+    if not all(map(math.isfinite, braking_acceleration)):
+        raise PlanningError(f'no stop from {speed!r} m/s in {duration!r} s can be '
+                            f'represented: its acceleration overflows')
     trajectory = plan(p, goal, duration, start_velocity=v,
-                      start_acceleration=[y * (-k / duration) for y in v])
+                      start_acceleration=braking_acceleration)
     reason = ''
     if v_max and speed > v_max:
         back = duration * _speed_fraction_time(k, v_max / speed)

@@ -43,6 +43,7 @@ import os
 import sys
 import threading
 import time
+import traceback
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
@@ -52,7 +53,7 @@ from minjerk_ros.planning.stopping import plan_stop
 from minjerk_ros.ros.declare import canonical, declare_parameters
 from minjerk_ros.ros.messages import hold_message, JOINT_NAME, plan_message, set_stamp, \
     set_xyz, stamp_nanoseconds, stamp_text, trajectory_from_message
-from minjerk_ros.ros.program import run_node, spin_until
+from minjerk_ros.ros.program import one_line, run_node, spin_until
 from minjerk_ros.ros.realtime import helper_priority, use_cpus, use_fifo, use_normal
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType, JumpThreshold
@@ -224,8 +225,9 @@ class StreamNode(Node):
 
         try:
             outcome = self.reference.stop_now(stopper)
-        except ValueError as error:  # PlanningError: no stop trajectory, so rest at once
-            self.get_logger().error(f'no stop trajectory ({error}): the reference rests at once')
+        except Exception as error:  # (PlanningError, or a defect) the stop still stops
+            self.get_logger().error(
+                f'no stop trajectory ({one_line(error)}): the reference rests at once')
             stops.clear()
             outcome = self.reference.stop_now(lambda p, v, a: None)
         state = outcome.state
@@ -432,10 +434,18 @@ def main(args=None):
     def run(node, executor, stop):
         def spin():
             try:
-                spin_until(executor, stop, lambda: parent is None or os.getppid() == parent,
-                           timeout_sec=0.05)  # (a changed parent: the planner has gone)
-            except ExternalShutdownException:
-                pass
+                while not stop.is_set():
+                    try:
+                        # (A changed parent: the planner has gone.)
+                        spin_until(executor, stop,
+                                   lambda: parent is None or os.getppid() == parent,
+                                   timeout_sec=0.05)
+                        break
+                    except ExternalShutdownException:
+                        break
+                    except Exception:  # a callback's defect: the samples go on
+                        node.get_logger().error(
+                            f'a callback failed; the stream goes on:\n{traceback.format_exc()}')
             finally:
                 stop.set()
                 node._wake.set()
