@@ -1,9 +1,8 @@
-"""Speed and acceleration limits: checks, shortest durations and bounded stops."""
+"""Speed and acceleration limits: checks and shortest durations."""
 
 import math
 
-from minjerk_ros.planning.limits import bounded_stop, excess, Limits, shortest_duration, Stop, \
-    violation
+from minjerk_ros.planning.limits import excess, Limits, shortest_duration, violation
 from minjerk_ros.trajectory import plan, PlanningError
 import numpy as np
 import pytest
@@ -181,105 +180,3 @@ def test_shortest_duration_errors():
     with pytest.raises(PlanningError, match='limits must be'):
         shortest_duration([0.0], [3.0], limits=1.0)
     assert shortest_duration([0.2], [0.2], limits=Limits(1.0)) == 0.01   # no movement
-
-
-# --- bounded_stop ----------------------------------------------------------------------
-
-def check_stop(stop, p, v, a):
-    traj = stop.trajectory
-    duration = traj.duration
-    np.testing.assert_allclose(traj.goal, np.asarray(p) + np.asarray(v) * duration / 2
-                               + np.asarray(a) * duration ** 2 / 12, rtol=1e-14, atol=1e-15)
-    position, velocity, acceleration = traj.state_at(0.0)
-    np.testing.assert_allclose(position, p, rtol=1e-14, atol=1e-15)
-    np.testing.assert_allclose(velocity, v, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(acceleration, a, rtol=1e-12, atol=1e-13)
-    for order in (1, 2, 3, 4):
-        np.testing.assert_array_equal(traj.derivative(duration, order), 0.0)
-    # The stop is the quartic: the fifth derivative is round-off.
-    assert np.abs(traj.derivative(0.5 * duration, 5)).max() <= 1e-9 * (
-        np.abs(traj.derivative(0.0, 4)).max() / duration + 1.0)
-
-
-def test_without_limits_the_stop_takes_stop_duration():
-    p, v, a = [0.1, 0.2], [0.6, 0.0], [0.0, -1.0]
-    stop = bounded_stop(p, v, a, Limits(), 0.2)
-    assert isinstance(stop, Stop) and stop.reason == '' and stop.trajectory.duration == 0.2
-    check_stop(stop, p, v, a)
-    with pytest.raises(PlanningError, match='stop_duration must be > 0 s'):
-        bounded_stop(p, v, a, Limits(), 0.0)
-    with pytest.raises(PlanningError, match='stop_duration must be a finite number'):
-        bounded_stop(p, v, a, Limits(), -1.0)
-
-
-STATES = [
-    ([0.1, 0.2], [0.4, 0.1], [0.0, 0.0]),
-    ([0.1, 0.2], [0.4, 0.1], [1.5, 0.5]),        # still speeding up
-    ([0.0], [-0.45], [1.9]),                     # braking already
-    ([0.0, 0.0, 1.0], [0.0, 0.3, 0.1], [1.0, 0.0, -1.0]),
-    ([0.0, 0.0], [1e-6, 0.0], [0.0, 0.0]),       # almost at rest
-]
-
-
-@pytest.mark.parametrize('p, v, a', STATES)
-@pytest.mark.parametrize('limits', [BOTH, Limits(0.0, 2.0), Limits(0.5, 0.0)])
-def test_the_stop_is_the_shortest_within_the_limits(p, v, a, limits):
-    stop = bounded_stop(p, v, a, limits, 0.2)
-    assert stop.reason == ''
-    check_stop(stop, p, v, a)
-    traj = stop.trajectory
-    assert within(traj, limits)
-    duration = traj.duration
-
-    def stopping(t):
-        goal = np.asarray(p) + np.asarray(v) * t / 2 + np.asarray(a) * t ** 2 / 12
-        return plan(p, goal, t, start_velocity=v, start_acceleration=a)
-    if duration > 0.01:
-        assert not within(stopping(duration * (1 - 1e-6)), limits)
-    else:
-        assert duration == 0.01          # min_duration, already within
-    scan = first_feasible_on_a_dense_scan(stopping, limits, duration)
-    assert scan is not None and scan >= duration * (1 - 1e-6)
-
-
-def test_a_stop_beyond_the_limits_comes_closest_and_says_why():
-    p, v, a = [0.0, 0.0], [0.8, 0.0], [0.5, 0.0]
-    stop = bounded_stop(p, v, a, BOTH, 0.2)
-    check_stop(stop, p, v, a)
-    assert 'the reference speed 0.8' in stop.reason and 'max_velocity=0.5 m/s' in stop.reason
-    least = excess(stop.trajectory, BOTH)
-    assert repr(least) in stop.reason and least > 1.0
-    for duration in np.geomspace(0.01, 10.0, 400):
-        goal = np.asarray(p) + np.asarray(v) * duration / 2 + np.asarray(a) * duration ** 2 / 12
-        other = plan(p, goal, duration, start_velocity=v, start_acceleration=a)
-        assert excess(other, BOTH) >= least * (1 - 1e-9)
-
-
-@pytest.mark.parametrize('p, v, a, match', [
-    ([0.0, 0.0], [0.1], [0.0, 0.0], 'same number of coordinates, got 2, 1, 2'),
-    ([0.0, 0.0], [math.nan, 0.0], [0.0, 0.0], r'velocity must be finite, got \[nan, 0.0\]'),
-    ([0.0, 0.0], [0.1, 0.0], 'fast', 'acceleration must be 1 to 3 numbers'),
-    ([[0.0]], [0.1], [0.0], 'position must be 1 to 3 numbers'),
-])
-@pytest.mark.parametrize('limits', [Limits(), BOTH])
-def test_a_malformed_state_is_refused(p, v, a, match, limits):
-    with pytest.raises(PlanningError, match=match):
-        bounded_stop(p, v, a, limits, 0.2)
-
-
-def test_a_stop_at_rest_does_not_move():
-    stop = bounded_stop([0.3, 0.1], [0.0, 0.0], [0.0, 0.0], BOTH, 0.2)
-    assert stop.reason == ''
-    np.testing.assert_array_equal(stop.trajectory.goal, [0.3, 0.1])
-    assert stop.trajectory.peak_speed() == 0.0
-    np.testing.assert_array_equal(
-        stop.trajectory.position(np.linspace(0, 1, 11)), [[0.3, 0.1]] * 11)
-    assert bounded_stop([0.3], [0.0], [0.0], BOTH, 0.0).trajectory.duration == 0.01
-
-
-def test_a_stop_never_travels_further_than_the_limits_require():
-    # At the chapter's peak speed: braking at 2 m/s^2 needs about 1.5 v / a.
-    v = 0.45
-    stop = bounded_stop([0.0], [v], [0.0], Limits(0.5, 2.0), 5.0)
-    assert stop.trajectory.duration == pytest.approx(1.5 * v / 2.0, rel=1e-6)
-    assert stop.trajectory.goal[0] == pytest.approx(v * 1.5 * v / 2.0 / 2.0, rel=1e-6)

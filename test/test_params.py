@@ -4,7 +4,6 @@ import math
 import re
 
 from minjerk_ros.motion import params, vectors
-from minjerk_ros.trajectory import plan
 import numpy as np
 import pytest
 
@@ -235,20 +234,3 @@ def test_project_refuses_to_drop_a_nonzero_axis():
     with pytest.raises(ValueError, match='z=0.3 of the reference'):
         vectors.project(np.array([0.1, 0.2, 0.3]), 2, 'reference')
     assert vectors.pad3([0.5]).tolist() == [0.5, 0.0, 0.0]
-
-
-@pytest.mark.parametrize('v, a', [([0.4, -0.2], [1.5, 0.3]), ([0.0, 0.6], [-2.0, 0.0])])
-def test_stop_goal_gives_the_free_end_minimum_jerk_stop(v, a):
-    p, duration = np.array([0.05, 0.1]), 0.2
-    goal = vectors.stop_goal(p, v, a, duration)
-    stop = plan(p, goal, duration, start_velocity=v, start_acceleration=a)
-    t = np.linspace(0.0, duration, 51)
-    assert stop.velocity(t[-1]) == pytest.approx([0.0, 0.0], abs=1e-12)
-    assert stop.acceleration(duration * (1 - 1e-12)) == pytest.approx([0.0, 0.0], abs=1e-6)
-    # A quartic (the free end's natural condition x''''' = 0): the jerk is linear in t.
-    jerk = stop.jerk(t[:-1])
-    assert np.diff(jerk, 2, axis=0) == pytest.approx(np.zeros((48, 2)), abs=1e-6)
-    # Any other rest point costs more.
-    for shift in ([0.001, 0.0], [0.0, -0.001]):
-        other = plan(p, goal + shift, duration, start_velocity=v, start_acceleration=a)
-        assert other.cost() > stop.cost()

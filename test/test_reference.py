@@ -177,36 +177,6 @@ def test_a_start_at_rest_uses_the_ready_plan_or_the_start_parameter():
     assert outcome.state.trajectory.start.tolist() == [0.0, 0.0, 0.0]
 
 
-@pytest.mark.parametrize('stop_duration', [0.0, 0.2])
-def test_stop_from_the_moving_state_at_its_instant(stop_duration):
-    world = World()
-    world.run(0)
-    world.ref.start(2, world.slow(0))
-    world.run(150 * PERIOD)
-    moving = world.ref.state
-    outcome = world.ref.stop(stop_duration)
-    assert outcome.replanned
-    state = outcome.state
-    at = state.start_ns
-    p, v, a = (vectors.pad3(x) for x in
-               moving.trajectory.state((at - moving.start_ns) * 1e-9))
-    if stop_duration == 0.0:
-        assert isinstance(state, Rest) and state.position == tuple(p) and state.dim == 2
-    else:
-        assert state.kind == 'stopping'
-        assert state.trajectory.goal.tolist() == \
-            vectors.stop_goal(p, v, a, stop_duration)[:2].tolist()
-    count = len(world.samples)
-    world.run(NS)
-    assert world.samples[count].t_ns == at  # the stop starts at the next sample
-    assert isinstance(world.ref.state, Rest)
-    assert world.samples[-1].velocity == (0.0, 0.0, 0.0)
-    # At rest a stop changes nothing and says where the reference rests (2 axes).
-    rest = world.ref.state
-    outcome = world.ref.stop(stop_duration)
-    assert outcome.state is rest and not outcome.replanned and rest.dim == 2
-
-
 def test_a_clock_jump_past_the_end_ends_the_movement_at_its_goal():
     world = World()
     world.run(0)

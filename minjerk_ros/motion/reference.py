@@ -367,41 +367,6 @@ class Reference:
             self._state = new
             return Outcome(new, True, 1)
 
-    def stop(self, stop_duration, stopper=None):
-        """
-        Bring the reference to rest; return an Outcome.
-
-        At rest nothing changes (``Outcome.state`` is the Rest). With
-        ``stop_duration`` > 0 the minimum-jerk stop from the state at the
-        stop's start instant (vectors.stop_goal); with 0, or if that stop
-        cannot be planned, rest at the position of that instant (velocity
-        zero at once). Never raises for a valid ``stop_duration``.
-        ``stopper(p, v, a)`` (``dim`` values each), if given, makes the stop
-        trajectory instead (the node's bounded stop within the limits); None
-        from it means rest at once.
-        """
-        def make(state, t_ns):
-            if self.ends_by(state, t_ns):
-                return None, False
-            p, v, a = self.state_at(state, t_ns)
-            dim = self.in_effect(state, t_ns).trajectory.dim
-            if stopper is not None:
-                trajectory = stopper(p[:dim], v[:dim], a[:dim])
-                if trajectory is not None:
-                    return trajectory, True
-            elif stop_duration > 0.0:
-                goal = vectors.stop_goal(p, v, a, stop_duration)
-                try:
-                    return self._plan(p[:dim], goal[:dim], stop_duration,
-                                      start_velocity=v[:dim],
-                                      start_acceleration=a[:dim]), True
-                except ValueError:  # PlanningError is a ValueError
-                    pass
-            return Rest(_tuple3(p), dim, self.in_effect(state, t_ns), None, None), True
-
-        return self._replace(make, 'stopping',
-                             predict=stop_duration > 0.0 or stopper is not None)
-
     def _replace(self, make, kind, predict):
         """
         Swap in what ``make(state, t_ns)`` builds from ``state`` at instant ``t_ns``.

@@ -29,19 +29,3 @@ def project(vector3, dim, what):
         shown = ', '.join(f'{a}={v:g}' for a, v in zip(axes, dropped))
         raise ValueError(f'a {dim}-axis plan would drop {shown} of the {what}')
     return np.array(vector3[:dim], dtype=float)
-
-
-def stop_goal(position, velocity, acceleration, duration):
-    """
-    Return where a minimum-jerk stop of ``duration`` seconds comes to rest.
-
-    Minimising the jerk with the end position left free adds the natural
-    boundary condition x'''''(T) = 0 to x'(T) = x''(T) = 0, so the optimum is
-    the quartic through the current state; it rests at
-    ``p + v T / 2 + a T^2 / 12``. Planning a quintic to that goal with the
-    current velocity and acceleration (trajectory.plan) gives this quartic.
-    """
-    p = np.asarray(position, dtype=float)
-    v = np.asarray(velocity, dtype=float)
-    a = np.asarray(acceleration, dtype=float)
-    return p + v * (duration / 2.0) + a * (duration ** 2 / 12.0)

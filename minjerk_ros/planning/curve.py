@@ -23,6 +23,7 @@ a ``(dim, n)`` buffer (Fortran order); the values are what they always were.
 
 from bisect import bisect_right
 from functools import lru_cache
+from operator import attrgetter
 
 import numpy as np
 
@@ -42,6 +43,11 @@ _SHIFT = np.zeros((36, 6))
 for _k in range(6):
     for _m in range(6 - _k):
         _SHIFT[6 * _k + _m, _m + _k] = _FALLING[_k, _m + _k]
+
+
+def _read_only(attribute, doc):
+    """Return a read-only property that gives ``attribute`` (an array the class froze)."""
+    return property(attrgetter(attribute), doc=doc)
 
 
 class Trajectory:
@@ -169,10 +175,15 @@ class Trajectory:
             tables = self._tables = (tuple(per_order), combined)
         return tables
 
-    @property
-    def duration(self):
-        """Movement duration in seconds."""
-        return self._end
+    duration = _read_only('_end', 'Movement duration in seconds.')
+    start = _read_only('_start', 'Start position in metres.')
+    goal = _read_only('_goal', 'Goal position in metres.')
+    via_points = _read_only('_via_points', 'Via points in metres, shape ``(n, dim)``.')
+    start_velocity = _read_only('_start_velocity', 'Velocity at ``t = 0`` in m/s.')
+    start_acceleration = _read_only('_start_acceleration',
+                                    'Acceleration at ``t = 0`` in m/s^2.')
+    breakpoints = _read_only('_knots',
+                             'Segment boundaries in seconds: 0, the via times, duration.')
 
     @property
     def via_times(self):
@@ -183,36 +194,6 @@ class Trajectory:
     def dim(self):
         """Return the number of axes (1 to 3)."""
         return self._goal.shape[0]
-
-    @property
-    def start(self):
-        """Start position in metres."""
-        return self._start
-
-    @property
-    def goal(self):
-        """Goal position in metres."""
-        return self._goal
-
-    @property
-    def via_points(self):
-        """Via points in metres, shape ``(n, dim)``."""
-        return self._via_points
-
-    @property
-    def start_velocity(self):
-        """Velocity at ``t = 0`` in m/s."""
-        return self._start_velocity
-
-    @property
-    def start_acceleration(self):
-        """Acceleration at ``t = 0`` in m/s^2."""
-        return self._start_acceleration
-
-    @property
-    def breakpoints(self):
-        """Segment boundaries in seconds: 0, the via times, duration."""
-        return self._knots
 
     @property
     def coefficients(self):
@@ -283,18 +264,7 @@ class Trajectory:
             local, rows = self._gather(self._array_tables()[1], t)
             dim = local.shape[0]
             return _horner(rows[:6 * dim], local), _horner(rows[6 * dim:11 * dim], local)
-        t = float(t)
-        rows = self._rows or self._build_tables()
-        if t >= self._end:
-            return self._rest[0], self._rest[1]
-        if t < 0.0:
-            t = 0.0
-        segment = bisect_right(self._via_list, t)
-        u = (t - self._seg_starts[segment]) / self._seg_steps[segment]
-        return (tuple([((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
-                       for c0, c1, c2, c3, c4, c5 in rows[0][segment]]),
-                tuple([(((c4 * u + c3) * u + c2) * u + c1) * u + c0
-                       for c0, c1, c2, c3, c4, _ in rows[1][segment]]))
+        return self._state_of_one(float(t), False)
 
     def state_at(self, t):
         """
@@ -304,20 +274,25 @@ class Trajectory:
         ``position(t)``, ``velocity(t)`` and ``acceleration(t)``: the state
         a re-plan starts from.
         """
-        t = float(t)
+        return self._state_of_one(float(t), True)
+
+    def _state_of_one(self, t, with_acceleration):
+        """Position and velocity (and acceleration) at one time, in Python floats."""
         rows = self._rows or self._build_tables()
         if t >= self._end:
-            return self._rest[0], self._rest[1], self._rest[2]
+            return self._rest[:3] if with_acceleration else self._rest[:2]
         if t < 0.0:
             t = 0.0
         segment = bisect_right(self._via_list, t)
         u = (t - self._seg_starts[segment]) / self._seg_steps[segment]
-        return (tuple([((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
-                       for c0, c1, c2, c3, c4, c5 in rows[0][segment]]),
-                tuple([(((c4 * u + c3) * u + c2) * u + c1) * u + c0
-                       for c0, c1, c2, c3, c4, _ in rows[1][segment]]),
-                tuple([((c3 * u + c2) * u + c1) * u + c0
-                       for c0, c1, c2, c3, _, _ in rows[2][segment]]))
+        position = tuple([((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
+                          for c0, c1, c2, c3, c4, c5 in rows[0][segment]])
+        velocity = tuple([(((c4 * u + c3) * u + c2) * u + c1) * u + c0
+                          for c0, c1, c2, c3, c4, _ in rows[1][segment]])
+        if not with_acceleration:
+            return position, velocity
+        return position, velocity, tuple([((c3 * u + c2) * u + c1) * u + c0
+                                          for c0, c1, c2, c3, _, _ in rows[2][segment]])
 
     # --- exact peaks -----------------------------------------------------------
 

@@ -1,5 +1,5 @@
 """
-Speed and acceleration limits: checks, the shortest duration, bounded stops.
+Speed and acceleration limits: checks and the shortest duration within them.
 
 No ROS imports (numpy and the planning core only). The limits bound the
 reference point's speed ``||v(t)||`` and acceleration magnitude ``||a(t)||``
@@ -12,7 +12,7 @@ Durations are found as follows.
   ``peak_speed(T) = peak_speed(1) / T`` and ``peak_acceleration(T) =
   peak_acceleration(1) / T**2``; the shortest duration is a closed form from
   one plan at ``T = 1``.
-* From a moving state (a re-plan, a stop) nothing scales and feasibility
+* From a moving state (a re-plan) nothing scales and feasibility
   need not be monotone in ``T``. The durations ``L * 1.02**k`` are tried
   from a lower bound ``L`` that every movement within the limits must
   respect (path length / max_velocity, start speed / max_acceleration, ...)
@@ -34,7 +34,7 @@ import math
 from minjerk_ros.planning.trajectory import plan, PlanningError
 import numpy as np
 
-__all__ = ['Limits', 'Stop', 'bounded_stop', 'excess', 'shortest_duration', 'violation']
+__all__ = ['Limits', 'excess', 'shortest_duration', 'violation']
 
 # Geometric step of the duration scan from a moving state, and the relative
 # width to which the step before the first feasible duration is bisected.
@@ -74,12 +74,6 @@ class Limits(namedtuple('Limits', 'max_velocity max_acceleration')):
     def active(self):
         """Return True when at least one limit is set."""
         return self.max_velocity > 0.0 or self.max_acceleration > 0.0
-
-
-# The result of bounded_stop: the stop (a Trajectory from the current state to
-# rest at trajectory.goal after trajectory.duration s) and why it exceeds the
-# limits ('' when it respects them).
-Stop = namedtuple('Stop', 'trajectory reason')
 
 
 def excess(trajectory, limits):
@@ -219,95 +213,6 @@ def shortest_duration(start, goal, via_points=(), *, limits, start_velocity=None
     return duration
 
 
-def bounded_stop(position, velocity, acceleration, limits, stop_duration, *,
-                 min_duration=MIN_DURATION, max_duration=MAX_STOP_DURATION):
-    """
-    Return the minimum-jerk stop from the current state, bounded by ``limits``.
-
-    The stop of duration T from position p, velocity v and acceleration a
-    comes to rest at ``p + v T / 2 + a T^2 / 12`` (the quartic with a free end
-    position; ``motion.stop_goal``), so its travel grows with T.
-
-    * No limit set: T = ``stop_duration`` (s, > 0), as without limits.
-    * Limits set: T is the shortest duration in ``[min_duration,
-      max_duration]`` whose stop keeps within them (found as in the module's
-      docstring), so a stop never travels further than the limits require;
-      ``stop_duration`` is then not used. With only ``max_velocity`` set
-      nothing bounds the braking, and T is often ``min_duration``.
-    * When no T keeps within the limits (the state already exceeds one, or
-      braking that hard is impossible in the range), the stop with the
-      least excess (``excess``; a 10 % scan of the range refined by golden
-      section) is returned and ``reason`` says why.
-    * At rest (v = a = 0) the stop holds p (duration ``stop_duration``, or
-      ``min_duration`` when that is 0).
-
-    Returns
-    -------
-    Stop
-        ``(trajectory, reason)``: the stop as a Trajectory (its ``goal`` is
-        where it comes to rest, its ``duration`` the T chosen) and '' when it
-        respects the limits, else a sentence naming the limit and values.
-
-    Raises
-    ------
-    PlanningError
-        If the state is malformed, or no limit is set and ``stop_duration``
-        is not > 0.
-
-    """
-    limits = _limits(limits)
-    p, v, a = (_state_vector(name, value) for name, value in (
-        ('position', position), ('velocity', velocity), ('acceleration', acceleration)))
-    if p.shape != v.shape or p.shape != a.shape:
-        raise PlanningError(f'position, velocity and acceleration need the same number of '
-                            f'coordinates, got {p.size}, {v.size}, {a.size}')
-
-    def stop(duration):
-        goal = p + v * (duration / 2.0) + a * (duration ** 2 / 12.0)
-        return plan(p, goal, duration, start_velocity=v, start_acceleration=a)
-
-    if isinstance(stop_duration, (bool, np.bool_)) or not isinstance(
-            stop_duration, (int, float, np.integer, np.floating)) or not (
-            math.isfinite(stop_duration) and stop_duration >= 0.0):
-        raise PlanningError(f'stop_duration must be a finite number >= 0 s, got '
-                            f'{stop_duration!r}')
-    if not limits.active:
-        if stop_duration <= 0.0:
-            raise PlanningError(f'stop_duration must be > 0 s for a stop trajectory, got '
-                                f'{stop_duration!r} (0 = stop at once, without one)')
-        return Stop(stop(float(stop_duration)), '')
-    min_duration, max_duration = _range(min_duration, max_duration)
-    if not (v.any() or a.any()):
-        return Stop(stop(float(stop_duration) if stop_duration > 0.0 else min_duration), '')
-    speed, magnitude = float(np.linalg.norm(v)), float(np.linalg.norm(a))
-
-    def ratio(duration):
-        try:
-            return excess(stop(duration), limits)
-        except PlanningError:
-            return math.inf
-
-    try:
-        _check_start_state(speed, magnitude, limits, 'reference')
-    except PlanningError as error:
-        duration, value = _least_excess(ratio, min_duration, max_duration)
-        return Stop(stop(duration), f'{error}; the stop of {duration!r} s exceeds the '
-                                    f'limits least (by a factor {value!r})')
-    lower = min_duration
-    if limits.max_acceleration:
-        # Braking from speed |v| to 0 with |a| <= max_acceleration takes |v| / max.
-        lower = max(lower, speed / limits.max_acceleration)
-    lower = min(lower, max_duration)
-    duration, best = _first_feasible(ratio, lower, max_duration)
-    if duration is not None:
-        return Stop(stop(duration), '')
-    duration, value = _least_excess(ratio, min_duration, max_duration)
-    return Stop(stop(duration), f'no stop from {min_duration!r} s to {max_duration!r} s keeps '
-                                f'within {_describe(limits)} (speed {speed!r} m/s, '
-                                f'acceleration {magnitude!r} m/s^2); the stop of '
-                                f'{duration!r} s exceeds them least (by a factor {value!r})')
-
-
 # --- helpers -------------------------------------------------------------------
 
 def _limits(limits):
@@ -318,19 +223,6 @@ def _limits(limits):
     except TypeError:
         raise PlanningError(f'limits must be Limits(max_velocity, max_acceleration), '
                             f'got {limits!r}') from None
-
-
-def _state_vector(name, value):
-    """Return ``value`` as a finite 1-D float array of 1 to 3 values, or raise PlanningError."""
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise PlanningError(f'{name} must be 1 to 3 numbers, got {value!r}') from None
-    if array.ndim != 1 or not 1 <= array.size <= 3:
-        raise PlanningError(f'{name} must be 1 to 3 numbers, got {value!r}')
-    if not np.isfinite(array).all():
-        raise PlanningError(f'{name} must be finite, got {array.tolist()}')
-    return array
 
 
 def _range(low, high):
@@ -406,31 +298,6 @@ def _first_feasible(ratio, lower, upper):
         else:
             low = middle
     return high, (high, ratio(high))
-
-
-def _least_excess(ratio, lower, upper):
-    """Return (T, ratio(T)) with the least ratio: a 10 % scan, then golden section."""
-    grid = [lower]
-    while grid[-1] < upper:
-        grid.append(min(grid[-1] * 1.1, upper))
-    values = [ratio(duration) for duration in grid]
-    k = int(np.argmin(values))
-    low, high = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-    best = (grid[k], values[k])
-    golden = (math.sqrt(5.0) - 1.0) / 2.0
-    for _ in range(40):
-        if high - low <= BISECTION_TOLERANCE * high:
-            break
-        left, right = high - golden * (high - low), low + golden * (high - low)
-        value_left, value_right = ratio(left), ratio(right)
-        for candidate in ((left, value_left), (right, value_right)):
-            if candidate[1] < best[1]:
-                best = candidate
-        if value_left <= value_right:
-            high = right
-        else:
-            low = left
-    return best
 
 
 def _describe(limits):

@@ -35,19 +35,9 @@ def tau1_polynomial(start, goal, via, start_velocity=None, start_acceleration=No
     state, so there is always an admissible root.
     """
     start = np.asarray(start, dtype=float)
-    data = np.zeros((4, start.shape[0]))
-    data[0] = np.asarray(goal, dtype=float) - start
-    data[1] = np.asarray(via, dtype=float) - start
-    if start_velocity is not None:
-        data[2] = np.asarray(start_velocity, dtype=float) * duration
-    if start_acceleration is not None:
-        data[3] = np.asarray(start_acceleration, dtype=float) * duration ** 2
-    velocity = _VIA_VELOCITY @ data
-    jump = _VIA_JUMP @ data
-    product = np.convolve(velocity[:, 0], jump[:, 0])
-    for axis in range(1, data.shape[1]):
-        product += np.convolve(velocity[:, axis], jump[:, axis])
-    return product / 20.0
+    data = _data(start, goal, np.asarray(via, dtype=float) - start, start_velocity,
+                 start_acceleration, duration)
+    return _product(_VIA_VELOCITY, _VIA_JUMP, data) / 20.0
 
 
 def tau1_polynomial_from_goal(start, goal, via, start_velocity=None, start_acceleration=None,
@@ -68,19 +58,31 @@ def tau1_polynomial_from_goal(start, goal, via, start_velocity=None, start_accel
     negative at 1 (``-20 |via - start|^2``); divided by 20 likewise.
     """
     start = np.asarray(start, dtype=float)
+    data = _data(start, goal, np.asarray(via, dtype=float) - np.asarray(goal, dtype=float),
+                 start_velocity, start_acceleration, duration)
+    return _product(_GOAL_VELOCITY, _GOAL_JUMP, data) / -20.0
+
+
+def _data(start, goal, second, start_velocity, start_acceleration, duration):
+    """Return the columns f = goal - start, ``second``, u = v0 T, w = a0 T^2 (rows: axes)."""
     data = np.zeros((4, start.shape[0]))
     data[0] = np.asarray(goal, dtype=float) - start
-    data[1] = np.asarray(via, dtype=float) - np.asarray(goal, dtype=float)
+    data[1] = second
     if start_velocity is not None:
         data[2] = np.asarray(start_velocity, dtype=float) * duration
     if start_acceleration is not None:
         data[3] = np.asarray(start_acceleration, dtype=float) * duration ** 2
-    velocity = _GOAL_VELOCITY @ data
-    jump = _GOAL_JUMP @ data
+    return data
+
+
+def _product(velocity_rows, jump_rows, data):
+    """Return sum over axes of the product polynomial V(tau) P(tau) (powers ascending)."""
+    velocity = velocity_rows @ data
+    jump = jump_rows @ data
     product = np.convolve(velocity[:, 0], jump[:, 0])
     for axis in range(1, data.shape[1]):
         product += np.convolve(velocity[:, axis], jump[:, axis])
-    return product / -20.0
+    return product
 
 
 # Rows: powers of tau 0..5; columns: f, v, u, w.
