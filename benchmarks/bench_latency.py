@@ -15,7 +15,7 @@ process, started by it as always. A recorder node here receives
   published sample of the stop (the sample stamped with the stop's start
   instant, as received here), per situation: ``idle`` (a movement runs,
   nothing else), ``planning`` (a 100-via-point parameter set is being
-  planned), ``burst`` (another thread sends parameter sets and starts as
+  planned), ``burst`` (another process sends parameter sets and starts as
   fast as they are answered), ``handover`` (right after a re-plan's reply).
 * **start**: from the end of planning (measured inside the planner) to the
   first sample of the new movement as received here, ``at rest`` and
@@ -31,6 +31,8 @@ import os
 from pathlib import Path
 import platform
 import random
+import signal
+import subprocess
 import sys
 import threading
 import time
@@ -212,21 +214,54 @@ def measure_start(rig, moving):
 
 
 class Burst:
-    """Parameter sets and starts as fast as they are answered, from a thread of its own."""
+    """Parameter sets and starts as fast as they are answered, from a process of its own."""
 
     def __init__(self, rig):
-        self.rig, self.stop = rig, threading.Event()
-        self.thread = threading.Thread(target=self.run, daemon=True)
+        # Its own process, as a client on another computer or node would be: it
+        # shares neither the planner's interpreter nor its GIL.
+        self.process = subprocess.Popen([sys.executable, __file__, '--burst-client'])
 
-    def run(self):
-        goals = ([0.0, 0.3], [0.05, 0.3], [0.02, 0.28])
-        k = 0
-        while not self.stop.is_set():
-            k += 1
-            _, done = self.rig.set_params(goal=goals[k % 3])
-            done.wait(5.0)
-            if k % 4 == 0:
-                self.rig.call(self.rig.start_client)
+    def close(self):
+        self.process.send_signal(signal.SIGINT)
+        try:
+            self.process.wait(10.0)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait(10.0)
+
+
+def burst_client():
+    """Send parameter sets and starts to /minjerk as fast as they are answered, until SIGINT."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from std_srvs.srv import Trigger
+    rclpy.init(args=['--ros-args', '-r', '__node:=latency_burst'])
+    node = rclpy.create_node('latency_burst')
+    parameters = AsyncParameterClient(node, 'minjerk')
+    start = node.create_client(Trigger, 'minjerk/start')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    goals = ([0.0, 0.3], [0.05, 0.3], [0.02, 0.28])
+    sent = 0
+    try:
+        parameters.wait_for_services(20.0)
+        start.wait_for_service(20.0)
+        while rclpy.ok():
+            sent += 1
+            future = parameters.set_parameters_atomically(
+                [Parameter('goal', value=goals[sent % 3])])
+            executor.spin_until_future_complete(future, timeout_sec=5.0)
+            if sent % 4 == 0:
+                executor.spin_until_future_complete(start.call_async(Trigger.Request()),
+                                                    timeout_sec=5.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        print(f'  (burst: {sent} parameter sets, {sent // 4} starts)', flush=True)
+        node.destroy_node()
+        rclpy.try_shutdown()
 
 
 def _row(name, values, bound_ms):
@@ -243,8 +278,11 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--rates', type=float, nargs='+', default=[100.0, 1000.0])
     parser.add_argument('--repeats', type=int, default=30)
+    parser.add_argument('--burst-client', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args()
     _isolate_dds()
+    if args.burst_client:
+        return burst_client()
     import rclpy
     sys.argv = sys.argv[:1]
     rclpy.init()
@@ -260,7 +298,7 @@ def main():
                 burst = None
                 if situation == 'burst':
                     burst = Burst(rig)
-                    burst.thread.start()
+                    time.sleep(2.0)  # its node up and sending
                 stamped, received = [], []
                 for _ in range(args.repeats):
                     got = measure_stop(rig, situation)
@@ -268,8 +306,7 @@ def main():
                         stamped.append(got[0])
                         received.append(got[1])
                 if burst is not None:
-                    burst.stop.set()
-                    burst.thread.join(10.0)
+                    burst.close()
                 print(_row(f'{rate:g} Hz stop, {situation} (first stop sample received)',
                            received, bound))
                 print(_row(f'{rate:g} Hz stop, {situation} (its stamp)', stamped, bound))

@@ -1,19 +1,21 @@
 """
 Shared fixtures: DDS isolation, one rclpy context per test, bounded spinning.
 
-Every test session runs on its own random ``ROS_DOMAIN_ID`` (0-101) with
-discovery limited to this machine, set before any rclpy context exists, so
-parallel runs and other ROS 2 processes on the machine never cross-talk.
+Every test process runs on a ``ROS_DOMAIN_ID`` (0-101) no other test process
+on the machine holds, with discovery limited to this machine, set before any
+rclpy context exists, so parallel runs never cross-talk.
 Nothing here spins without a deadline.
 """
 
 from collections import namedtuple
+import fcntl
 import os
 from pathlib import Path
 import random
 import shutil
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
@@ -29,11 +31,37 @@ NO_LIMITS = {'max_velocity': 0.0, 'max_acceleration': 0.0}
 Installed = namedtuple('Installed', 'workspace prefix env')
 
 
+# Locks on the domains in use, held until this process exits (see _claim_domain).
+_DOMAIN_LOCKS = []
+
+
+def _claim_domain():
+    """
+    Return a ROS domain id (0-101) that no other test process on this machine holds.
+
+    Each is claimed with a non-blocking lock on a file of its own, held until
+    this process exits: two suites (or two pytest-xdist workers) never share
+    one, and nothing ever waits for a lock. Random first, then upwards.
+    """
+    first = random.SystemRandom().randint(0, 101)
+    for offset in range(102):
+        domain = (first + offset) % 102
+        handle = open(Path(tempfile.gettempdir()) / f'minjerk-test-domain-{domain}.lock', 'a')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        _DOMAIN_LOCKS.append(handle)
+        return domain
+    return first  # (102 test processes at once: share)
+
+
 def pytest_configure(config):
     # Before collection, hence before any rclpy.init in this process or a child.
-    if 'MINJERK_TEST_DOMAIN_ID' not in os.environ:
-        os.environ['MINJERK_TEST_DOMAIN_ID'] = str(random.SystemRandom().randint(0, 101))
-    os.environ['ROS_DOMAIN_ID'] = os.environ['MINJERK_TEST_DOMAIN_ID']
+    # MINJERK_TEST_DOMAIN_ID, if set, is used as it is.
+    chosen = os.environ.get('MINJERK_TEST_DOMAIN_ID') or str(_claim_domain())
+    os.environ['ROS_DOMAIN_ID'] = chosen
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.pop('ROS_LOCALHOST_ONLY', None)
     os.environ.pop('ROS_STATIC_PEERS', None)
