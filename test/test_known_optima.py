@@ -67,10 +67,7 @@ def _miss(label, problem, cost, times):
 # the test fails when one is no longer missed (remove it here) or another
 # is. Wrong valleys of non-monotone 1-D quintics and crowded via points on
 # a moving start's quintic; see docs/math.md, "What is guaranteed".
-KNOWN_MISSES = {
-    ('quintic #24 n=5 random', 200), ('quintic #20 n=10 clusters', 204),
-    ('quintic #21 n=2 pair', 204),
-}
+KNOWN_MISSES = set()
 
 
 def _check_family(family, seed, count=40):

@@ -170,6 +170,15 @@ def _search(points, deltas, v0, a0, rough=False):
     refused.
     """
     n = len(points) - 2
+    # Each via point where the movement without them passes closest: where
+    # that costs no more than the movement itself (to round-off), it is the
+    # global optimum, certified by that lower bound.
+    free, bound = _free_curve(points, v0, a0)
+    free = _free_timing(points, free)
+    if free is not None:
+        free_cost = float(costs_from_derivatives(free, curve_derivatives(free, deltas, v0, a0))[0])
+        if free_cost <= bound * (1.0 + _BOUND_TOLERANCE):
+            return np.cumsum(free[0])[:-1]
     candidates = _candidates(deltas, v0)
     # Starts refined whatever their screened cost: the ballistic row (a via
     # point where the start's motion carries the movement) and the timing
@@ -180,6 +189,9 @@ def _search(points, deltas, v0, a0, rough=False):
     if profile is not None:
         kept.append(len(candidates))
         candidates = np.vstack([candidates, profile])
+    if free is not None:
+        kept.append(len(candidates))
+        candidates = np.vstack([candidates, free])
     if n >= _SUBSET_FROM and _USE_SUBSET and _smooth(deltas):
         inherited = _subset_timing(points, deltas, v0, a0)
         if inherited is not None:
@@ -259,6 +271,11 @@ def _search(points, deltas, v0, a0, rough=False):
         rows, deltas, v0, a0, dense=rows.min() >= 1e-3))
     if final[1:].min() < final[0]:
         return np.cumsum(rows[1 + int(np.argmin(final[1:]))])[:-1]
+    if not certified[best] and cost <= bound * (1.0 + _NEAR_BOUND):
+        # Not certified stationary (the residual's round-off floor in the
+        # stiffest valleys) but within _NEAR_BOUND of the lower bound, so
+        # of the global optimum.
+        return np.cumsum(gaps)[:-1]
     if not certified[best]:
         if gaps.min() <= 1.5 * MIN_GAP:
             _refuse_boundary(gaps)
@@ -969,3 +986,128 @@ def _solve(matrix, rhs):
 
 
 _SPLIT_SIZE = 100
+
+
+def _free_curve(points, v0, a0):
+    """
+    Return the coefficients ``(6, dim)`` and cost of the movement without via points.
+
+    The quintic from the start state to the goal at rest in normalised time
+    and lengths (docs/math.md, "Re-planning and stopping"); its cost, a sum
+    of squares, is a lower bound on the cost of every curve through the via
+    points.
+    """
+    d = points[-1]
+    u, w = v0, a0
+    coefficients = np.stack([np.zeros_like(d), u, 0.5 * w, 10.0 * d - 6.0 * u - 1.5 * w,
+                             -15.0 * d + 8.0 * u + 1.5 * w, 6.0 * d - 3.0 * u - 0.5 * w])
+    bound = float((w * w + 12.0 * (u + 0.5 * w) ** 2 + 20.0 * coefficients[5] ** 2).sum())
+    return coefficients, bound
+
+
+def _free_timing(points, coefficients):
+    """
+    Return gaps ``(1, n + 1)``: each via point where the movement without via points passes it.
+
+    Of the times at which that quintic passes closest to each via point
+    (the local minima of the distance, on a grid refined by Newton steps),
+    the increasing assignment of least total squared distance (dynamic
+    programming over the grid): exact for via points on that quintic, also
+    where it passes the same place twice (a 1-D movement that turns back,
+    or a loop), and a start beside it for via points near it. None if it
+    is not finite.
+    """
+    targets = points[1:-1]
+    grid = _free_grid(coefficients)
+    curve = (grid[:, None] ** np.arange(6.0)) @ coefficients           # (g, dim)
+    distance = ((curve[None] - targets[:, None]) ** 2).sum(axis=-1)     # (n, g)
+    # Local minima along the grid, refined to the nearest passage by Newton
+    # steps on (x - p) . x' = 0 within the neighbouring grid cells.
+    lower = np.ones(distance.shape, dtype=bool)
+    lower[:, 1:] = distance[:, 1:] <= distance[:, :-1]
+    lower[:, :-1] &= distance[:, :-1] < distance[:, 1:]
+    via, cell = np.nonzero(lower)
+    s = grid[cell]
+    low, high = grid[np.maximum(cell - 1, 0)], grid[np.minimum(cell + 1, len(grid) - 1)]
+    first = coefficients[1:] * np.arange(1.0, 6.0)[:, None]
+    second = first[1:] * np.arange(1.0, 5.0)[:, None]
+    target = targets[via]
+    for _ in range(6):
+        powers = s[:, None] ** np.arange(6.0)
+        offset = powers @ coefficients - target
+        slope = powers[:, :5] @ first
+        slope2 = powers[:, :4] @ second
+        gradient = (offset * slope).sum(axis=1)
+        curvature = (slope * slope + offset * slope2).sum(axis=1)
+        step = gradient / np.where(curvature > 0.0, curvature, np.inf)
+        s = np.minimum(np.maximum(s - step, low), high)
+    powers = s[:, None] ** np.arange(6.0)
+    refined = ((powers @ coefficients - target) ** 2).sum(axis=1)
+    if not (np.isfinite(refined).all() and np.isfinite(s).all()):
+        return None
+    # Candidates per via point (padded with inf), then the least total
+    # squared distance over increasing passages: by the refined times, not
+    # the grid's cells (a cluster passed backwards falls in one cell).
+    n = len(targets)
+    counts = np.bincount(via, minlength=n)
+    if not counts.all():
+        return None
+    rank = np.arange(len(via)) - (np.cumsum(counts) - counts)[via]
+    width = int(counts.max())
+    times = np.full((n, width), inf)
+    cost = np.full((n, width), inf)
+    times[via, rank], cost[via, rank] = s, refined
+    total = cost[0]
+    previous = np.zeros((n, width), dtype=int)
+    for i in range(1, n):
+        reachable = np.where(times[i - 1][None, :] <= times[i][:, None], total[None, :], inf)
+        previous[i] = np.argmin(reachable, axis=1)
+        total = cost[i] + reachable[np.arange(width), previous[i]]
+    if not isfinite(float(total.min())):
+        return None
+    chosen = int(np.argmin(total))
+    taus = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        taus[i] = times[i, chosen]
+        chosen = previous[i, chosen]
+    return _normalised(np.diff(np.concatenate([[0.0], taus, [1.0]]))[None])
+
+
+def _free_grid(coefficients):
+    """
+    Return the times at which _free_timing compares distances, increasing.
+
+    A uniform grid, geometric towards both ends (a via point beside the
+    start or the goal is passed a tiny fraction of the duration from it)
+    and around every turning point of each axis: a value just short of a
+    turning point is passed twice, a tiny time apart, and each passage is
+    a local minimum of the distance only where the grid separates them.
+    """
+    turns = [_FREE_GRID]
+    rates = coefficients[1:] * np.arange(1.0, 6.0)[:, None]
+    for axis in range(coefficients.shape[1]):
+        slope = rates[:, axis]
+        if not slope[1:].any():
+            continue
+        roots = np.roots(slope[::-1])
+        # (Near-double roots come out as a complex pair: their real part.)
+        roots = roots.real[np.abs(roots.imag) <= 1e-3]
+        roots = roots[(roots > 0.0) & (roots < 1.0)]
+        if roots.size:
+            turns.append((roots[:, None] + _TURN_OFFSETS).ravel())
+    if len(turns) == 1:
+        return _FREE_GRID
+    grid = np.unique(np.concatenate(turns))
+    return grid[(grid > 0.0) & (grid < 1.0)]
+
+
+_FREE_GRID = np.concatenate([10.0 ** np.linspace(-7.0, -2.0, 11), np.linspace(0.0125, 0.9875, 79),
+                             1.0 - 10.0 ** np.linspace(-2.0, -7.0, 11)])
+_TURN_OFFSETS = np.concatenate([-10.0 ** np.linspace(-2.0, -7.0, 11), [0.0],
+                                10.0 ** np.linspace(-7.0, -2.0, 11)])
+# A timing that costs at most this much more than the movement without via
+# points is the global optimum to that precision (no curve through the via
+# points costs less than that movement).
+_BOUND_TOLERANCE = 1e-11
+# An uncertified result this close to that bound is returned, not refused.
+_NEAR_BOUND = 1e-9
