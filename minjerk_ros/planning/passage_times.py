@@ -176,9 +176,12 @@ def _search(points, deltas, v0, a0, rough=False):
     free, bound = _free_curve(points, v0, a0)
     free = _free_timing(points, free)
     if free is not None:
-        free_cost = float(costs_from_derivatives(free, curve_derivatives(free, deltas, v0, a0))[0])
-        if free_cost <= bound * (1.0 + _BOUND_TOLERANCE):
-            return np.cumsum(free[0])[:-1]
+        free, apart = free
+        if apart <= _ON_FREE:
+            free_cost = float(costs_from_derivatives(free, curve_derivatives(
+                free, deltas, v0, a0))[0])
+            if free_cost <= bound * (1.0 + _BOUND_TOLERANCE):
+                return np.cumsum(free[0])[:-1]
     candidates = _candidates(deltas, v0)
     # Starts refined whatever their screened cost: the ballistic row (a via
     # point where the start's motion carries the movement) and the timing
@@ -1012,15 +1015,22 @@ def _free_timing(points, coefficients):
     Of the times at which that quintic passes closest to each via point
     (the local minima of the distance, on a grid refined by Newton steps),
     the increasing assignment of least total squared distance (dynamic
-    programming over the grid): exact for via points on that quintic, also
-    where it passes the same place twice (a 1-D movement that turns back,
-    or a loop), and a start beside it for via points near it. None if it
-    is not finite.
+    programming over the candidates): exact for via points on that quintic,
+    also where it passes the same place twice (a 1-D movement that turns
+    back, or a loop), and a start beside it for via points near it. Also
+    the largest squared distance of a via point from its passage. None
+    where some via point is farther than _NEAR_FREE from that quintic (it
+    is then no start worth refining), or no increasing assignment exists.
     """
     targets = points[1:-1]
-    grid = _free_grid(coefficients)
-    curve = (grid[:, None] ** np.arange(6.0)) @ coefficients           # (g, dim)
+    curve = _FREE_POWERS @ coefficients
     distance = ((curve[None] - targets[:, None]) ** 2).sum(axis=-1)     # (n, g)
+    if not distance.min(axis=1).max() <= _NEAR_FREE ** 2:
+        return None
+    grid = _free_grid(coefficients)
+    if len(grid) != len(_FREE_GRID):
+        curve = (grid[:, None] ** np.arange(6.0)) @ coefficients       # (g, dim)
+        distance = ((curve[None] - targets[:, None]) ** 2).sum(axis=-1)
     # Local minima along the grid, refined to the nearest passage by Newton
     # steps on (x - p) . x' = 0 within the neighbouring grid cells.
     lower = np.ones(distance.shape, dtype=bool)
@@ -1067,10 +1077,12 @@ def _free_timing(points, coefficients):
         return None
     chosen = int(np.argmin(total))
     taus = np.empty(n)
+    largest = 0.0
     for i in range(n - 1, -1, -1):
         taus[i] = times[i, chosen]
+        largest = max(largest, float(cost[i, chosen]))
         chosen = previous[i, chosen]
-    return _normalised(np.diff(np.concatenate([[0.0], taus, [1.0]]))[None])
+    return _normalised(np.diff(np.concatenate([[0.0], taus, [1.0]]))[None]), largest
 
 
 def _free_grid(coefficients):
@@ -1103,6 +1115,15 @@ def _free_grid(coefficients):
 
 _FREE_GRID = np.concatenate([10.0 ** np.linspace(-7.0, -2.0, 11), np.linspace(0.0125, 0.9875, 79),
                              1.0 - 10.0 ** np.linspace(-2.0, -7.0, 11)])
+_FREE_POWERS = _FREE_GRID[:, None] ** np.arange(6.0)
+# Via points farther than this (in units of the movement's extent) from the
+# movement without via points, on _FREE_GRID, get no start from it. (The
+# grid's spacing times the quintic's speed, at most about 5 in these units,
+# is below it.)
+_NEAR_FREE = 0.05
+# Only a timing whose via points are this close (squared) to the quintic
+# is costed against the lower bound.
+_ON_FREE = 1e-12
 _TURN_OFFSETS = np.concatenate([-10.0 ** np.linspace(-2.0, -7.0, 11), [0.0],
                                 10.0 ** np.linspace(-7.0, -2.0, 11)])
 # A timing that costs at most this much more than the movement without via
