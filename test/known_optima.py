@@ -63,17 +63,19 @@ def straight_problem(rng, n, spacing, dim):
     return (start, goal, duration, vias, {}), cost, profile_time(where) * duration
 
 
-def quintic_problem(rng, n, spacing, dim):
+def quintic_problem(rng, n, spacing, dim, speed=1.0, acceleration=3.0):
     """
     Return ``(start, goal, duration, vias, kwargs), cost, times`` on a free quintic.
 
-    The quintic from a random moving state to the goal at rest (no via
-    points): the via points are its positions at ``fractions`` of the
-    duration, so those are the optimal passage times.
+    The quintic from a random moving state (velocity components up to
+    ``speed``, acceleration components up to ``acceleration``) to the goal
+    at rest (no via points): the via points are its positions at
+    ``fractions`` of the duration, so those are the optimal passage times.
     """
     start, goal = rng.uniform(-0.5, 0.5, dim), rng.uniform(-0.5, 0.5, dim)
     duration = float(rng.uniform(0.5, 3.0))
-    velocity, acceleration = rng.uniform(-1.0, 1.0, dim), rng.uniform(-3.0, 3.0, dim)
+    velocity = rng.uniform(-speed, speed, dim)
+    acceleration = rng.uniform(-acceleration, acceleration, dim)
     times = fractions(rng, n, spacing) * duration
     vias = np.empty((n, dim))
     cost = 0.0

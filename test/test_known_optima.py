@@ -11,9 +11,12 @@ mirror pairs beside the start and beside the goal against the 50-digit
 solve. Deterministic: numpy generators with fixed seeds.
 """
 
+import known_optima
 from known_optima import quintic_problem, representable, SPACINGS, straight_problem
+from minjerk_ros.planning import passage_times
 from minjerk_ros.trajectory import plan, PlanningError
 import numpy as np
+from numpy.polynomial import Polynomial
 import pytest
 from reference_solver import evaluate_mp, solve_fixed_mp
 from scipy.interpolate import make_interp_spline
@@ -26,8 +29,17 @@ COST_TOLERANCE = 1e-9
 COUNTS = (1, 2, 3, 4, 5, 7, 10, 20)
 
 
+def _fast_quintic_problem(rng, n, spacing, dim):
+    # Faster starts: velocity up to 2 and acceleration up to 5 (1 m box, 1 s).
+    return quintic_problem(rng, n, spacing, dim, speed=2.0, acceleration=5.0)
+
+
+FAMILIES = {'straight': straight_problem, 'quintic': quintic_problem,
+            'fast quintic': _fast_quintic_problem}
+
+
 def _problems(family, seed, count):
-    make = straight_problem if family == 'straight' else quintic_problem
+    make = FAMILIES[family]
     rng = np.random.default_rng(seed)
     made = 0
     while made < count:
@@ -65,8 +77,7 @@ def _miss(label, problem, cost, times):
 
 # The cases of the families below that plan() still misses (label, seed):
 # the test fails when one is no longer missed (remove it here) or another
-# is. Wrong valleys of non-monotone 1-D quintics and crowded via points on
-# a moving start's quintic; see docs/math.md, "What is guaranteed".
+# is. None at present; see docs/math.md, "What is guaranteed".
 KNOWN_MISSES = set()
 
 
@@ -92,11 +103,58 @@ def test_via_points_on_the_free_quintic_of_a_moving_start_cost_that_quintic(seed
     _check_family('quintic', 200 + seed)
 
 
+@pytest.mark.parametrize('seed', range(4))
+def test_via_points_on_the_free_quintic_of_a_fast_moving_start_cost_that_quintic(seed):
+    _check_family('fast quintic', 600 + seed)
+
+
+@pytest.mark.parametrize('family, seed', [
+    ('straight', 100), ('quintic', 200), ('quintic', 204), ('fast quintic', 600),
+    ('fast quintic', 601)])
+def test_the_search_reaches_the_known_optima_without_the_lower_bound_shortcut(
+        family, seed, monkeypatch):
+    # Via points on the movement without via points are answered by the
+    # lower-bound certificate before any search; with it disabled the same
+    # requests go through the Newton search (the free quintic's timing one
+    # of its starts), which must reach the same optima.
+    monkeypatch.setattr(passage_times, '_BOUND_TOLERANCE', -1.0)
+    _check_family(family, seed)
+
+
+def test_via_points_beside_a_turning_point_get_their_passages_on_the_free_quintic():
+    # A 1-D quintic from a moving start that turns back, via points 1e-5 to
+    # 9e-4 of the duration before and after its peak (values passed twice,
+    # close together, and after the peak in decreasing order) and on the way
+    # back: the search's start from that quintic passes each of them there
+    # (the grid refined around the turning point separates the passages).
+    rng = np.random.default_rng(7)
+    checked = 0
+    rows = np.array([[known_optima._term(t, j, order) for j in range(6)]
+                     for t, order in [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2)]])
+    while checked < 20:
+        velocity, acceleration = rng.uniform(0.3, 1.0), rng.uniform(-1.0, 1.0)
+        curve = Polynomial(np.linalg.solve(rows, [0.0, velocity, acceleration, 0.1, 0.0, 0.0]))
+        peaks = [r.real for r in curve.deriv().roots() if abs(r.imag) < 1e-9 and 0 < r.real < 0.9]
+        if not peaks:
+            continue
+        peak = min(peaks)
+        offsets = np.array([-3e-4, -1e-5, 2e-5, 2.5e-4]) * rng.uniform(1.0, 3.0)
+        times = np.concatenate([[0.5 * peak], peak + offsets, [0.5 * (peak + 1.0)]])
+        points = np.concatenate([[0.0], curve(times), [0.1]])[:, None]
+        coefficients, _ = passage_times._free_curve(points, np.array([velocity]),
+                                                     np.array([acceleration]))
+        gaps, apart = passage_times._free_timing(points, coefficients)
+        assert apart <= 1e-28
+        np.testing.assert_allclose(curve(np.cumsum(gaps[0])[:-1]), points[1:-1, 0],
+                                   rtol=0, atol=1e-14)
+        checked += 1
+
+
 @pytest.mark.parametrize('family, count, spacing', [
     ('straight', 50, 'even'), ('straight', 100, 'random'), ('straight', 100, 'clusters'),
     ('quintic', 50, 'beside start'), ('quintic', 100, 'even'), ('quintic', 100, 'random')])
 def test_long_runs_of_via_points_on_known_optima(family, count, spacing):
-    make = straight_problem if family == 'straight' else quintic_problem
+    make = FAMILIES[family]
     rng = np.random.default_rng(count)
     problem, cost, times = make(rng, count, spacing, 2)
     assert representable(problem, times)

@@ -1031,8 +1031,11 @@ def _free_timing(points, coefficients):
     if len(grid) != len(_FREE_GRID):
         curve = (grid[:, None] ** np.arange(6.0)) @ coefficients       # (g, dim)
         distance = ((curve[None] - targets[:, None]) ** 2).sum(axis=-1)
-    # Local minima along the grid, refined to the nearest passage by Newton
-    # steps on (x - p) . x' = 0 within the neighbouring grid cells.
+    # Local minima along the grid, refined to the nearest passage by
+    # Gauss-Newton steps on x - p within the neighbouring grid cells
+    # (quadratic where the quintic passes through p; Newton's method on
+    # (x - p) . x' = 0 would stall beside a turning point, where its
+    # curvature x'^2 + (x - p) . x'' is negative).
     lower = np.ones(distance.shape, dtype=bool)
     lower[:, 1:] = distance[:, 1:] <= distance[:, :-1]
     lower[:, :-1] &= distance[:, :-1] < distance[:, 1:]
@@ -1040,15 +1043,13 @@ def _free_timing(points, coefficients):
     s = grid[cell]
     low, high = grid[np.maximum(cell - 1, 0)], grid[np.minimum(cell + 1, len(grid) - 1)]
     first = coefficients[1:] * np.arange(1.0, 6.0)[:, None]
-    second = first[1:] * np.arange(1.0, 5.0)[:, None]
     target = targets[via]
-    for _ in range(6):
+    for _ in range(8):
         powers = s[:, None] ** np.arange(6.0)
         offset = powers @ coefficients - target
         slope = powers[:, :5] @ first
-        slope2 = powers[:, :4] @ second
         gradient = (offset * slope).sum(axis=1)
-        curvature = (slope * slope + offset * slope2).sum(axis=1)
+        curvature = (slope * slope).sum(axis=1)
         step = gradient / np.where(curvature > 0.0, curvature, np.inf)
         s = np.minimum(np.maximum(s - step, low), high)
     powers = s[:, None] ** np.arange(6.0)
