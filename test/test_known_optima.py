@@ -141,8 +141,8 @@ def test_via_points_beside_a_turning_point_get_their_passages_on_the_free_quinti
         offsets = np.array([-3e-4, -1e-5, 2e-5, 2.5e-4]) * rng.uniform(1.0, 3.0)
         times = np.concatenate([[0.5 * peak], peak + offsets, [0.5 * (peak + 1.0)]])
         points = np.concatenate([[0.0], curve(times), [0.1]])[:, None]
-        coefficients, _ = passage_times._free_curve(points, np.array([velocity]),
-                                                     np.array([acceleration]))
+        coefficients, _ = passage_times._free_curve(
+            points, np.array([velocity]), np.array([acceleration]))
         gaps, apart = passage_times._free_timing(points, coefficients)
         assert apart <= 1e-28
         np.testing.assert_allclose(curve(np.cumsum(gaps[0])[:-1]), points[1:-1, 0],

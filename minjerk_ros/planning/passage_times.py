@@ -16,6 +16,11 @@ polylines the timing inherited from every other via point's optimum) are
 refined by Newton's method on the analytic gradient and exact Hessian, and
 the least-cost result must be certified stationary (the Hamiltonian
 condition to HAMILTONIAN_TOLERANCE, or a Newton step at the rounding floor).
+Before all that, each via point is timed where the movement without via
+points passes closest to it: that movement's cost is a lower bound on every
+curve through the via points, so where this timing reaches it (to
+_BOUND_TOLERANCE) it is the global optimum, returned at once; otherwise it
+is one more start.
 Normalised time and lengths throughout (docs/math.md).
 """
 from functools import lru_cache
