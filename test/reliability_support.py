@@ -125,9 +125,20 @@ class SimClock:
 
 
 def sim_harness(harness, rate_hz=100.0, start_s=10, **overrides):
-    """Return ``(h, clock)``: a stamped harness node on sim time, its clock at ``start_s``."""
-    overrides.setdefault('publish_when_idle', False)
-    h = harness(use_sim_time=True, stamped=True, rate_hz=rate_hz, **overrides)
+    """
+    Return ``(h, clock)``: a stamped harness node on sim time, its clock at ``start_s``.
+
+    The stream has taken its sample of ``start_s`` when this returns: idle
+    samples are on until it is seen (a sample at rest is not published
+    otherwise), so the stream's grid is set and a first start lands on the
+    next tick, whatever the order in which the nodes saw the first /clock.
+    """
+    idle = overrides.pop('publish_when_idle', False)
+    h = harness(use_sim_time=True, stamped=True, rate_hz=rate_hz, publish_when_idle=True,
+                **overrides)
     clock = SimClock(h, rate_hz)
     clock.set_time(start_s * NS)
+    if not idle:
+        (result,) = h.set_params(publish_when_idle=False)
+        assert result.successful, result.reason
     return h, clock

@@ -57,13 +57,25 @@ def _relative_error(expected, actual):
     return np.abs(actual - expected).max() / (scale if scale > 0.0 else 1.0)
 
 
-def _assert_same_curve(expected, actual, tolerance=EXACT):
+def _assert_same_curve(expected, actual, tolerance=EXACT, conditioned=False):
     times = _grid(expected)
-    for name in ('position', 'velocity', 'acceleration'):
-        a = getattr(expected, name)(times)
+    values = [getattr(expected, name)(times) for name in ('position', 'velocity', 'acceleration')]
+    shortest = float(np.diff(expected.breakpoints).min())
+    for order, (name, a) in enumerate(zip(('position', 'velocity', 'acceleration'), values)):
         b = getattr(actual, name)(times)
         assert b.shape == a.shape, name
         error = _relative_error(a, b)
+        if conditioned and error > tolerance:
+            # The curve is rebuilt from each point's p, v, a: a quintic Hermite
+            # segment of length h carries an error e in p into its acceleration
+            # as up to 60 e / h^2 (the basis's second derivatives), e in v as
+            # 36 e / h: round-off bounds the rebuild, not a fixed fraction.
+            scales = [np.abs(x).max() for x in values[:order + 1]]
+            bound = 1e-11 * np.abs(a).max() + 64.0 * np.finfo(float).eps * sum(
+                60.0 * scale / shortest ** (order - j) for j, scale in enumerate(scales))
+            error = np.abs(a - b).max()
+            assert error <= bound, f'{name}: error {error:.3g} above {bound:.3g}'
+            continue
         assert error <= tolerance, f'{name}: relative error {error:.3g}'
 
 
@@ -228,7 +240,7 @@ def test_rebuild_of_random_plans(dim, n, seed, duration, moving):
         return  # e.g. a random via point next to another one
     rebuilt = messages.trajectory_from_message(
         messages.plan_message(trajectory, 'world', 0), dim=dim)
-    _assert_same_curve(trajectory, rebuilt, tolerance=1e-11)
+    _assert_same_curve(trajectory, rebuilt, tolerance=1e-11, conditioned=True)
 
 
 def test_dimension_is_inferred_or_given():
