@@ -42,9 +42,13 @@ loop: $(BUILD_STAMP)
 	. install/setup.sh && $(BIN)/python -m minjerk_ros.tools.loop --output out/loop
 
 # The whole suite; the tests build their own colcon workspace in a temporary directory.
+# TEST_WORKERS pytest-xdist processes (one per core of the two the suite is sized for),
+# a test file per worker at a time; each worker has a DDS domain of its own (conftest).
 # pytest exit status 5 (no tests collected) fails like any other.
+TEST_WORKERS ?= 2
 test: $(VENV_STAMP)
-	@status=0; $(BIN)/python -m pytest $(PYTEST_ARGS) || status=$$?; \
+	@status=0; $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile $(PYTEST_ARGS) \
+		|| status=$$?; \
 	if [ $$status -eq 5 ]; then echo 'make test: pytest collected no tests' >&2; fi; \
 	exit $$status
 

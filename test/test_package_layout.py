@@ -135,6 +135,7 @@ def test_package_xml_declares_what_the_tests_and_benchmarks_import():
     assert not missing, f'package.xml lacks <test_depend> for {sorted(missing)}'
     # pytest.mark.timeout (setup.cfg's timeout too) is the pytest-timeout plugin.
     assert 'python3-pytest-timeout' in depends
+    assert 'python3-pytest-xdist' in depends  # make test's -n
 
 
 def test_license_file_is_the_license_package_xml_names():
