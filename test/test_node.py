@@ -194,7 +194,7 @@ def test_rate_and_start_round_trip(harness, record_property):
         h.trigger('start')
         h.trigger('stop')
     trips = np.array([seconds for which, seconds in h.round_trips if which == 'start']) * 1e3
-    record_property('publish_rate_hz', round(measured, 2))
+    record_property('publish_rate_hz', round(float(measured), 2))
     record_property('start_rtt_ms_p50', round(float(np.median(trips)), 3))
     print(f'\n[minjerk] in-process: publish rate {measured:.2f} Hz (nominal {rate:g}), '
           f'max gap {gaps.max() * 1e3:.1f} ms; ~/start round trip (re-planning) '
