@@ -498,18 +498,21 @@ def test_tau1_polynomial_roots_are_the_stationary_passage_times(movement):
     def cost(tau):
         return solve_fixed(start, goal, vias, [tau * duration], duration, v0, a0)[1]
 
-    taus = np.linspace(0.002, 0.998, 499)
+    taus = np.linspace(0.002, 0.998, 200)
     costs = np.array([cost(tau) for tau in taus])
-    # Sign changes of the cost's slope on a fine grid bracket the stationary points.
+    # Sign changes of the cost's slope on the grid bracket stationary points.
     slope_changes = np.flatnonzero(np.diff(np.sign(np.diff(costs))))
     for root in roots:
         step = 1e-5
         slope = (cost(root + step) - cost(root - step)) / (2 * step)
         assert abs(slope) <= 1e-5 * (abs(cost(root)) / min(root, 1 - root))
     assert len(slope_changes) <= len(roots)
-    best = taus[np.argmin(costs)]
+    # The grid's least cost, then a grid 10 times finer around it.
+    coarse = taus[np.argmin(costs)]
+    fine = np.clip(coarse + np.linspace(-0.005, 0.005, 21), 0.001, 0.999)
+    best = fine[np.argmin([cost(tau) for tau in fine])]
     traj = plan(start, goal, duration, vias, start_velocity=v0, start_acceleration=a0)
-    assert abs(traj.via_times[0] / duration - best) <= 0.002 + 1e-9
+    assert abs(traj.via_times[0] / duration - best) <= 0.0005 + 1e-9
 
 
 @settings(max_examples=300, deadline=None, derandomize=True,
