@@ -172,7 +172,7 @@ def test_minjerk_node_starts_a_visible_stream_node_with_its_arguments(
         process = subprocess.Popen(
             [str(executable), '--ros-args', '-r', '__ns:=/arm',
              '-r', 'reference_velocity:=velocity_reference',
-             '--log-level', 'arm.minjerk_stream:=debug'],
+             '--log-level', 'arm.minjerk_stream:=debug', '--enclave', '/arm/minjerk'],
             env=installed.env, stdout=subprocess.DEVNULL, stderr=stderr)
     node = rclpy.create_node('visibility_test', context=ros_context)
     try:
@@ -202,6 +202,12 @@ def test_minjerk_node_starts_a_visible_stream_node_with_its_arguments(
             log.read_text()
         assert not any('[DEBUG]' in line and '[arm.minjerk]' in line
                        for line in log.read_text().splitlines())
+        # --enclave reached it (the SROS2 enclave both nodes announce in the graph; with
+        # security off nothing is enforced, so no keystore is needed to see it).
+        enclaves = {(name, namespace): enclave for name, namespace, enclave in
+                    node.get_node_names_and_namespaces_with_enclaves()}
+        assert enclaves[('minjerk', '/arm')] == '/arm/minjerk', enclaves
+        assert enclaves[('minjerk_stream', '/arm')] == '/arm/minjerk', enclaves
     finally:
         node.destroy_node()
         process.terminate()
