@@ -29,6 +29,7 @@ pytestmark = pytest.mark.timeout(240)
 
 # The start as the sim took it: at the sample's stamp, or on its arrival when the
 # stamp is ahead of a sim running late (a loaded machine).
+SKIP = re.compile(r'steps late at step (\d+); skipping (\d+) of them')
 START = re.compile(r'(?:at its stamp|on arrival), simulation time (\S+) s, from step (\d+) '
                    r'\(step 0 at clock time (\d+) ns\)')
 
@@ -82,11 +83,21 @@ def test_make_loop_runs_both_trials_through_real_processes(installed, tmp_path):
     robot, _ = build_robot(_sim_values(False))
     period_ns = int(round(1e9 / ROBOT['rate_hz']))
     rec = plotting.load_recorded(out / 'fixed.csv')
-    steps = np.round((rec.actual_time * 1e9 - origin_ns) / period_ns).astype(int)
+    # A sim more than MAX_CATCH_UP late skips clock time (logged): step s is stamped
+    # origin + (s + the periods skipped before it) periods. The origin logged at the
+    # start already has the skips before the start in it.
+    skips = [(log[:found.start()].count('reference started moving') == 0, int(at), int(count))
+             for found in SKIP.finditer(log) for at, count in [found.groups()]]
+    origin_ns -= period_ns * sum(count for before, _, count in skips if before)
+    offsets = np.round((rec.actual_time * 1e9 - origin_ns) / period_ns).astype(int)
+    steps, skipped = offsets.copy(), 0
+    for _, at, count in skips:
+        skipped += count
+        steps[offsets > at + skipped] -= count
     # Stamps are on the sim's grid (to the float precision of seconds in the CSV).
-    np.testing.assert_allclose(origin_ns * 1e-9 + steps * period_ns * 1e-9, rec.actual_time,
-                               atol=1e-6)
-    assert np.all(np.diff(steps) > 0)
+    np.testing.assert_allclose(origin_ns * 1e-9 + offsets * period_ns * 1e-9,
+                               rec.actual_time, atol=1e-6)
+    assert np.all(np.diff(steps) > 0) and steps.min() >= 0
     expected = {}
     for k in range(steps.max()):
         if k == started_step:

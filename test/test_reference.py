@@ -70,6 +70,23 @@ def test_grid_keeps_its_phase_skips_missed_instants_and_restarts_after_a_jump_ba
         Reference([0.0], 0, lambda: 0)
 
 
+@pytest.mark.parametrize('late_ns', [0, 1, PERIOD - 1, 3 * PERIOD + 7])
+def test_a_plan_taken_before_the_first_sample_sets_the_grid(late_ns):
+    # The stream may receive a plan before its loop takes a first sample: the plan's
+    # start is then a sample instant, its first sample (late: the latest due) on its grid.
+    now = [7_000_003]
+    ref = Reference([0.0, 0.0], PERIOD, lambda: now[0])
+    trajectory = plan([0.0, 0.0], [0.3, 0.1], 1.0)
+    state, reason = ref.run_plan(trajectory, None)
+    assert reason == '' and state.start_ns == 7_000_003
+    first = ref.sample(7_000_003 + late_ns)
+    periods = late_ns // PERIOD
+    assert first.t_ns == 7_000_003 + periods * PERIOD
+    assert first.skipped_ns == periods * PERIOD
+    assert first.velocity[:2] == tuple(trajectory.velocity(periods * PERIOD * 1e-9))
+    assert ref.next_due_ns() == first.t_ns + PERIOD
+
+
 def test_a_start_at_rest_begins_at_the_first_sample_due_after_planning():
     world = World()
     world.run(0)  # the stream's first sample, at rest

@@ -99,7 +99,8 @@ def test_minjerk_stream_alone_runs_a_trajectory_from_another_planner_exactly(str
     end_ns = start_ns + 500_000_000
     assert wait_until(lambda: s.velocities and stamp_ns(s.velocities[-1]) > end_ns, 20.0)
     samples = [m for m in s.velocities if start_ns <= stamp_ns(m) <= end_ns]
-    assert samples and stamp_ns(samples[0]) == start_ns
+    # On the plan's grid from its start (a starved loop skips instants, never shifts).
+    assert samples and all((stamp_ns(m) - start_ns) % 5_000_000 == 0 for m in samples)
     for m in samples:
         t = (stamp_ns(m) - start_ns) * 1e-9
         np.testing.assert_array_equal(linear(m)[:2], curve.velocity(t))

@@ -226,8 +226,15 @@ class Reference:
                 dim = held.trajectory.dim if isinstance(held, Movement) else held.dim
                 self._state = Rest(_tuple3(position), dim, None, None, None)
                 t_ns, skipped = now_ns, 0
-            elif last is None:
-                t_ns, skipped = now_ns, 0  # the first sample
+            elif last is None:  # the first sample: its instant sets the grid
+                t_ns, skipped = now_ns, 0
+                current = self._state
+                if isinstance(current, Movement):
+                    # A plan taken before any sample: the grid is the plan's own (the
+                    # latest of its instants at or before now), so that its start is a
+                    # sample instant and its first sample is its start state.
+                    t_ns = now_ns - (now_ns - current.start_ns) % period
+                    skipped = max(0, t_ns - current.start_ns)
             else:
                 periods = (now_ns - last) // period
                 if periods == 0:

@@ -230,6 +230,7 @@ class MinJerkNode(Node):
         self._path_poses = []
         self._staged = {}  # thread id -> what _validate_parameters accepted, to commit
         self._process = None
+        self._stream_started = time.monotonic()  # when this node started its stream
         self._forked = forked_stream  # a ForkedStream to start, or None: a new process
         self._profile = None  # the DDS profile file written for the stream process
         self._closing = False
@@ -341,6 +342,7 @@ class MinJerkNode(Node):
         self._transport = 'the middleware as configured'
         if values['stream_transport'] == 'udp':
             self._transport, self._profile = dds_transport.use_udp(env)
+        self._stream_started = time.monotonic()
         if self._forked is not None:
             self._process = self._forked
             self._process.start(['minjerk_stream', '--exit-with-parent', *ros_args], env)
@@ -593,7 +595,12 @@ class MinJerkNode(Node):
             return self._refused(response, (
                 'not started: use_sim_time is true and no /clock message has been received '
                 'yet (the node clock reads 0); start the clock source first'))
-        if not self.stream_connected() and not self.wait_for_stream(CONFIRM_TIMEOUT):
+        # A stream this node started may still be coming up (a loaded machine): up to
+        # STREAM_START_TIMEOUT from its start; a stream named by stream_node is running.
+        wait = CONFIRM_TIMEOUT
+        if self._process is not None:
+            wait = max(wait, self._stream_started + STREAM_START_TIMEOUT - time.monotonic())
+        if not self.stream_connected() and not self.wait_for_stream(wait):
             return self._refused(response, (
                 f'not started: the stream node {self._stream_name} is not connected yet '
                 f'(is it running, its plan topic remapped to {self._plan_pub.topic_name}?)'))
@@ -726,9 +733,10 @@ class MinJerkNode(Node):
         found = find_stamp(reply.message, '~/active_plan stamp')
         if found:
             stamp, _ = found
+            # The mirror, not the echo: _on_echo adopts the state after storing the echo.
             self._reference.wait_for(
-                lambda: self._echo is not None and
-                stamp_nanoseconds(self._echo.header.stamp) == stamp, CONFIRM_TIMEOUT)
+                lambda: getattr(self._reference.state, 'start_ns', None) == stamp,
+                CONFIRM_TIMEOUT)
             state = self._reference.state
             if isinstance(state, Movement) and state.start_ns == stamp:
                 state = state._replace(kind='stopping')

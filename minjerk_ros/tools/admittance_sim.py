@@ -263,8 +263,8 @@ class AdmittanceSim(Node):
         limit = int(MAX_CATCH_UP * self.values['rate_hz'])
         if due > limit:
             self.get_logger().warning(
-                f'{due} steps late; skipping {due - limit} of them (simulation time '
-                'falls behind the clock)')
+                f'{due} steps late at step {self.robot.steps}; skipping {due - limit} of '
+                'them (simulation time falls behind the clock)')
             self._origin_ns += (due - limit) * self.period_ns
             due = limit
         # Every step is published, also when a late timer makes several due at once.
