@@ -60,7 +60,8 @@ def test_a_clock_jump_back_rests_where_the_reference_is_and_nothing_replays(harn
     assert wait_until(lambda: any(
         'the clock jumped back by' in m.msg and m.level == Log.WARN for m in logged), 20.0), \
         [m.msg for m in logged]
-    assert h.node.running_motion is None
+    # (The planner learns it from the stream's ~/active_plan, another topic than /rosout.)
+    assert wait_until(lambda: h.node.running_motion is None, 20.0)
     response = h.trigger('stop')
     assert response.success and response.message.startswith('already at rest at'), \
         response.message
