@@ -379,6 +379,17 @@ def _refuse_short_segment(via_times, steps, duration):
 
 def _check_distinct(points):
     """Reject via points that coincide with the start, the goal or each other."""
+    # Two points within the tolerance are within it along any unit direction,
+    # so where no two projections onto one (sorted) are that close, no two
+    # points are, and the all-pairs check (O(n^2): 0.3 ms for 100 via
+    # points) is not needed. The direction is a fixed one unlikely to be
+    # perpendicular to a row of points; the margin covers the projections'
+    # rounding.
+    if len(points) > 8:
+        along = np.sort(points @ _DIRECTIONS[points.shape[1]])
+        margin = 2.0 * COINCIDENCE_TOLERANCE + 4e-15 * float(np.abs(points).max())
+        if float(np.diff(along).min()) > margin:
+            return
     offsets = points[:, None, :] - points[None, :, :]
     close = ((offsets * offsets).sum(axis=-1) <= COINCIDENCE_TOLERANCE ** 2) & _pair_mask(
         len(points))
@@ -388,6 +399,12 @@ def _check_distinct(points):
         raise PlanningError(f'via points must differ from start, goal and each other: '
                             f'{names[second]} {shown(points[second])} coincides with '
                             f'{names[first]}')
+
+
+# A unit direction per number of axes for _check_distinct's projection.
+_DIRECTIONS = {dim: direction / np.linalg.norm(direction) for dim, direction in (
+    (1, np.ones(1)), (2, np.array([1.0, 0.6180339887])),
+    (3, np.array([1.0, 0.6180339887, 0.3819660113])))}
 
 
 @lru_cache(maxsize=64)
