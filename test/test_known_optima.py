@@ -227,3 +227,82 @@ def test_fixed_times_beside_the_goal_are_as_accurate_as_beside_the_start(fractio
         assert traj.cost() == pytest.approx(float(cost), rel=3e-14)
         errors.append(worst)
     assert max(errors) <= 2e-13, errors
+
+
+def _awkward_problem(rng, n, layout):
+    """Return a fixed-time request with segments as short as plan() allows, in ``layout``."""
+    dim = int(rng.integers(1, 4))
+    scale = 10.0 ** rng.choice([-3.0, 0.0, 6.0])
+    duration = 10.0 ** rng.uniform(-2.0, 2.0)
+    gaps = rng.uniform(0.2, 1.0, n + 1)
+    if layout in ('short first', 'moving, short first'):
+        gaps[0] = 10.0 ** rng.uniform(-6.0, -3.0) * gaps[1:].sum()
+    elif layout == 'short last':
+        gaps[-1] = 1e-3 * gaps[:-1].sum()
+    elif layout == 'both ends':
+        gaps[0] = gaps[-1] = 1e-3 * gaps[1:-1].sum()
+    elif layout == 'tiny inside':
+        gaps[rng.integers(1, n)] = 1.01e-6 * gaps.sum()
+    elif layout == 'many short':
+        for index in rng.integers(0, n + 1, max(1, n // 5)):
+            gaps[index] = 10.0 ** rng.uniform(-6.0, -3.0) * gaps.sum()
+    times = np.cumsum(gaps)[:-1] / gaps.sum() * duration
+    points = scale * rng.uniform(-1.0, 1.0, (n + 2, dim))
+    kwargs = {}
+    if layout.startswith('moving'):
+        kwargs = {'start_velocity': scale / duration * rng.uniform(-1.0, 1.0, dim),
+                  'start_acceleration': scale / duration ** 2 * rng.uniform(-3.0, 3.0, dim)}
+    return points[0], points[-1], duration, points[1:-1], times, kwargs
+
+
+@pytest.mark.parametrize('n', [2, 3, 8, 15, 16, 17])
+@pytest.mark.parametrize('layout', ['short first', 'moving, short first', 'short last',
+                                    'both ends', 'tiny inside', 'many short'])
+def test_fixed_times_with_short_segments_match_50_digit_solution(n, layout):
+    # Velocity to snap at every knot (the goal's from the left) against the
+    # 50-digit solve, relative to each derivative's peak, and the cost.
+    # Wherever a segment is short this is fixed_times._sweep; short
+    # segments at both ends are each at the start of one of its two sweeps.
+    rng = np.random.default_rng(700 + 10 * n + len(layout))
+    start, goal, duration, vias, times, kwargs = _awkward_problem(rng, n, layout)
+    traj = plan(start, goal, duration, vias, via_times=times, **kwargs)
+    knots, coefficients, cost = solve_fixed_mp(
+        start, goal, vias, times, duration, kwargs.get('start_velocity'),
+        kwargs.get('start_acceleration'))
+    for order in range(1, 5):
+        exact = np.array([evaluate_mp(knots, coefficients, k, 0.0, order) for k in range(n + 1)]
+                         + [evaluate_mp(knots, coefficients, n, 1.0, order)])
+        mine = np.vstack([traj.derivative(traj.breakpoints[:-1], order),
+                          _left_limit(traj, order)])
+        error = np.abs(mine - exact).max() / np.abs(exact).max()
+        assert error <= 3e-14, (order, error)
+    assert traj.cost() == pytest.approx(float(cost), rel=3e-14)
+
+
+def _left_limit(traj, order):
+    """Return the order-th derivative at the goal from the last segment's polynomial."""
+    t0, t1 = traj.breakpoints[-2], traj.breakpoints[-1]
+    coefficients = traj.coefficients[-1]   # (6, dim) in the segment's normalised time
+    h = t1 - t0
+    total = np.zeros(coefficients.shape[1])
+    for j in range(order, 6):
+        factor = np.prod(np.arange(j - order + 1, j + 1))
+        total = total + factor * coefficients[j]
+    return total / h ** order
+
+
+@pytest.mark.parametrize('moving', [False, True])
+def test_a_hundred_fixed_via_points_are_scipys_quintic_interpolating_spline(moving):
+    rng = np.random.default_rng(800 + moving)
+    for case in range(4):
+        dim = 1 + case % 3
+        start, goal, duration, vias, kwargs = _random_problem(rng, 100, dim, moving)
+        gaps = rng.uniform(0.2, 1.0, 101)
+        times = np.cumsum(gaps / gaps.sum())[:-1] * duration
+        traj = plan(start, goal, duration, vias, via_times=times, **kwargs)
+        reference = _spline(traj)
+        t = np.linspace(0.0, duration, 2001)[:-1]
+        for order in range(4):
+            exact = reference(t, order)
+            error = np.abs(traj.derivative(t, order) - exact).max() / np.abs(exact).max()
+            assert error <= 1e-9, (case, order, error)

@@ -532,3 +532,24 @@ def test_extreme_magnitudes_plan_or_raise_planning_error(points, duration, vias)
         return
     samples = traj.velocity(np.linspace(0.0, traj.duration, 11))
     assert np.all(np.isfinite(samples)) and np.isfinite(traj.cost())
+
+
+@pytest.mark.parametrize('layout', ['random', 'on a line', 'on a circle'])
+def test_coinciding_via_points_among_many_are_refused(layout):
+    # plan() looks for close pairs along one direction first and checks all
+    # pairs only where two projections are that close: a close pair is
+    # found wherever the points lie, and distinct ones pass.
+    rng = np.random.default_rng(41)
+    if layout == 'random':
+        vias = rng.uniform(-1.0, 1.0, (60, 2))
+    elif layout == 'on a line':   # perpendicular to any direction in turn
+        vias = np.stack([np.full(60, 0.5), np.linspace(-1.0, 1.0, 60)], axis=1)
+    else:
+        angles = np.linspace(0.0, 2.0 * np.pi, 60, endpoint=False)
+        vias = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    times = np.linspace(0.0, 2.0, 62)[1:-1]
+    assert plan([0.0, 0.0], [0.0, 0.0], 2.0, vias, via_times=times).cost() > 0.0
+    vias[41] = vias[13] + [4e-10, -3e-10]
+    match = r'via_points\[41\] .* coincides with via_points\[13\]'
+    with pytest.raises(PlanningError, match=match):
+        plan([0.0, 0.0], [0.0, 0.0], 2.0, vias, via_times=times)

@@ -152,32 +152,27 @@ def knot_derivatives(steps, deltas, v0, a0, dense=False):
 
 def curve_derivatives(steps, deltas, v0, a0, dense=False):
     """
-    Return ``knot_derivatives`` of one row, solved from the end with the shorter segment.
+    Return ``knot_derivatives`` of one row (plan()'s curve), accurate beside either end.
 
-    Both solves are accurate to round-off next to the knot they start from
-    whatever the segment lengths, but a short segment at the far end loses
-    digits (the knot-by-knot solve's jerk off by 2e-13 for a last segment
-    1e-3 long, 1e-15 for the same segment first; the dense solve's cost off
-    by 1.4e-9 there). Where the last segment is the shorter, the movement is
-    solved run backwards in time (t -> T - t: the goal's rest is the start,
-    the start's state the end, velocity and jerk change sign): the same
-    arithmetic as the mirrored movement, exactly. ``dense``: as in
-    knot_derivatives.
+    The knot-by-knot solves are accurate to round-off next to the knot they
+    start from whatever the segment lengths, but a short segment at the far
+    end loses digits (the dense solve's cost off by 1.4e-9 for a last
+    segment 1e-3 long, 2e-14 for the same segment first). Without ``dense``
+    (or beyond DENSE_VIA_LIMIT via points) this is _sweep, which runs from
+    both ends and meets between long segments. The dense solve, where the
+    last segment is the shorter, solves the movement run backwards in time
+    (t -> T - t: the goal's rest is the start, the start's state the end,
+    velocity and jerk change sign): the same arithmetic as the mirrored
+    movement, exactly.
     """
-    dense = dense and steps.shape[1] - 1 <= DENSE_VIA_LIMIT
-    if not steps[0, -1] < steps[0, 0]:
-        if dense:
-            return _dense_single(steps, deltas, v0, a0)
+    if not (dense and steps.shape[1] - 1 <= DENSE_VIA_LIMIT):
         return _sweep(steps[0], deltas / steps[0, :, None], np.stack([v0, a0]))[None]
+    if not steps[0, -1] < steps[0, 0]:
+        return _dense_single(steps, deltas, v0, a0)
     dim = deltas.shape[1]
     backward = np.ascontiguousarray(steps[:, ::-1])
-    slopes = -deltas[::-1]
     rest = np.zeros(dim)
-    end = np.stack([-v0, a0])
-    if dense:
-        states = _dense_single(backward, slopes, rest, rest, end)
-    else:
-        states = _sweep(backward[0], slopes / backward[0, :, None], np.zeros((2, dim)), end)[None]
+    states = _dense_single(backward, -deltas[::-1], rest, rest, np.stack([-v0, a0]))
     states = states[:, ::-1].copy()
     states[:, :, 0] = -states[:, :, 0]
     states[:, :, 2] = -states[:, :, 2]
@@ -463,166 +458,168 @@ def _staircase(steps, relations, start, diagonal=None, end=None):
 
 def _sweep(steps, slopes, start, end=None):
     """
-    ``_staircase`` for one row and the curve's right-hand sides, in Python floats.
+    Solve the curve's segment relations for one row: two Riccati sweeps in Python floats.
 
     ``steps`` ``(n + 1,)``, ``slopes`` ``(n + 1, dim)`` (each segment's
     position difference over its length), ``start`` ``(2, dim)`` the first
     knot's velocity and acceleration, ``end`` the last knot's (None: at
-    rest). Returns the knot states ``(n + 2, 4, dim)``.
+    rest). Returns the knot states ``(n + 2, 4, dim)``, as _staircase.
 
-    The same elimination as _staircase (each segment's relations solved for
-    its left knot, the left knot's snap eliminated by partial pivoting among
-    the three relations left, two carried on, scaled to unit size every few
-    knots) with the curve's right-hand sides (0, 0, 0, slope), hence the
-    same error bound. A numpy call costs as much as a hundred float
-    operations on these rows of five numbers, so the sweep runs on Python
-    floats: first the coefficients (they depend on the segment lengths
-    only), then for each axis the right-hand sides and the
+    Everything on one side of a knot (the end state there, the via points)
+    fixes the knot's velocity and acceleration as an affine function of its
+    jerk and snap (_riccati). One sweep runs from the start, one from the
+    goal (the movement run backwards, where velocity and jerk change sign)
+    to the interior knot whose shorter neighbouring segment is longest;
+    there the two relations give its jerk and snap (a 2 x 2 solve: the sum
+    of the two sides' compliances), and each side is back-substituted from
+    it. Each sweep is accurate to round-off next to where it starts, and a
+    short segment at the far end of a single sweep cost digits (the last
+    knot's 2 x 2 solve is then nearly singular): meeting between long
+    segments keeps every short segment near the start of its sweep. A numpy
+    call costs as much as a hundred float operations on these few numbers,
+    so the sweeps run on Python floats: the coefficients once (they depend
+    on the segment lengths only), then each axis's right-hand sides and
     back-substitution.
     """
     segments = steps.shape[0]
+    dim = slopes.shape[1]
+    ends = np.zeros((2, dim)) if end is None else end
+    shorter = np.minimum(steps[:-1], steps[1:])
+    meet = int(shorter.argmax()) + 1 if segments > 1 else segments
+    # The substitution's coefficients per segment (see _riccati), for both sweeps.
     h2 = steps * steps
     h3 = h2 * steps
+    table = list(zip((h3 / -30.0).tolist(), (-0.5 * steps).tolist(), (h2 / 3.0).tolist(),
+                     (h3 * (-11.0 / 120.0)).tolist(), (h2 / 6.0).tolist(), (-steps).tolist(),
+                     (h3 / -120.0).tolist()))
+    left, (alpha, beta, gamma, delta) = _riccati(table[:meet])
+    right, (r_alpha, r_beta, r_gamma, r_delta) = _riccati(table[:meet - 1:-1])
+    # Run backwards (velocity and jerk change sign) the right side's relation
+    # is (v, a) = P X P (j, s) + P r, P = diag(-1, 1).
+    final = (alpha - r_alpha, beta + r_beta, gamma + r_gamma, delta - r_delta)
+    forward = slopes[:meet].T.tolist()
+    backward = (-slopes[:meet - 1:-1]).T.tolist()
+    starts = start.T.tolist()
+    goals = (ends.T * [-1.0, 1.0]).tolist()
+    values = []
+    for axis in range(dim):
+        kept, rho, tau = _right_hand_sides(left, forward[axis], starts[axis])
+        kept_, rho_, tau_ = _right_hand_sides(right, backward[axis], goals[axis])
+        j, s = _solve2(final, -rho_ - rho, tau_ - tau)
+        # The velocity and acceleration from the side whose terms in the
+        # (possibly large) jerk and snap are the smaller: the side of the
+        # shorter segment, whose coefficients are the smaller.
+        if abs(alpha * j) + abs(beta * s) <= abs(r_alpha * j) + abs(r_beta * s):
+            v = alpha * j + beta * s + rho
+        else:
+            v = r_alpha * j - r_beta * s - rho_
+        if abs(gamma * j) + abs(delta * s) <= abs(r_gamma * j) + abs(r_delta * s):
+            a = gamma * j + delta * s + tau
+        else:
+            a = r_delta * s - r_gamma * j + tau_
+        knots = _back_substitute(left, kept, (v, a, j, s))
+        knots.reverse()
+        knots += _back_substitute(right, kept_, (-v, a, -j, s))[1:]
+        values.append(knots)
+    states = np.array(values)
+    states[:, meet + 1:, 0::2] *= -1.0   # the right side's, run backwards
+    states[:, 0, :2] = start.T
+    states[:, -1, :2] = ends.T
+    return states.transpose(1, 2, 0)
+
+
+def _riccati(table):
+    """
+    Return the per-knot records and the last knot's (alpha, beta, gamma, delta) of a sweep.
+
+    ``table`` holds per segment, in the sweep's order, the coefficients of
+    the substitution (below).
+
+    Everything left of knot k (the start's state, the via points) fixes its
+    velocity and acceleration as an affine function of its jerk and snap::
+
+        v_k = alpha_k j_k + beta_k s_k + rho_k
+        a_k = gamma_k j_k + delta_k s_k + tau_k
+
+    (alpha..delta shared by the axes, rho and tau per axis; at the start
+    the four are zero and rho, tau = v0, a0). The left part with its end's
+    jerk and snap prescribed is a well-posed minimum-jerk problem (they are
+    the natural boundary conditions of a free velocity and acceleration),
+    and the coefficients are small, of the orders of h^2, h^3, h and h^2.
+    Segment k (length h; its relations solved for its left knot, as in
+    _staircase) gives ``(v, a, j)_k`` in terms of ``s_k`` and knot k + 1,
+    and a fourth relation fixing ``v_(k+1)``; substituting into the two
+    above and eliminating ``a_(k+1)`` leaves ``s_k = sj j_(k+1) + ss
+    s_(k+1) + sr`` (one division per knot, no pivoting: this is the
+    elimination of the positive definite velocity-acceleration system
+    knot by knot, with the jerk and snap kept as unknowns), and then
+    ``a_(k+1)``, ``v_(k+1)`` give knot k + 1's coefficients.
+    """
     # The substitution (see _staircase's sub): v_k on (s_k, a', j', s') is
     # (-h^3/30, -h/2, h^2/3, -11 h^3/120) plus the slope, a_k is (h^2/6, 1,
     # -h, h^2/3), j_k (-h/2, 1 on j', -h/2); the relation left over is
     # (-h^3/120, 1, -h/2, h^2/6, -h^3/30) on (s_k, v', a', j', s') = slope.
-    c30 = (h3 / -30.0).tolist()
-    half = (-0.5 * steps).tolist()
-    third = (h2 / 3.0).tolist()
-    c120 = (h3 * (-11.0 / 120.0)).tolist()
-    sixth = (h2 / 6.0).tolist()
-    minus = (-steps).tolist()
-    left0 = (h3 / -120.0).tolist()
-    # Rows scaled to unit size every few knots, against under- and overflow
-    # (the elimination is invariant to row scaling).
-    rescale = [k % 4 == 3 for k in range(segments)]
-    rescale[-1] = True
-    forward = []    # per knot: pivot row, multipliers, scales, v coefficients
-    backward = []   # per knot: s_k on knot k + 1's state
-    pv, pa, pj, ps = 1.0, 0.0, 0.0, 0.0   # the two carried rows on (v, a, j, s)_k
-    qv, qa, qj, qs = 0.0, 1.0, 0.0, 0.0
-    for s0, s2, s3, s4, a0, a3, l0, scaled in zip(c30, half, third, c120, sixth, minus,
-                                                   left0, rescale):
-        # Substituted rows on (s_k, v', a', j', s'); v' has coefficient 0 in both.
-        p0 = pv * s0 + pa * a0 + pj * s2 + ps
-        p2 = pv * s2 + pa
-        p3 = pv * s3 + pa * a3 + pj
-        p4 = pv * s4 + pa * s3 + pj * s2
-        q0 = qv * s0 + qa * a0 + qj * s2 + qs
-        q2 = qv * s2 + qa
-        q3 = qv * s3 + qa * a3 + qj
-        q4 = qv * s4 + qa * s3 + qj * s2
-        # Partial pivoting on s_k (ties to the first row, as numpy's argmax;
-        # squares order as the magnitudes do, the rows being of unit size).
-        size_p = p0 * p0
-        size_q = q0 * q0
-        size_l = l0 * l0
-        old_p, old_q = pv, qv
-        if size_p >= size_q and size_p >= size_l:
-            pivot, inverse = 0, 1.0 / p0
-            m1 = q0 * inverse
-            m2 = l0 * inverse
-            backward.append((0.0, -p2 * inverse, -p3 * inverse, -p4 * inverse))
-            pv = 0.0
-            pa = q2 - m1 * p2
-            pj = q3 - m1 * p3
-            ps = q4 - m1 * p4
-            qv = 1.0
-            qa = s2 - m2 * p2
-            qj = a0 - m2 * p3
-            qs = s0 - m2 * p4
-        elif size_q >= size_l:
-            pivot, inverse = 1, 1.0 / q0
-            m1 = p0 * inverse
-            m2 = l0 * inverse
-            backward.append((0.0, -q2 * inverse, -q3 * inverse, -q4 * inverse))
-            pv = 0.0
-            pa = p2 - m1 * q2
-            pj = p3 - m1 * q3
-            ps = p4 - m1 * q4
-            qv = 1.0
-            qa = s2 - m2 * q2
-            qj = a0 - m2 * q3
-            qs = s0 - m2 * q4
-        else:
-            pivot, inverse = 2, 1.0 / l0
-            m1 = p0 * inverse
-            m2 = q0 * inverse
-            backward.append((-inverse, -s2 * inverse, -a0 * inverse, -s0 * inverse))
-            pv = -m1
-            pa = p2 - m1 * s2
-            pj = p3 - m1 * a0
-            ps = p4 - m1 * s0
-            qv = -m2
-            qa = q2 - m2 * s2
-            qj = q3 - m2 * a0
-            qs = q4 - m2 * s0
-        if scaled:
-            g1 = 1.0 / max(abs(pv), abs(pa), abs(pj), abs(ps))
-            g2 = 1.0 / max(abs(qv), abs(qa), abs(qj), abs(qs))
-            pv *= g1
-            pa *= g1
-            pj *= g1
-            ps *= g1
-            qv *= g2
-            qa *= g2
-            qj *= g2
-            qs *= g2
-        else:
-            g1 = g2 = 1.0
-        forward.append((pivot, m1, m2, g1, g2, old_p, old_q, inverse))
-    # The last knot's jerk and snap from the two rows carried there (its
-    # velocity and acceleration known): a 2 x 2 solve with partial pivoting.
-    swap = abs(qj) > abs(pj)
-    if swap:
-        pv, pa, pj, ps, qv, qa, qj, qs = qv, qa, qj, qs, pv, pa, pj, ps
-    ratio = qj / pj
-    remaining = qs - ratio * ps
-    dim = slopes.shape[1]
-    ends = np.zeros((2, dim)) if end is None else end
-    backward = list(zip(backward[::-1], c30[::-1], half[::-1], third[::-1], c120[::-1],
-                        sixth[::-1], minus[::-1]))
-    states = np.empty((dim, segments + 1, 4))
-    for axis in range(dim):
-        slope = slopes[:, axis].tolist()
-        rp, rq = start[:, axis].tolist()
-        pivot_rhs = []
-        for (pivot, m1, m2, g1, g2, old_p, old_q, inverse), sl in zip(forward, slope):
-            xp = rp - old_p * sl
-            xq = rq - old_q * sl
-            if pivot == 0:
-                rp = (xq - m1 * xp) * g1
-                rq = (sl - m2 * xp) * g2
-                pivot_rhs.append(xp * inverse)
-            elif pivot == 1:
-                rp = (xp - m1 * xq) * g1
-                rq = (sl - m2 * xq) * g2
-                pivot_rhs.append(xq * inverse)
-            else:
-                rp = (xp - m1 * sl) * g1
-                rq = (xq - m2 * sl) * g2
-                pivot_rhs.append(sl * inverse)
-        v, a = ends[:, axis].tolist()
-        if swap:
-            rp, rq = rq, rp
-        rp -= pv * v + pa * a
-        rq -= qv * v + qa * a
-        s = (rq - ratio * rp) / remaining
-        j = (rp - ps * s) / pj
-        out = [(v, a, j, s)]
-        pivot_rhs.reverse()
-        slope.reverse()
-        for ((ov, oa, oj, os_), s0, s2, s3, s4, a0, a3), r, sl in zip(backward, pivot_rhs, slope):
-            s_new = r + ov * v + oa * a + oj * j + os_ * s
-            v, a, j, s = (s0 * s_new + s2 * a + s3 * j + s4 * s + sl,
-                          a0 * s_new + a + a3 * j + s3 * s,
-                          s2 * s_new + j + s2 * s, s_new)
-            out.append((v, a, j, s))
-        out.reverse()
-        states[axis] = out
-    states[:, 0, :2] = start.T
-    return states.transpose(1, 2, 0)
+    records = []
+    record = records.append
+    alpha = beta = gamma = delta = 0.0
+    for s0, s2, s3, s4, a0, a3, l0 in table:
+        # The carried relations after the substitution, on (s_k, a', j', s'):
+        # e1 s_k - h/2 a' + f1 j' + g1 s' = rho - slope, e2 s_k + a' + f2 j'
+        # + g2 s' = tau.
+        e1 = s0 - alpha * s2 - beta
+        f1 = s3 - alpha
+        g1 = s4 - alpha * s2
+        e2 = a0 - gamma * s2 - delta
+        f2 = a3 - gamma
+        g2 = s3 - gamma * s2
+        inverse = 1.0 / (e1 - s2 * e2)
+        sj = (s2 * f2 - f1) * inverse
+        ss = (s2 * g2 - g1) * inverse
+        record((alpha, beta, gamma, delta, inverse, e2, sj, ss, s2, l0))
+        gamma = -e2 * sj - f2
+        delta = -e2 * ss - g2
+        alpha = -l0 * sj - s2 * gamma - a0
+        beta = -l0 * ss - s2 * delta - s0
+    return records, (alpha, beta, gamma, delta)
+
+
+def _right_hand_sides(records, slopes, start):
+    """Return one axis's per-knot (rho, tau, sr) of a sweep and the last knot's rho, tau."""
+    rho, tau = start
+    kept = []
+    keep = kept.append
+    for (_, _, _, _, inverse, e2, _, _, s2, l0), slope in zip(records, slopes):
+        sr = (rho - slope - s2 * tau) * inverse
+        keep((rho, tau, sr))
+        tau = tau - e2 * sr
+        rho = slope - l0 * sr - s2 * tau
+    return kept, rho, tau
+
+
+def _back_substitute(records, kept, last):
+    """Return the knot states (v, a, j, s) of one axis, from the sweep's last knot back."""
+    v, a, j, s = last
+    out = [last]
+    keep = out.append
+    for (alpha, beta, gamma, delta, _, _, sj, ss, s2, _), (rho, tau, sr) in zip(
+            reversed(records), reversed(kept)):
+        s_new = sj * j + ss * s + sr
+        j = s2 * s_new + j + s2 * s
+        s = s_new
+        keep((alpha * j + beta * s + rho, gamma * j + delta * s + tau, j, s))
+    return out
+
+
+def _solve2(matrix, x, y):
+    """Solve ``[[m0, m1], [m2, m3]] (j, s) = (x, y)`` by partial pivoting."""
+    m0, m1, m2, m3 = matrix
+    if abs(m2) > abs(m0):
+        ratio = m0 / m2
+        s = (x - ratio * y) / (m1 - ratio * m3)
+        return (y - m3 * s) / m2, s
+    ratio = m2 / m0
+    s = (y - ratio * x) / (m3 - ratio * m1)
+    return (x - m1 * s) / m0, s
 
 
 # Row orders that put row p first, the others after it in order.
