@@ -159,20 +159,30 @@ def curve_derivatives(steps, deltas, v0, a0, dense=False):
     end loses digits (the dense solve's cost off by 1.4e-9 for a last
     segment 1e-3 long, 2e-14 for the same segment first). Without ``dense``
     (or beyond DENSE_VIA_LIMIT via points) this is _sweep, which runs from
-    both ends and meets between long segments. The dense solve, where the
-    last segment is the shorter, solves the movement run backwards in time
-    (t -> T - t: the goal's rest is the start, the start's state the end,
-    velocity and jerk change sign): the same arithmetic as the mirrored
-    movement, exactly.
+    both ends and meets between long segments; where two adjacent segments
+    are both below CLUSTER_SEGMENT, the pivoted one-ended sweep. The dense
+    and the pivoted solve, where the last segment is the shorter, solve the
+    movement run backwards in time (t -> T - t: the goal's rest is the
+    start, the start's state the end, velocity and jerk change sign): the
+    same arithmetic as the mirrored movement, exactly.
     """
-    if not (dense and steps.shape[1] - 1 <= DENSE_VIA_LIMIT):
-        return _sweep(steps[0], deltas / steps[0, :, None], np.stack([v0, a0]))[None]
+    dense = dense and steps.shape[1] - 1 <= DENSE_VIA_LIMIT
+    row = steps[0]
+    clustered = not dense and bool((np.maximum(row[:-1], row[1:]) < CLUSTER_SEGMENT).any())
+    if not (dense or clustered):
+        return _sweep(row, deltas / row[:, None], np.stack([v0, a0]))[None]
     if not steps[0, -1] < steps[0, 0]:
+        if clustered:
+            return _pivoted_sweep(row, deltas / row[:, None], np.stack([v0, a0]))[None]
         return _dense_single(steps, deltas, v0, a0)
     dim = deltas.shape[1]
     backward = np.ascontiguousarray(steps[:, ::-1])
     rest = np.zeros(dim)
-    states = _dense_single(backward, -deltas[::-1], rest, rest, np.stack([-v0, a0]))
+    if clustered:
+        states = _pivoted_sweep(backward[0], -deltas[::-1] / backward[0, :, None],
+                                np.zeros((2, dim)), np.stack([-v0, a0]))[None]
+    else:
+        states = _dense_single(backward, -deltas[::-1], rest, rest, np.stack([-v0, a0]))
     states = states[:, ::-1].copy()
     states[:, :, 0] = -states[:, :, 0]
     states[:, :, 2] = -states[:, :, 2]
@@ -192,6 +202,13 @@ def solve_relations(steps, relations, start, dense=False):
         return _dense(steps, relations, start)
     return _staircase(steps, relations, start)
 
+
+# Where two adjacent segments are both shorter than this (normalised),
+# curve_derivatives uses the pivoted sweep: three via points along a line 1
+# um and 1 us apart at 1 m/s (both segments at the length limit) come out
+# of _sweep with the jerk 1.2e-11 of its peak off, of _pivoted_sweep 1.6e-12;
+# from 1e-5 apart on _sweep is the more accurate (1e-13 against 8e-13).
+CLUSTER_SEGMENT = 4e-6
 
 # Up to this many via points the passage-time search may solve the whole
 # system at once (LAPACK, partial pivoting): cheaper for its small batches,
@@ -620,6 +637,167 @@ def _solve2(matrix, x, y):
     ratio = m2 / m0
     s = (y - ratio * x) / (m3 - ratio * m1)
     return (x - m1 * s) / m0, s
+
+
+def _pivoted_sweep(steps, slopes, start, end=None):
+    """
+    Return ``_staircase``'s states for one row and the curve's right-hand sides, in Python floats.
+
+    ``steps`` ``(n + 1,)``, ``slopes`` ``(n + 1, dim)`` (each segment's
+    position difference over its length), ``start`` ``(2, dim)`` the first
+    knot's velocity and acceleration, ``end`` the last knot's (None: at
+    rest). Returns the knot states ``(n + 2, 4, dim)``.
+
+    The same elimination as _staircase (each segment's relations solved for
+    its left knot, the left knot's snap eliminated by partial pivoting among
+    the three relations left, two carried on, scaled to unit size every few
+    knots) with the curve's right-hand sides (0, 0, 0, slope), hence the
+    same error bound; in Python floats, as _sweep. curve_derivatives uses it
+    for clusters of segments at the length limit (see CLUSTER_SEGMENT).
+    """
+    segments = steps.shape[0]
+    h2 = steps * steps
+    h3 = h2 * steps
+    # The substitution (see _staircase's sub): v_k on (s_k, a', j', s') is
+    # (-h^3/30, -h/2, h^2/3, -11 h^3/120) plus the slope, a_k is (h^2/6, 1,
+    # -h, h^2/3), j_k (-h/2, 1 on j', -h/2); the relation left over is
+    # (-h^3/120, 1, -h/2, h^2/6, -h^3/30) on (s_k, v', a', j', s') = slope.
+    c30 = (h3 / -30.0).tolist()
+    half = (-0.5 * steps).tolist()
+    third = (h2 / 3.0).tolist()
+    c120 = (h3 * (-11.0 / 120.0)).tolist()
+    sixth = (h2 / 6.0).tolist()
+    minus = (-steps).tolist()
+    left0 = (h3 / -120.0).tolist()
+    # Rows scaled to unit size every few knots, against under- and overflow
+    # (the elimination is invariant to row scaling).
+    rescale = [k % 4 == 3 for k in range(segments)]
+    rescale[-1] = True
+    forward = []    # per knot: pivot row, multipliers, scales, v coefficients
+    backward = []   # per knot: s_k on knot k + 1's state
+    pv, pa, pj, ps = 1.0, 0.0, 0.0, 0.0   # the two carried rows on (v, a, j, s)_k
+    qv, qa, qj, qs = 0.0, 1.0, 0.0, 0.0
+    for s0, s2, s3, s4, a0, a3, l0, scaled in zip(
+            c30, half, third, c120, sixth, minus, left0, rescale):
+        # Substituted rows on (s_k, v', a', j', s'); v' has coefficient 0 in both.
+        p0 = pv * s0 + pa * a0 + pj * s2 + ps
+        p2 = pv * s2 + pa
+        p3 = pv * s3 + pa * a3 + pj
+        p4 = pv * s4 + pa * s3 + pj * s2
+        q0 = qv * s0 + qa * a0 + qj * s2 + qs
+        q2 = qv * s2 + qa
+        q3 = qv * s3 + qa * a3 + qj
+        q4 = qv * s4 + qa * s3 + qj * s2
+        # Partial pivoting on s_k (ties to the first row, as numpy's argmax;
+        # squares order as the magnitudes do, the rows being of unit size).
+        size_p = p0 * p0
+        size_q = q0 * q0
+        size_l = l0 * l0
+        old_p, old_q = pv, qv
+        if size_p >= size_q and size_p >= size_l:
+            pivot, inverse = 0, 1.0 / p0
+            m1 = q0 * inverse
+            m2 = l0 * inverse
+            backward.append((0.0, -p2 * inverse, -p3 * inverse, -p4 * inverse))
+            pv = 0.0
+            pa = q2 - m1 * p2
+            pj = q3 - m1 * p3
+            ps = q4 - m1 * p4
+            qv = 1.0
+            qa = s2 - m2 * p2
+            qj = a0 - m2 * p3
+            qs = s0 - m2 * p4
+        elif size_q >= size_l:
+            pivot, inverse = 1, 1.0 / q0
+            m1 = p0 * inverse
+            m2 = l0 * inverse
+            backward.append((0.0, -q2 * inverse, -q3 * inverse, -q4 * inverse))
+            pv = 0.0
+            pa = p2 - m1 * q2
+            pj = p3 - m1 * q3
+            ps = p4 - m1 * q4
+            qv = 1.0
+            qa = s2 - m2 * q2
+            qj = a0 - m2 * q3
+            qs = s0 - m2 * q4
+        else:
+            pivot, inverse = 2, 1.0 / l0
+            m1 = p0 * inverse
+            m2 = q0 * inverse
+            backward.append((-inverse, -s2 * inverse, -a0 * inverse, -s0 * inverse))
+            pv = -m1
+            pa = p2 - m1 * s2
+            pj = p3 - m1 * a0
+            ps = p4 - m1 * s0
+            qv = -m2
+            qa = q2 - m2 * s2
+            qj = q3 - m2 * a0
+            qs = q4 - m2 * s0
+        if scaled:
+            g1 = 1.0 / max(abs(pv), abs(pa), abs(pj), abs(ps))
+            g2 = 1.0 / max(abs(qv), abs(qa), abs(qj), abs(qs))
+            pv *= g1
+            pa *= g1
+            pj *= g1
+            ps *= g1
+            qv *= g2
+            qa *= g2
+            qj *= g2
+            qs *= g2
+        else:
+            g1 = g2 = 1.0
+        forward.append((pivot, m1, m2, g1, g2, old_p, old_q, inverse))
+    # The last knot's jerk and snap from the two rows carried there (its
+    # velocity and acceleration known): a 2 x 2 solve with partial pivoting.
+    swap = abs(qj) > abs(pj)
+    if swap:
+        pv, pa, pj, ps, qv, qa, qj, qs = qv, qa, qj, qs, pv, pa, pj, ps
+    ratio = qj / pj
+    remaining = qs - ratio * ps
+    dim = slopes.shape[1]
+    ends = np.zeros((2, dim)) if end is None else end
+    backward = list(zip(backward[::-1], c30[::-1], half[::-1], third[::-1], c120[::-1],
+                        sixth[::-1], minus[::-1]))
+    states = np.empty((dim, segments + 1, 4))
+    for axis in range(dim):
+        slope = slopes[:, axis].tolist()
+        rp, rq = start[:, axis].tolist()
+        pivot_rhs = []
+        for (pivot, m1, m2, g1, g2, old_p, old_q, inverse), sl in zip(forward, slope):
+            xp = rp - old_p * sl
+            xq = rq - old_q * sl
+            if pivot == 0:
+                rp = (xq - m1 * xp) * g1
+                rq = (sl - m2 * xp) * g2
+                pivot_rhs.append(xp * inverse)
+            elif pivot == 1:
+                rp = (xp - m1 * xq) * g1
+                rq = (sl - m2 * xq) * g2
+                pivot_rhs.append(xq * inverse)
+            else:
+                rp = (xp - m1 * sl) * g1
+                rq = (xq - m2 * sl) * g2
+                pivot_rhs.append(sl * inverse)
+        v, a = ends[:, axis].tolist()
+        if swap:
+            rp, rq = rq, rp
+        rp -= pv * v + pa * a
+        rq -= qv * v + qa * a
+        s = (rq - ratio * rp) / remaining
+        j = (rp - ps * s) / pj
+        out = [(v, a, j, s)]
+        pivot_rhs.reverse()
+        slope.reverse()
+        for ((ov, oa, oj, os_), s0, s2, s3, s4, a0, a3), r, sl in zip(backward, pivot_rhs, slope):
+            s_new = r + ov * v + oa * a + oj * j + os_ * s
+            v, a, j, s = (s0 * s_new + s2 * a + s3 * j + s4 * s + sl,
+                          a0 * s_new + a + a3 * j + s3 * s,
+                          s2 * s_new + j + s2 * s, s_new)
+            out.append((v, a, j, s))
+        out.reverse()
+        states[axis] = out
+    states[:, 0, :2] = start.T
+    return states.transpose(1, 2, 0)
 
 
 # Row orders that put row p first, the others after it in order.
