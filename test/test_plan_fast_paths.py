@@ -95,3 +95,28 @@ def test_shortcut_solve_matches_the_knot_derivatives(vias, fixed):
                                    rtol=0, atol=1e-12)
         assert trajectory.cost() == pytest.approx(cost, rel=1e-10)
     assert checked >= 100
+
+
+@pytest.mark.parametrize('seed', range(3))
+def test_python_sweeps_solve_the_relations_of_the_staircase(seed):
+    # fixed_times._sweep (two Riccati sweeps) and _pivoted_sweep (the
+    # staircase's elimination in Python floats) against the batched
+    # _staircase, with moving ends and 1 to 40 via points; segments down to
+    # 1e-3, where they agree to the one-ended staircase's own error with a
+    # short segment at its far end, a few 1e-12 (the 50-digit comparisons
+    # in test_known_optima go down to the length limit).
+    rng = np.random.default_rng(900 + seed)
+    for index in range(30):
+        dim, n = int(rng.integers(1, 4)), int(rng.integers(1, 41))
+        gaps = 10.0 ** rng.uniform(-3.0, 0.0, n + 1)
+        steps = gaps / gaps.sum()
+        slopes = rng.uniform(-1.0, 1.0, (n + 1, dim)) / steps[:, None]
+        start, end = rng.uniform(-1.0, 1.0, (2, 2, dim))
+        relations = np.zeros((1, n + 1, 4, dim))
+        relations[0, :, 3] = slopes
+        expected = fixed_times._staircase(steps[None], relations, start[None], end=end[None])[0]
+        peaks = np.abs(expected).max(axis=(0, 2))
+        for solve in (fixed_times._sweep, fixed_times._pivoted_sweep):
+            states = solve(steps, slopes, start, end)
+            error = (np.abs(states - expected).max(axis=(0, 2)) / peaks).max()
+            assert error <= 3e-11, (solve.__name__, index, error)
