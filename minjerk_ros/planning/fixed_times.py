@@ -487,10 +487,10 @@ def _sweep(steps, slopes, start, end=None):
     jerk and snap (_riccati). One sweep runs from the start, one from the
     goal (the movement run backwards, where velocity and jerk change sign)
     to the interior knot whose shorter neighbouring segment is longest;
-    there the two relations give its jerk and snap (a 2 x 2 solve: the sum
-    of the two sides' compliances), and each side is back-substituted from
-    it. Each sweep is accurate to round-off next to where it starts, and a
-    short segment at the far end of a single sweep cost digits (the last
+    there the two relations give its jerk and snap (a 2 x 2 solve), and
+    each side is back-substituted from it. Each sweep is accurate to
+    round-off next to where it starts, and a short segment at the far end
+    of a single sweep costs digits (the last
     knot's 2 x 2 solve is then nearly singular): meeting between long
     segments keeps every short segment near the start of its sweep. A numpy
     call costs as much as a hundred float operations on these few numbers,
@@ -534,15 +534,19 @@ def _sweep(steps, slopes, start, end=None):
             a = gamma * j + delta * s + tau
         else:
             a = r_delta * s - r_gamma * j + tau_
-        knots = _back_substitute(left, kept, (v, a, j, s))
-        knots.reverse()
-        knots += _back_substitute(right, kept_, (-v, a, -j, s))[1:]
-        values.append(knots)
-    states = np.array(values)
-    states[:, meet + 1:, 0::2] *= -1.0   # the right side's, run backwards
-    states[:, 0, :2] = start.T
-    states[:, -1, :2] = ends.T
-    return states.transpose(1, 2, 0)
+        # Each quantity over the knots: the left side's from the start, then
+        # the right side's (run backwards) without the meeting knot.
+        for before, after in zip(_back_substitute(left, kept, v, a, j, s),
+                                 _back_substitute(right, kept_, -v, a, -j, s)):
+            before.reverse()
+            values += before
+            values += after[1:]
+    # (A flat list of floats converts several times faster than nested ones.)
+    states = np.fromiter(values, float, len(values)).reshape(dim, 4, segments + 1)
+    states[:, 0::2, meet + 1:] *= -1.0   # velocity and jerk, run backwards
+    states[:, :2, 0] = start.T
+    states[:, :2, -1] = ends.T
+    return states.transpose(2, 1, 0)
 
 
 def _riccati(table):
@@ -613,18 +617,20 @@ def _right_hand_sides(records, slopes, start):
     return kept, rho, tau
 
 
-def _back_substitute(records, kept, last):
-    """Return the knot states (v, a, j, s) of one axis, from the sweep's last knot back."""
-    v, a, j, s = last
-    out = [last]
-    keep = out.append
+def _back_substitute(records, kept, v, a, j, s):
+    """Return one axis's knot (v, a, j, s) as four lists, from the sweep's end back."""
+    out_v, out_a, out_j, out_s = [v], [a], [j], [s]
+    keep_v, keep_a, keep_j, keep_s = out_v.append, out_a.append, out_j.append, out_s.append
     for (alpha, beta, gamma, delta, _, _, sj, ss, s2, _), (rho, tau, sr) in zip(
             reversed(records), reversed(kept)):
         s_new = sj * j + ss * s + sr
         j = s2 * s_new + j + s2 * s
         s = s_new
-        keep((alpha * j + beta * s + rho, gamma * j + delta * s + tau, j, s))
-    return out
+        keep_v(alpha * j + beta * s + rho)
+        keep_a(gamma * j + delta * s + tau)
+        keep_j(j)
+        keep_s(s)
+    return out_v, out_a, out_j, out_s
 
 
 def _solve2(matrix, x, y):
