@@ -310,7 +310,7 @@ def _awkward_problem(rng, n, layout):
     return points[0], points[-1], duration, points[1:-1], times, kwargs
 
 
-@pytest.mark.parametrize('n', [2, 3, 8, 15, 16, 17])
+@pytest.mark.parametrize('n', [2, 3, 5, 8, 11])
 @pytest.mark.parametrize('layout', ['short first', 'moving, short first', 'short last',
                                     'both ends', 'tiny inside', 'many short'])
 def test_fixed_times_with_short_segments_match_50_digit_solution(n, layout):

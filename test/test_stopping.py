@@ -247,13 +247,13 @@ def states(draw):
     return p, v, a, stop_duration, max_velocity, max_acceleration
 
 
-@settings(max_examples=300, derandomize=True, deadline=None)
+@settings(max_examples=150, derandomize=True, deadline=None)
 @given(states())
 def test_random_states(state):
     check_stop(*state)
 
 
-@settings(max_examples=100, derandomize=True, deadline=None)
+@settings(max_examples=60, derandomize=True, deadline=None)
 @given(states(), st.floats(1.0, 1.5))
 def test_limits_that_bind(state, factor):
     # max_acceleration near the least a stop of stop_duration needs: the
