@@ -64,7 +64,8 @@ class Rig:
         import rclpy
         from geometry_msgs.msg import PoseStamped
         from minjerk_ros.ros.node import MinJerkNode
-        from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+        from minjerk_ros.ros.program import MultiThreadedExecutor
+        from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
         from rclpy.parameter_client import AsyncParameterClient
         from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -320,6 +321,8 @@ def main():
                 what = 'moving' if moving else 'at rest'
                 print(_row(f'{rate:g} Hz start, {what} (first sample received, from '
                            f'planning done)', received, bound))
+                print(_row(f'{rate:g} Hz start, {what} (its first instant, from planning '
+                           f'done)', stamped, bound))
         finally:
             rig.close()
     print(f'\nload average {os.getloadavg()[0]:.2f} at the end')

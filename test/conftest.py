@@ -26,6 +26,10 @@ PACKAGE = 'minjerk_ros'
 
 # The limits switched off (the node's defaults are config/minjerk.yaml's 1 m/s, 6 m/s^2).
 NO_LIMITS = {'max_velocity': 0.0, 'max_acceleration': 0.0}
+# The suite checks behaviour, not timing: its stream nodes run at the normal scheduler
+# unless a test asks otherwise. A SCHED_FIFO stream (its DDS threads included) on a
+# 2-core machine delays the test's own clients: sim-time ticks waited 100 ms at p90.
+NORMAL_SCHEDULER = {'stream_priority': 0}
 
 # A colcon workspace holding this package, built as a user would build it.
 Installed = namedtuple('Installed', 'workspace prefix env')
@@ -183,7 +187,8 @@ class NodeHarness:
         from minjerk_ros.ros.node import MinJerkNode
         from nav_msgs.msg import Path
         import rclpy
-        from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+        from minjerk_ros.ros.program import MultiThreadedExecutor
+        from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
         from rclpy.parameter_client import AsyncParameterClient
         from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -286,6 +291,7 @@ def harness(ros_context, spin_thread):
     def make(code_defaults=False, **overrides):
         # Without limits unless asked (most tests plan freely); ``code_defaults``:
         # the node's own defaults, the limits of config/minjerk.yaml.
+        overrides = {**NORMAL_SCHEDULER, **overrides}
         if not code_defaults:
             overrides = {**NO_LIMITS, **overrides}
         made.append(NodeHarness(ros_context, spin_thread, overrides))

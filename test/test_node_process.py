@@ -50,7 +50,8 @@ class NodeProcess:
         self.stderr_path = tmp_path / 'minjerk_node.stderr'
         self._stderr = open(self.stderr_path, 'w')
         self.process = subprocess.Popen(
-            [str(executable), '--ros-args', '--params-file', str(CONFIG), *ros_args],
+            [str(executable), '--ros-args', '--params-file', str(CONFIG),
+             '-p', 'stream_priority:=0', *ros_args],  # (conftest.NORMAL_SCHEDULER)
             env=installed.env, stdout=subprocess.DEVNULL, stderr=self._stderr,
             cwd=installed.workspace)
         stamped = 'stamped:=true' in ros_args

@@ -37,7 +37,8 @@ class Stream:
         self.log = tmp_path / 'minjerk_stream.stderr'
         with open(self.log, 'w') as stderr:
             self.process = subprocess.Popen(
-                [str(executable), '--ros-args', *ros_args], env=installed.env,
+                [str(executable), '--ros-args', '-p', 'stream_priority:=0', *ros_args],
+                env=installed.env,
                 stdout=subprocess.DEVNULL, stderr=stderr)
         self.node = rclpy.create_node('stream_test_client', context=context)
         self.velocities, self.poses, self.active, self.diagnostics = [], [], [], []

@@ -14,7 +14,7 @@ from the state really in force and to confirm a start.
 
 Threading and processes
 -----------------------
-* ``main()`` spins this node in a MultiThreadedExecutor. Callback groups:
+* ``main()`` spins this node in program.MultiThreadedExecutor. Callback groups:
   the default one (mutually exclusive) runs the parameter services (they
   plan), ``~/start`` and the ``~/path`` timer, one at a time; ``~/stop`` has
   a group of its own, so a stop never waits behind planning; the link group
@@ -50,7 +50,7 @@ from minjerk_ros.ros import dds_transport
 from minjerk_ros.ros.declare import canonical, declare_parameters
 from minjerk_ros.ros.messages import find_stamp, nanoseconds, plan_message, set_stamp, \
     set_xyz, stamp_nanoseconds, stamp_text, trajectory_from_message, xyz
-from minjerk_ros.ros.program import one_line, run_node, spin_until
+from minjerk_ros.ros.program import MultiThreadedExecutor, one_line, run_node, spin_until
 from minjerk_ros.ros.stream_node import PARAMETERS as STREAM_PARAMETERS, PLAN_QOS
 from nav_msgs.msg import Path
 import numpy as np
@@ -59,7 +59,6 @@ import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException, ParameterNotDeclaredException
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient

@@ -14,12 +14,14 @@ previous signal handlers. A start-up error is one line and exit status 1.
 import signal
 import sys
 import threading
+import time
 
 import rclpy
+from rclpy import executors
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-__all__ = ['SIGNALS', 'one_line', 'run_node', 'spin_until']
+__all__ = ['MultiThreadedExecutor', 'SIGNALS', 'one_line', 'run_node', 'spin_until']
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -27,6 +29,56 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 def one_line(error):
     """Return an exception's message on one line (its type's name if it has none)."""
     return ' '.join(str(error).split()) or type(error).__name__
+
+
+class MultiThreadedExecutor(executors.MultiThreadedExecutor):
+    """
+    rclpy's MultiThreadedExecutor, without its busy loop while a callback waits for a thread.
+
+    Works around ros2/rclpy#1452 (fixed upstream by ros2/rclpy#1547, not in Jazzy's
+    rclpy 7.1.6): a callback submitted to the thread pool but not started yet is yielded
+    again at once, so the spinning thread loops, holding the GIL, and the pool's threads
+    start late (sim-time ticks of the tests waited 100 ms and more). Here a task waiting
+    in the pool is not submitted again, and the spinning thread waits (up to
+    ``START_WAIT`` s) for it to start. A coroutine callback suspended after a first run is
+    resubmitted as upstream does.
+    """
+
+    START_WAIT = 0.05  # s
+    _POLL = 0.0001  # s
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._queued = set()  # tasks in the pool, not started yet
+        self._queued_lock = threading.Lock()
+        self.submissions = 0  # tasks handed to the pool (a test counts them)
+
+    def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False):
+        try:
+            handler, _, _ = self.wait_for_ready_callbacks(timeout_sec, None, wait_condition)
+        except (ExternalShutdownException, executors.ShutdownException,
+                executors.TimeoutException, executors.ConditionReachedException):
+            return
+        with self._queued_lock:
+            queued = handler in self._queued
+            if not queued:
+                self._queued.add(handler)
+        if not queued:
+            self.submissions += 1
+            self._executor.submit(self._run, handler)
+            self._futures.append(handler)
+        deadline = time.monotonic() + self.START_WAIT
+        while handler in self._queued and time.monotonic() < deadline:
+            time.sleep(self._POLL)
+        for future in self._futures[:]:
+            if future.done():
+                self._futures.remove(future)
+                future.result()  # raise any exceptions
+
+    def _run(self, handler):
+        with self._queued_lock:
+            self._queued.discard(handler)
+        handler()
 
 
 def spin_until(executor, stop, alive=None, timeout_sec=0.1):
