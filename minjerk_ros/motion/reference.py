@@ -434,6 +434,7 @@ class Mirror:
         self._clock_ns = clock_ns
         self._state = Rest(_tuple3(position), len(position), None, None, None)
         self._changes = 0  # how many states were adopted
+        self.adopted_ns = None  # the start instant of the state adopted last, as sent
         self._condition = threading.Condition()
 
     @property
@@ -452,10 +453,16 @@ class Mirror:
                 return self._state
         return state
 
-    def adopt(self, state):
-        """Make ``state`` (a Movement or a Rest, ``before`` None) the state in force."""
+    def adopt(self, state, start_ns=None):
+        """
+        Make ``state`` (a Movement or a Rest, ``before`` None) the state in force.
+
+        ``start_ns``: the start instant the stream gave it (``adopted_ns``), kept
+        with it, so that a waiter sees both at once whatever the clock does next.
+        """
         with self._condition:
             self._state = state
+            self.adopted_ns = start_ns
             self._changes += 1
             self._condition.notify_all()
 

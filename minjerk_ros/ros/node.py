@@ -421,10 +421,11 @@ class MinJerkNode(Node):
                     self._sent = None
             self._echo = msg
             self._echoes += 1
+        stamp = stamp_nanoseconds(msg.header.stamp)
         if state is None:  # the same plan again: the state in force is unchanged
-            self._reference.adopt(self._reference._state)
+            self._reference.adopt(self._reference._state, stamp)
         else:
-            self._reference.adopt(state)
+            self._reference.adopt(state, stamp)
 
     def _state_of(self, msg, previous):
         """Return the Movement or Rest of an ~/active_plan message (None: unchanged)."""
@@ -732,14 +733,14 @@ class MinJerkNode(Node):
         found = find_stamp(reply.message, '~/active_plan stamp')
         if found:
             stamp, _ = found
-            # The mirror, not the echo: _on_echo adopts the state after storing the echo.
-            self._reference.wait_for(
-                lambda: getattr(self._reference.state, 'start_ns', None) == stamp,
-                CONFIRM_TIMEOUT)
+            # The mirror, not the echo (_on_echo adopts the state after storing the echo),
+            # and the instant adopted, not the state's (a short stop may be over by now).
+            self._reference.wait_for(lambda: self._reference.adopted_ns == stamp,
+                                     CONFIRM_TIMEOUT)
             state = self._reference.state
             if isinstance(state, Movement) and state.start_ns == stamp:
                 state = state._replace(kind='stopping')
-                self._reference.adopt(state)
+                self._reference.adopt(state, stamp)
             with self._command_lock:
                 echo = self._echo
                 if self._sent is None and echo is not None and \
