@@ -701,31 +701,26 @@ def _pivoted_sweep(steps, slopes, start, end=None):
         size_l = l0 * l0
         old_p, old_q = pv, qv
         if size_p >= size_q and size_p >= size_l:
-            pivot, inverse = 0, 1.0 / p0
-            m1 = q0 * inverse
-            m2 = l0 * inverse
-            backward.append((0.0, -p2 * inverse, -p3 * inverse, -p4 * inverse))
-            pv = 0.0
-            pa = q2 - m1 * p2
-            pj = q3 - m1 * p3
-            ps = q4 - m1 * p4
-            qv = 1.0
-            qa = s2 - m2 * p2
-            qj = a0 - m2 * p3
-            qs = s0 - m2 * p4
+            pivot, top, other = 0, (p0, p2, p3, p4), (q0, q2, q3, q4)
         elif size_q >= size_l:
-            pivot, inverse = 1, 1.0 / q0
-            m1 = p0 * inverse
+            pivot, top, other = 1, (q0, q2, q3, q4), (p0, p2, p3, p4)
+        else:
+            pivot = 2
+        if pivot < 2:  # row p or row q, the same elimination with the two swapped
+            t0, t2, t3, t4 = top
+            o0, o2, o3, o4 = other
+            inverse = 1.0 / t0
+            m1 = o0 * inverse
             m2 = l0 * inverse
-            backward.append((0.0, -q2 * inverse, -q3 * inverse, -q4 * inverse))
+            backward.append((0.0, -t2 * inverse, -t3 * inverse, -t4 * inverse))
             pv = 0.0
-            pa = p2 - m1 * q2
-            pj = p3 - m1 * q3
-            ps = p4 - m1 * q4
+            pa = o2 - m1 * t2
+            pj = o3 - m1 * t3
+            ps = o4 - m1 * t4
             qv = 1.0
-            qa = s2 - m2 * q2
-            qj = a0 - m2 * q3
-            qs = s0 - m2 * q4
+            qa = s2 - m2 * t2
+            qj = a0 - m2 * t3
+            qs = s0 - m2 * t4
         else:
             pivot, inverse = 2, 1.0 / l0
             m1 = p0 * inverse
