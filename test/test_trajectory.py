@@ -400,6 +400,12 @@ NAN, INF = float('nan'), float('inf')
     ({'start_velocity': [0.1]}, r'start_velocity must have 2 components'),
     ({'start_acceleration': [0.0, NAN]}, r'start_acceleration\[1\] is nan'),
     ({'duration': 1e-80}, r'cannot be represented'),
+    # A duration of a few ulps: passage times collapse onto the ends (one via point,
+    # two, several: the closed form, the Python-float sweep, the pivoted one).
+    ({'duration': 5e-324}, r'cannot be represented'),
+    ({'duration': 5e-324, 'via_points': [[0.1, 0.2], [0.0, 0.1]]}, r'cannot be represented'),
+    ({'duration': 5e-324, 'via_points': [[0.1, 0.2], [0.0, 0.1], [0.2, 0.0], [0.3, 0.1]]},
+     r'cannot be represented'),
     # Extents whose power-of-two scale is past the largest double (2**1024).
     ({'goal': [1e308, 0.3], 'via_points': []}, r'cannot be represented'),
     ({'goal': [0.0, 0.3], 'via_points': [[1.7e308, -1.7e308]]}, r'cannot be represented'),

@@ -170,10 +170,10 @@ def curve_derivatives(steps, deltas, v0, a0, dense=False):
     row = steps[0]
     clustered = not dense and bool((np.maximum(row[:-1], row[1:]) < CLUSTER_SEGMENT).any())
     if not (dense or clustered):
-        return _sweep(row, deltas / row[:, None], np.stack([v0, a0]))[None]
+        return _in_floats(_sweep, row, deltas, v0, a0)
     if not steps[0, -1] < steps[0, 0]:
         if clustered:
-            return _pivoted_sweep(row, deltas / row[:, None], np.stack([v0, a0]))[None]
+            return _in_floats(_pivoted_sweep, row, deltas, v0, a0)
         return _dense_single(steps, deltas, v0, a0)
     dim = deltas.shape[1]
     backward = np.ascontiguousarray(steps[:, ::-1])
@@ -643,6 +643,16 @@ def _solve2(matrix, x, y):
     ratio = m2 / m0
     s = (y - ratio * x) / (m3 - ratio * m1)
     return (x - m1 * s) / m0, s
+
+
+def _in_floats(sweep, row, deltas, v0, a0):
+    """Run a Python-float sweep; NaN where its arithmetic fails (plan() then refuses)."""
+    with np.errstate(divide='ignore', over='ignore', invalid='ignore'):
+        slopes = deltas / row[:, None]
+    try:
+        return sweep(row, slopes, np.stack([v0, a0]))[None]
+    except (ZeroDivisionError, OverflowError):  # (numpy would give inf or NaN)
+        return np.full((1, row.shape[0] + 1, 4, deltas.shape[1]), np.nan)
 
 
 def _pivoted_sweep(steps, slopes, start, end=None):

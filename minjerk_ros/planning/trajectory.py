@@ -148,6 +148,8 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
                 shortest = float(steps.min())
             if via_times is not None and shortest < _MIN_STEP:
                 _refuse_short_segment(via_times, steps, duration)
+            if not shortest > 0.0:  # (a duration of a few ulps: the passage times collapse)
+                raise _unrepresentable(duration, start, goal)
         if n == 0:
             coefficients, cost = _straight_coefficients(offsets[1], v0, a0)
         elif n == 1 and shortest >= _SHORTCUT_SEGMENT:
@@ -170,11 +172,15 @@ def plan(start, goal, duration, via_points=(), *, via_times=None,
         coefficients[:, 0, :] = points[:-1]
     if not (np.isfinite(physical_cost) and np.isfinite(coefficients).all()
             and (knots[1:] > knots[:-1]).all()):
-        raise PlanningError(
-            f'the movement cannot be represented in floating point '
-            f'(duration={float(duration)!r}, start={shown(start)}, goal={shown(goal)})')
+        raise _unrepresentable(duration, start, goal)
     return Trajectory(knots, coefficients, physical_cost, start, goal, vias,
                       velocity0, acceleration0)
+
+
+def _unrepresentable(duration, start, goal):
+    return PlanningError(
+        f'the movement cannot be represented in floating point '
+        f'(duration={float(duration)!r}, start={shown(start)}, goal={shown(goal)})')
 
 
 # --- no via points: closed form ------------------------------------------------
