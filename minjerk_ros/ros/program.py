@@ -51,7 +51,6 @@ class MultiThreadedExecutor(executors.MultiThreadedExecutor):
         super().__init__(*args, **kwargs)
         self._queued = set()  # tasks in the pool, not started yet
         self._queued_lock = threading.Lock()
-        self.submissions = 0  # tasks handed to the pool (a test counts them)
 
     def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False):
         try:
@@ -64,7 +63,6 @@ class MultiThreadedExecutor(executors.MultiThreadedExecutor):
             if not queued:
                 self._queued.add(handler)
         if not queued:
-            self.submissions += 1
             self._executor.submit(self._run, handler)
             self._futures.append(handler)
         deadline = time.monotonic() + self.START_WAIT
