@@ -278,21 +278,24 @@ class Trajectory:
 
     def _state_of_one(self, t, with_acceleration):
         """Position and velocity (and acceleration) at one time, in Python floats."""
+        rows, segment, u = self._locate(t)
+        if segment is None:
+            return self._rest[:3] if with_acceleration else self._rest[:2]
+        position = tuple(_derivative_at(rows, 0, segment, u))
+        velocity = tuple(_derivative_at(rows, 1, segment, u))
+        if not with_acceleration:
+            return position, velocity
+        return position, velocity, tuple(_derivative_at(rows, 2, segment, u))
+
+    def _locate(self, t):
+        """Return ``(rows, segment, u)`` at one time ``t`` (s); ``segment`` None from the end."""
         rows = self._rows or self._build_tables()
         if t >= self._end:
-            return self._rest[:3] if with_acceleration else self._rest[:2]
+            return rows, None, 0.0
         if t < 0.0:
             t = 0.0
         segment = bisect_right(self._via_list, t)
-        u = (t - self._seg_starts[segment]) / self._seg_steps[segment]
-        position = tuple([((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
-                          for c0, c1, c2, c3, c4, c5 in rows[0][segment]])
-        velocity = tuple([(((c4 * u + c3) * u + c2) * u + c1) * u + c0
-                          for c0, c1, c2, c3, c4, _ in rows[1][segment]])
-        if not with_acceleration:
-            return position, velocity
-        return position, velocity, tuple([((c3 * u + c2) * u + c1) * u + c0
-                                          for c0, c1, c2, c3, _, _ in rows[2][segment]])
+        return rows, segment, (t - self._seg_starts[segment]) / self._seg_steps[segment]
 
     # --- exact peaks -----------------------------------------------------------
 
@@ -343,26 +346,10 @@ class Trajectory:
         return _horner(rows, local)
 
     def _scalar(self, t, order):
-        rows = self._rows or self._build_tables()
-        if t >= self._end:
+        rows, segment, u = self._locate(t)
+        if segment is None:
             return self._rest[order]
-        if t < 0.0:
-            t = 0.0
-        segment = bisect_right(self._via_list, t)
-        u = (t - self._seg_starts[segment]) / self._seg_steps[segment]
-        if order == 0:
-            return [((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
-                    for c0, c1, c2, c3, c4, c5 in rows[0][segment]]
-        if order == 1:
-            return [(((c4 * u + c3) * u + c2) * u + c1) * u + c0
-                    for c0, c1, c2, c3, c4, _ in rows[1][segment]]
-        values = []
-        for axis in rows[order][segment]:
-            value = axis[5 - order]
-            for c in reversed(axis[:5 - order]):
-                value = value * u + c
-            values.append(value)
-        return values
+        return _derivative_at(rows, order, segment, u)
 
     def _gather(self, table, t):
         """
@@ -422,6 +409,30 @@ class Trajectory:
 def _is_one_time(t):
     """Return True for a Python or numpy real number or a 0-d array (one time)."""
     return isinstance(t, (float, int, np.number)) or (isinstance(t, np.ndarray) and t.ndim == 0)
+
+
+def _derivative_at(rows, order, segment, u):
+    """
+    Return the ``order``-th derivative in ``segment`` at its normalised time ``u``.
+
+    One list of Python floats per axis, Horner's rule on the segment's rows
+    (orders 0 to 2 written out: the stream's per-sample path).
+    """
+    if order == 0:
+        return [((((c5 * u + c4) * u + c3) * u + c2) * u + c1) * u + c0
+                for c0, c1, c2, c3, c4, c5 in rows[0][segment]]
+    if order == 1:
+        return [(((c4 * u + c3) * u + c2) * u + c1) * u + c0
+                for c0, c1, c2, c3, c4, _ in rows[1][segment]]
+    if order == 2:
+        return [((c3 * u + c2) * u + c1) * u + c0 for c0, c1, c2, c3, _, _ in rows[2][segment]]
+    values = []
+    for axis in rows[order][segment]:
+        value = axis[5 - order]
+        for c in reversed(axis[:5 - order]):
+            value = value * u + c
+        values.append(value)
+    return values
 
 
 def _horner(rows, local):

@@ -1,6 +1,9 @@
-"""The one exception of the planning core, and how its messages show values."""
+"""The one exception of the planning core, how its messages show values, one check."""
 
+import math
 from reprlib import Repr
+
+import numpy as np
 
 
 class PlanningError(ValueError):
@@ -53,3 +56,14 @@ def _elided(value, depth=0):
         return f'{left}{head}, ..., {tail}{right}'
     inner = ', '.join(_elided(item, depth + 1) for item in value)
     return f'{left}{inner}{"," if len(value) == 1 and right == ")" else ""}{right}'
+
+
+def non_negative(name, value, unit, note=''):
+    """Return ``value`` as a finite float >= 0, or raise PlanningError naming ``name``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+            value, (int, float, np.integer, np.floating)):
+        raise PlanningError(f'{name} must be a number of {unit}, got {value!r}')
+    value = float(value)
+    if not (math.isfinite(value) and value >= 0.0):
+        raise PlanningError(f'{name} must be finite and >= 0 {unit}{note}, got {value!r}')
+    return value

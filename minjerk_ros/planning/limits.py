@@ -31,6 +31,7 @@ to a movement that ``violation`` accepts.
 from collections import namedtuple
 import math
 
+from minjerk_ros.planning.errors import non_negative
 from minjerk_ros.planning.trajectory import plan, PlanningError
 import numpy as np
 
@@ -57,18 +58,9 @@ class Limits(namedtuple('Limits', 'max_velocity max_acceleration')):
 
     def __new__(cls, max_velocity=0.0, max_acceleration=0.0):
         """Validate and store the limits; raise PlanningError naming a bad one."""
-        values = []
-        for name, value, unit in (('max_velocity', max_velocity, 'm/s'),
-                                  ('max_acceleration', max_acceleration, 'm/s^2')):
-            if isinstance(value, (bool, np.bool_)) or not isinstance(
-                    value, (int, float, np.integer, np.floating)):
-                raise PlanningError(f'{name} must be a number of {unit}, got {value!r}')
-            value = float(value)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise PlanningError(f'{name} must be finite and >= 0 {unit} (0 = no limit), '
-                                    f'got {value!r}')
-            values.append(value)
-        return super().__new__(cls, *values)
+        return super().__new__(
+            cls, non_negative('max_velocity', max_velocity, 'm/s', ' (0 = no limit)'),
+            non_negative('max_acceleration', max_acceleration, 'm/s^2', ' (0 = no limit)'))
 
     @property
     def active(self):

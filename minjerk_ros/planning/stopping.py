@@ -32,6 +32,7 @@ reasons for the rule are in ``docs/stopping.md``. In short:
 from collections import namedtuple
 import math
 
+from minjerk_ros.planning.errors import non_negative
 from minjerk_ros.planning.limits import MAX_DURATION
 from minjerk_ros.planning.timegrid import ceil_nanoseconds, seconds
 from minjerk_ros.planning.trajectory import plan, PlanningError
@@ -133,12 +134,12 @@ def plan_stop(position, velocity, acceleration, stop_duration, max_velocity=0.0,
     if not len(p) == len(v) == len(a):
         raise PlanningError(f'position, velocity and acceleration need the same number of '
                             f'coordinates, got {len(p)}, {len(v)} and {len(a)}')
-    stop_duration = _non_negative('stop_duration', stop_duration, 's')
+    stop_duration = non_negative('stop_duration', stop_duration, 's')
     if stop_duration > MAX_DURATION:
         raise PlanningError(f'stop_duration must be at most {MAX_DURATION!r} s, got '
                             f'{stop_duration!r}')
-    v_max = _non_negative('max_velocity', max_velocity, 'm/s')
-    a_max = _non_negative('max_acceleration', max_acceleration, 'm/s^2')
+    v_max = non_negative('max_velocity', max_velocity, 'm/s')
+    a_max = non_negative('max_acceleration', max_acceleration, 'm/s^2')
     speed = math.hypot(*v)
     if not math.isfinite(speed):
         raise PlanningError(f'the speed {speed!r} m/s of velocity {v} is not finite')
@@ -248,13 +249,3 @@ def _vector(name, value):
     if not all(math.isfinite(x) for x in values):
         raise PlanningError(f'{name} must be finite, got {values}')
     return values
-
-
-def _non_negative(name, value, unit):
-    if isinstance(value, (bool, np.bool_)) or not isinstance(
-            value, (int, float, np.integer, np.floating)):
-        raise PlanningError(f'{name} must be a number of {unit}, got {value!r}')
-    value = float(value)
-    if not (math.isfinite(value) and value >= 0.0):
-        raise PlanningError(f'{name} must be finite and >= 0 {unit}, got {value!r}')
-    return value
