@@ -509,8 +509,8 @@ def _sweep(steps, slopes, start, end=None):
     table = list(zip((h3 / -30.0).tolist(), (-0.5 * steps).tolist(), (h2 / 3.0).tolist(),
                      (h3 * (-11.0 / 120.0)).tolist(), (h2 / 6.0).tolist(), (-steps).tolist(),
                      (h3 / -120.0).tolist()))
-    left, (alpha, beta, gamma, delta) = _riccati(table[:meet])
-    right, (r_alpha, r_beta, r_gamma, r_delta) = _riccati(table[:meet - 1:-1])
+    left, left_back, (alpha, beta, gamma, delta) = _riccati(table[:meet])
+    right, right_back, (r_alpha, r_beta, r_gamma, r_delta) = _riccati(table[:meet - 1:-1])
     # Run backwards (velocity and jerk change sign) the right side's relation
     # is (v, a) = P X P (j, s) + P r, P = diag(-1, 1).
     final = (alpha - r_alpha, beta + r_beta, gamma + r_gamma, delta - r_delta)
@@ -534,24 +534,27 @@ def _sweep(steps, slopes, start, end=None):
             a = gamma * j + delta * s + tau
         else:
             a = r_delta * s - r_gamma * j + tau_
-        # Each quantity over the knots: the left side's from the start, then
-        # the right side's (run backwards) without the meeting knot.
-        for before, after in zip(_back_substitute(left, kept, v, a, j, s),
-                                 _back_substitute(right, kept_, -v, a, -j, s)):
-            before.reverse()
-            values += before
-            values += after[1:]
+        # Per axis the knots' (v, a, j, s): the left side's from the meeting
+        # knot back to the start, then the right side's (run backwards) after
+        # the meeting knot.
+        values += _back_substitute(left_back, kept, v, a, j, s)
+        values += _back_substitute(right_back, kept_, -v, a, -j, s)[4:]
     # (A flat list of floats converts several times faster than nested ones.)
-    states = np.fromiter(values, float, len(values)).reshape(dim, 4, segments + 1)
-    states[:, 0::2, meet + 1:] *= -1.0   # velocity and jerk, run backwards
-    states[:, :2, 0] = start.T
-    states[:, :2, -1] = ends.T
-    return states.transpose(2, 1, 0)
+    states = np.fromiter(values, float, len(values)).reshape(dim, segments + 1, 4)
+    states[:, :meet + 1] = states[:, meet::-1].copy()
+    states[:, meet + 1:, 0::2] *= -1.0   # velocity and jerk, run backwards
+    states[:, 0, :2] = start.T
+    states[:, -1, :2] = ends.T
+    return states.transpose(1, 2, 0)
 
 
 def _riccati(table):
     """
-    Return the per-knot records and the last knot's (alpha, beta, gamma, delta) of a sweep.
+    Return a sweep's per-knot records and its last knot's (alpha, beta, gamma, delta).
+
+    Two record lists, each holding what one later loop unpacks: for the
+    right-hand sides (inverse, e2, s2, l0), for the back-substitution
+    (alpha, beta, gamma, delta, sj, ss, s2).
 
     ``table`` holds per segment, in the sweep's order, the coefficients of
     the substitution (below).
@@ -580,8 +583,10 @@ def _riccati(table):
     # (-h^3/30, -h/2, h^2/3, -11 h^3/120) plus the slope, a_k is (h^2/6, 1,
     # -h, h^2/3), j_k (-h/2, 1 on j', -h/2); the relation left over is
     # (-h^3/120, 1, -h/2, h^2/6, -h^3/30) on (s_k, v', a', j', s') = slope.
-    records = []
+    records = []     # for the right-hand sides
     record = records.append
+    backward = []    # for the back-substitution
+    back = backward.append
     alpha = beta = gamma = delta = 0.0
     for s0, s2, s3, s4, a0, a3, l0 in table:
         # The carried relations after the substitution, on (s_k, a', j', s'):
@@ -596,12 +601,13 @@ def _riccati(table):
         inverse = 1.0 / (e1 - s2 * e2)
         sj = (s2 * f2 - f1) * inverse
         ss = (s2 * g2 - g1) * inverse
-        record((alpha, beta, gamma, delta, inverse, e2, sj, ss, s2, l0))
+        record((inverse, e2, s2, l0))
+        back((alpha, beta, gamma, delta, sj, ss, s2))
         gamma = -e2 * sj - f2
         delta = -e2 * ss - g2
         alpha = -l0 * sj - s2 * gamma - a0
         beta = -l0 * ss - s2 * delta - s0
-    return records, (alpha, beta, gamma, delta)
+    return records, backward, (alpha, beta, gamma, delta)
 
 
 def _right_hand_sides(records, slopes, start):
@@ -609,7 +615,7 @@ def _right_hand_sides(records, slopes, start):
     rho, tau = start
     kept = []
     keep = kept.append
-    for (_, _, _, _, inverse, e2, _, _, s2, l0), slope in zip(records, slopes):
+    for (inverse, e2, s2, l0), slope in zip(records, slopes):
         sr = (rho - slope - s2 * tau) * inverse
         keep((rho, tau, sr))
         tau = tau - e2 * sr
@@ -618,19 +624,15 @@ def _right_hand_sides(records, slopes, start):
 
 
 def _back_substitute(records, kept, v, a, j, s):
-    """Return one axis's knot (v, a, j, s) as four lists, from the sweep's end back."""
-    out_v, out_a, out_j, out_s = [v], [a], [j], [s]
-    keep_v, keep_a, keep_j, keep_s = out_v.append, out_a.append, out_j.append, out_s.append
-    for (alpha, beta, gamma, delta, _, _, sj, ss, s2, _), (rho, tau, sr) in zip(
+    """Return one axis's knot states, from the sweep's end back, as a flat list of (v, a, j, s)."""
+    out = [v, a, j, s]
+    for (alpha, beta, gamma, delta, sj, ss, s2), (rho, tau, sr) in zip(
             reversed(records), reversed(kept)):
         s_new = sj * j + ss * s + sr
         j = s2 * s_new + j + s2 * s
         s = s_new
-        keep_v(alpha * j + beta * s + rho)
-        keep_a(gamma * j + delta * s + tau)
-        keep_j(j)
-        keep_s(s)
-    return out_v, out_a, out_j, out_s
+        out += (alpha * j + beta * s + rho, gamma * j + delta * s + tau, j, s)
+    return out
 
 
 def _solve2(matrix, x, y):
