@@ -198,13 +198,14 @@ def test_live_node_survives_random_parameter_updates(harness):
     assert wait_until(lambda: len(h.velocities) > before + 20 or
                       not h.node.get_parameter('publish_when_idle').value, timeout=15.0)
     no_limits = dict.fromkeys(params.LIMITS, 0.0)  # the fuzz may have left tight ones
+    # (and fixed via_times: [] clears them with the via points)
     result = h.set_params_atomically(
-        goal=[0.2, 0.1], via_points=[], duration=0.5, start=[0.0, 0.0], publish_when_idle=True,
-        **no_limits)
+        goal=[0.2, 0.1], via_points=[], via_times=[], duration=0.5, start=[0.0, 0.0],
+        publish_when_idle=True, **no_limits)
     if not result.successful:  # e.g. a 3-D reference left by the fuzz: give 3 values
         result = h.set_params_atomically(
-            goal=[0.2, 0.1, 0.0], via_points=[], duration=0.5, start=[0.0, 0.0, 0.0],
-            publish_when_idle=True, **no_limits)
+            goal=[0.2, 0.1, 0.0], via_points=[], via_times=[], duration=0.5,
+            start=[0.0, 0.0, 0.0], publish_when_idle=True, **no_limits)
     assert result.successful, result.reason
     h.trigger('stop')
     assert wait_until(lambda: h.node.running_motion is None, timeout=15.0)
