@@ -60,6 +60,7 @@ def _submissions_while_the_only_thread_is_busy(ros_context, make_executor):
         node.destroy_node()
 
 
+@pytest.mark.filterwarnings('ignore:MultiThreadedExecutor is used with a single thread')
 def test_a_callback_waiting_for_a_thread_is_submitted_once(ros_context):
     count = _submissions_while_the_only_thread_is_busy(
         ros_context, lambda: MultiThreadedExecutor(num_threads=1, context=ros_context))
