@@ -111,7 +111,7 @@ def _requests(proc, stop):
         kind = i % 10
         goal = GOALS[(i // 10) % len(GOALS)]
         if kind in (0, 4, 7):
-            yield 'start', lambda: proc.start.call_async(start_request), _trigger_ok
+            yield 'start', lambda: proc.start.call_async(start_request), _start_ok
         elif kind == 1:
             yield 'goal', lambda g=goal: proc.parameters.set_parameters(
                 [Parameter('goal', Parameter.Type.DOUBLE_ARRAY, g)]), _all_ok
@@ -138,6 +138,12 @@ def _requests(proc, stop):
 
 def _trigger_ok(response):
     return response.success, response.message
+
+
+def _start_ok(response):
+    # (A stop among the calls in flight cancels a start still planning: its designed reply.)
+    return response.success or response.message == 'not started: cancelled by ~/stop', \
+        response.message
 
 
 def _all_ok(response):
