@@ -466,6 +466,11 @@ class Mirror:
             self._changes += 1
             self._condition.notify_all()
 
+    def wake(self):
+        """Wake every ``wait_for`` to evaluate its predicate again (nothing adopted)."""
+        with self._condition:
+            self._condition.notify_all()
+
     def wait_for(self, predicate, timeout):
         """Wait up to ``timeout`` s until ``predicate()``; return its last value."""
         with self._condition:

@@ -44,6 +44,7 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from minjerk_ros.motion import params, request_plans, vectors
+from minjerk_ros.motion.lead import DeliveryLead
 from minjerk_ros.motion.reference import fmt as _fmt, Mirror, Movement, NS, plan_summary, \
     Reference, Rest
 from minjerk_ros.ros import dds_transport
@@ -71,11 +72,8 @@ PATH_SAMPLES_MAX = 101  # poses in ~/path, evenly spaced in time
 PATH_PERIOD = 0.05  # s, how soon ~/path follows an accepted plan, at the latest
 MAX_ATTEMPTS = 5  # plans sent for one start before it is refused
 MARGIN = 1.25  # predicted planning time of a re-plan = MARGIN * the last one measured
-DELIVERY_NS = 2_000_000  # shortest lead for a re-plan to reach the stream
-DELIVERY_MAX_NS = 500_000_000  # (a loaded machine: each refusal triples the lead)
 CONFIRM_TIMEOUT = 2.0  # s, longest wait for the stream to confirm a plan or answer a stop
 CONFIRM_NS = int(CONFIRM_TIMEOUT * NS)
-IN_FLIGHT_WAIT = 0.05  # s, longest a stop waits for the confirmation of a plan sent before it
 STREAM_START_TIMEOUT = 30.0  # s for a started stream to come up
 EXIT_TIMEOUT = 1.5  # s for the stream process to exit when asked, then it is killed
 # Parameters the stream node needs, forwarded to it when they change here.
@@ -188,14 +186,14 @@ class _UnknownParameters(ParameterNotDeclaredException):
 class _Sent:
     """A plan sent to the stream and its confirmation (``result``: True, False, None)."""
 
-    def __init__(self, msg, baseline, slack_ns, sent_ns):
+    def __init__(self, msg, baseline, slack_ns, planned_ns):
         self.msg = msg
         self.baseline = baseline  # the ~/active_plan in force when it was sent
         self.slack_ns = slack_ns  # from rest the stream starts it on its next sample instant
         self.result = None
         self.start_ns = None  # the start instant the stream confirmed
-        self.sent_ns = sent_ns  # on the node clock, as the lead it informs
-        self.round_trip_ns = None  # from sending to its confirmation
+        self.planned_ns = planned_ns  # the end of its planning, on the node clock
+        self.delivery_ns = None  # from then to the stream taking or refusing it
 
     def confirmed_by(self, msg):
         """Return True if ``msg`` (an ~/active_plan) is this plan, running."""
@@ -253,7 +251,7 @@ class MinJerkNode(Node):
             raise ValueError(reason)
         self._values = values
         self._period_ns = int(round(NS / values['rate_hz']))
-        self._delivery_ns = DELIVERY_NS
+        self._lead = DeliveryLead()  # how far ahead of planning's end a re-plan starts
         self._planning_ns = 0  # the last re-plan's planning time
         self._reference = Mirror(values['initial_position'], self._now_ns)
         self._dim = len(values['initial_position'])
@@ -399,8 +397,9 @@ class MinJerkNode(Node):
 
     # --- the stream's plan in force -----------------------------------------------
 
-    def _on_echo(self, msg):
+    def _on_echo(self, msg, info):
         """Mirror the stream's ~/active_plan; confirm or refuse the plan sent last."""
+        received_ns = self._now_ns()
         previous = self._echo
         try:
             state = self._state_of(msg, previous)
@@ -410,14 +409,16 @@ class MinJerkNode(Node):
         with self._command_lock:
             sent = self._sent
             if sent is not None:
+                result = None
                 if sent.confirmed_by(msg):
                     sent.start_ns = stamp_nanoseconds(msg.header.stamp)
-                    sent.result = True
-                    sent.round_trip_ns = max(0, self._now_ns() - sent.sent_ns)
+                    result = True
                 elif sent.baseline is not None and msg.header.stamp == sent.baseline.header.stamp \
                         and msg.points == sent.baseline.points:
-                    sent.result = False  # the stream said again what runs: refused
-                if sent.result is not None:
+                    result = False  # the stream said again what runs: refused
+                if result is not None:
+                    sent.delivery_ns = self._delivery(sent, info, received_ns)
+                    sent.result = result
                     self._sent = None
             self._echo = msg
             self._echoes += 1
@@ -426,6 +427,21 @@ class MinJerkNode(Node):
             self._reference.adopt(self._reference._state, stamp)
         else:
             self._reference.adopt(state, stamp)
+
+    def _delivery(self, sent, info, received_ns):
+        """
+        Return how long after its planning ended the stream took (or refused) ``sent``.
+
+        The stream wrote its reply right then: the reply's source timestamp
+        (the middleware's, the stream's system clock) less the end of planning
+        on this node's clock, which is the system clock too unless the node
+        runs on a simulated one; then (or with no source timestamp) the round
+        trip to the reply, on the node clock.
+        """
+        source_ns = info.get('source_timestamp', 0) if isinstance(info, dict) else 0
+        if source_ns > 0 and not self.get_clock().ros_time_is_active:
+            return source_ns - sent.planned_ns
+        return received_ns - sent.planned_ns
 
     def _state_of(self, msg, previous):
         """Return the Movement or Rest of an ~/active_plan message (None: unchanged)."""
@@ -636,7 +652,7 @@ class MinJerkNode(Node):
         for _ in range(MAX_ATTEMPTS):
             state = self._reference.state
             began = self._now_ns()
-            lead = self._delivery_ns
+            lead = self._lead.lead_ns
             moving = isinstance(state, Movement) and not Reference.ends_by(
                 state, began + lead + int(MARGIN * self._planning_ns))
             if moving:
@@ -666,7 +682,8 @@ class MinJerkNode(Node):
                 # The stream starts it at its first sample instant after planning ended
                 # (the first one not yet taken from this instant on), or, while the
                 # movement in force (a stop) still ends, once it has ended.
-                start_ns = self._now_ns() + 1
+                finished = self._now_ns()
+                start_ns = finished + 1
                 if isinstance(state, Movement):
                     start_ns = max(start_ns, state.start_ns + int(round(
                         state.trajectory.duration * NS)))
@@ -675,15 +692,12 @@ class MinJerkNode(Node):
                 if self._generation != generation or not self.stream_alive:
                     return None
                 sent = self._sent = _Sent(msg, self._echo, 0 if moving else CONFIRM_NS,
-                                          self._now_ns())
+                                          finished)
                 self._plan_pub.publish(msg)
                 self._plan_last = (msg, start_ns)
             self._reference.wait_for(lambda: sent.result is not None, CONFIRM_TIMEOUT)
             if sent.result:
-                # The next lead: this round trip (twice the way there), or a quarter
-                # less than the last lead, whichever is longer.
-                self._delivery_ns = min(DELIVERY_MAX_NS, max(
-                    DELIVERY_NS, sent.round_trip_ns, self._delivery_ns * 3 // 4))
+                self._lead.taken(sent.delivery_ns)
                 if sent.start_ns != start_ns:  # moved onto the stream's sample grid
                     set_stamp(msg.header.stamp, sent.start_ns)
                     with self._command_lock:
@@ -700,7 +714,7 @@ class MinJerkNode(Node):
             if self._generation != generation:
                 return None
             reasons.append('the stream had passed its start instant')
-            self._delivery_ns = min(DELIVERY_MAX_NS, self._delivery_ns * 3)
+            self._lead.refused(sent.delivery_ns)
         raise ValueError(f'{MAX_ATTEMPTS} plans in a row came too late for the stream '
                          f'({reasons[-1]}); the reference goes on unchanged')
 
@@ -710,10 +724,9 @@ class MinJerkNode(Node):
         with self._command_lock:
             self._generation += 1  # a start still planning never sends its plan
             sent = self._sent
-        if sent is not None:  # sent before this stop: it runs first, then stops
-            # Bounded: one still unconfirmed after that is refused by the stream
-            # (stamped before the stop) or no longer continues the reference.
-            self._reference.wait_for(lambda: sent.result is not None, IN_FLIGHT_WAIT)
+        # A plan sent before this stop and not confirmed yet is not waited for: the
+        # stream refuses a plan written before the stop it has carried out, and one it
+        # took before it is stopped by it.
         if not self._stream_stop.service_is_ready() and \
                 not self._stream_stop.wait_for_service(CONFIRM_TIMEOUT):
             return self._refused(response, (
@@ -737,6 +750,7 @@ class MinJerkNode(Node):
             # and the instant adopted, not the state's (a short stop may be over by now).
             self._reference.wait_for(lambda: self._reference.adopted_ns == stamp,
                                      CONFIRM_TIMEOUT)
+            self._cancel_sent(sent)
             state = self._reference.state
             if isinstance(state, Movement) and state.start_ns == stamp:
                 state = state._replace(kind='stopping')
@@ -750,8 +764,28 @@ class MinJerkNode(Node):
                     self._plan_last = (echo, stamp)
             if isinstance(state, Movement) and state.start_ns == stamp:
                 self._publish_path(state.trajectory, stamp)
+        else:
+            self._cancel_sent(sent)
         self.get_logger().info(response.message)
         return response
+
+    def _cancel_sent(self, sent):
+        """
+        Refuse ``sent`` (sent before a stop the stream has answered) if still unconfirmed.
+
+        The stream echoes on one reliable writer, in order: had it taken the plan
+        before the stop, its echo would have come before the stop's. Taken after
+        the stop it never is (written before it): its start is cancelled.
+        """
+        if sent is None:
+            return
+        with self._command_lock:
+            if sent.result is not None:
+                return
+            sent.result = False
+            if self._sent is sent:
+                self._sent = None
+        self._reference.wake()
 
     # --- the stream -------------------------------------------------------------
 

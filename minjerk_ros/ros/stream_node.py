@@ -11,8 +11,11 @@ reference that runs. Its interface:
   ``header.stamp`` (zero: the next sample). It is taken only where it
   continues the reference (same position and velocity at its start instant,
   an instant not yet sampled: ``Reference.run_plan``); otherwise it is
-  refused with a warning and the reference goes on unchanged. A message with
-  no points is a stop; one equal to the plan in force is ignored.
+  refused with a warning and the reference goes on unchanged. A plan written
+  (its middleware source timestamp) or stamped before the last stop was
+  carried out is refused: a stop cancels every plan sent before it, wherever
+  it is on its way. A message with no points is a stop; one equal to the plan
+  in force is ignored.
 * ``~/stop`` (``std_srvs/Trigger``): the stop from the state in force, computed
   here the moment it is asked for; the reply says how long it takes and where
   it comes to rest.
@@ -113,7 +116,8 @@ class StreamNode(Node):
             MultiDOFJointTrajectory, '~/active_plan', PLAN_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._active = None  # the message of the plan in force
-        self._stopped_ns = 0  # node clock when the last stop was asked for
+        self._stopped_ns = 0  # node clock when the last stop was carried out
+        self._stopped_wall_ns = 0  # the same instant on the system clock (source timestamps)
         self._wake = threading.Event()  # set on every change the loop should see at once
         self._echo(self.reference.state)
         self._plan_sub = self.create_subscription(
@@ -160,7 +164,7 @@ class StreamNode(Node):
         self._active_pub.publish(msg)
         self._wake.set()
 
-    def _on_plan(self, msg):
+    def _on_plan(self, msg, info):
         log = self.get_logger()
         if not msg.points:
             outcome, how = self.stop()
@@ -171,10 +175,14 @@ class StreamNode(Node):
             self._active_pub.publish(self._active)  # the plan in force, sent again: runs on
             return
         stamp_ns = stamp_nanoseconds(msg.header.stamp)
-        if stamp_ns and stamp_ns < self._stopped_ns:
+        written_ns = info.get('source_timestamp', 0) if isinstance(info, dict) else 0
+        if (stamp_ns and stamp_ns < self._stopped_ns) or \
+                0 < written_ns < self._stopped_wall_ns:
             # Sent before a stop that has been carried out (it may arrive after it).
-            log.warning(f'plan refused: stamped {stamp_ns / NS!r} s, before the last stop '
-                        f'(asked at {self._stopped_ns / NS!r} s)')
+            log.warning(f'plan refused: stamped {stamp_ns / NS!r} s and written '
+                        f'{written_ns / NS!r} s (system clock), before the last stop '
+                        f'(carried out at {self._stopped_ns / NS!r} s, '
+                        f'{self._stopped_wall_ns / NS!r} s on the system clock)')
             self._active_pub.publish(self._active)
             return
         try:
@@ -216,6 +224,7 @@ class StreamNode(Node):
         values = self._values
         stops = []
         self._stopped_ns = self._clock.now().nanoseconds
+        self._stopped_wall_ns = time.time_ns()  # the middleware's source timestamps' clock
 
         def stopper(p, v, a):
             stop = plan_stop(p, v, a, values['stop_duration'], values['max_velocity'],

@@ -1,0 +1,91 @@
+"""
+The delivery lead of a re-plan, ROS-free: how far ahead of the end of planning it starts.
+
+A re-plan while moving starts at an instant chosen before planning, and the
+stream takes it only if it arrives before the sample at that instant has been
+taken (``Reference.run_plan``). The lead is the time reserved for that
+delivery: from the end of planning to the stream taking the plan (the
+planner's serialisation and publication, the transport, the stream's
+executor). The planner measures that delivery for every plan the stream
+takes or refuses (``node.py``: the end of planning on its clock to the
+source timestamp of the stream's ``~/active_plan`` reply, the instant the
+stream wrote it, on the stream's clock) and this module turns the
+measurements into the next lead:
+
+* ``lead_ns`` is the ``rank``-th longest of the last ``window`` deliveries
+  plus ``margin_ns`` (at least ``floor_ns``, at most ``ceiling_ns``): a high
+  percentile of recent deliveries, so one slow delivery does not lengthen
+  every re-plan after it, while a machine that has become slower (two slow
+  deliveries in the window) does.
+* A refused plan (it arrived after its start instant) raises the lead at
+  once to cover its measured delivery by ``refused_factor`` (a slower spell
+  is not over after one plan), or triples the lead when the delivery is not
+  known; that raise decays by a quarter with each plan taken.
+
+The round trip (the stream's reply back to the planner) is no part of the
+delivery: the plan only needs to reach the stream in time. Measured on two
+clocks, the delivery includes their offset, which is what the start instant
+(stamped on the planner's clock, sampled on the stream's) needs too.
+"""
+
+from collections import deque
+
+FLOOR_NS = 1_000_000  # shortest lead
+CEILING_NS = 500_000_000  # longest lead (a stalled stream: each refusal raises it)
+WINDOW = 32  # deliveries remembered
+RANK = 2  # the lead covers all but the longest (RANK - 1) of them: p97 of 32
+MARGIN_NS = 1_000_000  # added to that delivery
+REFUSED_FACTOR = 1.5  # a refused plan's delivery, times this, is the lead after it
+UNKNOWN_FACTOR = 3  # the lead after a refusal whose delivery is not known, times this
+
+
+class DeliveryLead:
+    """Recent deliveries of plans to the stream, and the lead they give (not thread-safe)."""
+
+    def __init__(self, floor_ns=FLOOR_NS, ceiling_ns=CEILING_NS, window=WINDOW, rank=RANK,
+                 margin_ns=MARGIN_NS):
+        if not 0 < floor_ns <= ceiling_ns:
+            raise ValueError(f'need 0 < floor_ns <= ceiling_ns, got {floor_ns!r}, '
+                             f'{ceiling_ns!r}')
+        if not 1 <= rank <= window:
+            raise ValueError(f'need 1 <= rank <= window, got {rank!r}, {window!r}')
+        self.floor_ns = int(floor_ns)
+        self.ceiling_ns = int(ceiling_ns)
+        self.rank = int(rank)
+        self.margin_ns = int(margin_ns)
+        self._deliveries = deque(maxlen=int(window))
+        self._raised_ns = 0  # the raise after refusals, decaying
+        self.refusals = 0  # plans refused so far (for tools and benchmarks)
+
+    @property
+    def deliveries(self):
+        """Get the deliveries remembered (ns, oldest first)."""
+        return tuple(self._deliveries)
+
+    @property
+    def lead_ns(self):
+        """Get the lead for the next re-plan, ns."""
+        lead = self.floor_ns
+        if len(self._deliveries) >= self.rank:
+            covered = sorted(self._deliveries)[-self.rank]
+            lead = max(lead, covered + self.margin_ns)
+        return min(self.ceiling_ns, max(lead, self._raised_ns))
+
+    def taken(self, delivery_ns):
+        """Record a plan the stream took, ``delivery_ns`` after planning ended (None: unknown)."""
+        if delivery_ns is not None:
+            self._deliveries.append(max(0, int(delivery_ns)))
+        self._raised_ns = self._raised_ns * 3 // 4
+
+    def refused(self, delivery_ns=None):
+        """Record a plan that reached the stream too late, ``delivery_ns`` after planning ended."""
+        self.refusals += 1
+        lead = self.lead_ns
+        if delivery_ns is None:
+            raised = lead * UNKNOWN_FACTOR
+        else:
+            delivery_ns = max(0, int(delivery_ns))
+            self._deliveries.append(delivery_ns)
+            # (It was later than the lead, so this raises it.)
+            raised = max(lead, int(delivery_ns * REFUSED_FACTOR) + self.margin_ns)
+        self._raised_ns = min(self.ceiling_ns, raised)

@@ -1,0 +1,106 @@
+"""The re-plan's delivery lead (motion.lead), without ROS: deliveries in, lead out."""
+
+from minjerk_ros.motion.lead import DeliveryLead
+import pytest
+
+MS = 1_000_000
+
+
+def _lead(**kwargs):
+    options = {'floor_ns': 1 * MS, 'ceiling_ns': 500 * MS, 'window': 8, 'rank': 2,
+               'margin_ns': 1 * MS}
+    options.update(kwargs)
+    return DeliveryLead(**options)
+
+
+def test_the_floor_until_enough_deliveries_are_known():
+    lead = _lead()
+    assert lead.lead_ns == 1 * MS
+    lead.taken(3 * MS)  # one delivery: rank 2 needs two
+    assert lead.lead_ns == 1 * MS
+    lead.taken(None)  # unknown deliveries are not counted
+    assert lead.lead_ns == 1 * MS and lead.deliveries == (3 * MS,)
+
+
+def test_the_lead_covers_all_but_the_longest_recent_delivery_plus_the_margin():
+    lead = _lead()
+    for delivery in (0.4, 0.6, 0.5, 9.0, 0.7, 0.5):
+        lead.taken(int(delivery * MS))
+    # The second longest (0.7 ms) plus 1 ms: one slow delivery does not set the lead.
+    assert lead.lead_ns == int(1.7 * MS)
+    lead.taken(8 * MS)  # a second slow one does
+    assert lead.lead_ns == 9 * MS
+
+
+def test_old_deliveries_leave_the_window():
+    lead = _lead(window=4)
+    for _ in range(4):
+        lead.taken(20 * MS)
+    assert lead.lead_ns == 21 * MS
+    for _ in range(2):
+        lead.taken(MS // 2)
+    assert lead.lead_ns == 21 * MS  # two slow ones left in the window
+    lead.taken(MS // 2)  # one: it is the longest, left out
+    assert lead.lead_ns == int(1.5 * MS)
+
+
+def test_the_lead_stays_within_floor_and_ceiling():
+    lead = _lead(floor_ns=2 * MS, ceiling_ns=10 * MS)
+    lead.taken(0)
+    lead.taken(0)
+    assert lead.lead_ns == 2 * MS
+    lead.taken(50 * MS)
+    lead.taken(50 * MS)
+    assert lead.lead_ns == 10 * MS
+    lead.taken(-5 * MS)  # clocks that disagree: counted as no delay
+    assert min(lead.deliveries) == 0
+
+
+def test_a_refusal_raises_the_lead_past_its_delivery_at_once_and_the_raise_decays():
+    lead = _lead()
+    for _ in range(8):
+        lead.taken(MS)
+    assert lead.lead_ns == 2 * MS
+    lead.refused(4 * MS)  # it took 4 ms: the next lead covers 1.5 times that
+    assert lead.lead_ns == 7 * MS and lead.refusals == 1
+    lead.taken(MS)
+    assert lead.lead_ns == 7 * MS * 3 // 4
+    for _ in range(20):
+        lead.taken(MS)
+    assert lead.lead_ns == 2 * MS  # back to what the deliveries need
+
+
+def test_a_refusal_of_unknown_delivery_triples_the_lead():
+    lead = _lead()
+    for _ in range(8):
+        lead.taken(MS)
+    lead.refused()
+    assert lead.lead_ns == 6 * MS
+    lead.refused()
+    assert lead.lead_ns == 18 * MS
+
+
+def test_refusals_in_a_row_grow_the_lead_up_to_the_ceiling():
+    lead = _lead(ceiling_ns=100 * MS)
+    seen = []
+    for delivery in (3, 6, 12, 200):  # a stream stalling ever longer
+        lead.refused(delivery * MS)
+        seen.append(lead.lead_ns)
+    assert seen == sorted(seen) and seen[-1] == 100 * MS
+    assert all(lead.lead_ns >= 1.5 * d * MS for d in (3, 6, 12) if 1.5 * d < 100)
+
+
+def test_a_refusal_never_lowers_the_lead():
+    lead = _lead()
+    lead.taken(30 * MS)
+    lead.taken(30 * MS)
+    before = lead.lead_ns
+    lead.refused(0)  # a measurement that says it was early: the lead stays
+    assert lead.lead_ns >= before
+
+
+@pytest.mark.parametrize('kwargs', [{'floor_ns': 0}, {'floor_ns': 5 * MS, 'ceiling_ns': MS},
+                                    {'rank': 0}, {'rank': 9, 'window': 8}])
+def test_inconsistent_settings_are_refused(kwargs):
+    with pytest.raises(ValueError):
+        _lead(**kwargs)
