@@ -6,7 +6,8 @@ Run from the repository root (about four minutes)::
     .venv/bin/python benchmarks/bench_latency.py [--rates 100 1000] [--repeats 30]
 
 The planner (``MinJerkNode``, spun as its ``main()`` spins it: a
-MultiThreadedExecutor) runs in this process; its stream node is its own
+MultiThreadedExecutor, the interpreter's switch interval set as ``main()``
+sets it) runs in this process; its stream node is its own
 process, started by it as always. A recorder node here receives
 ``reference_pose`` (stamped with each sample's grid instant) and the stream's
 ``~/active_plan`` (the plan in force, stamped with its start).
@@ -285,6 +286,10 @@ def main():
     if args.burst_client:
         return burst_client()
     import rclpy
+    from minjerk_ros.ros import node
+    # As the planner's main() runs it: a stop's thread gets the interpreter within
+    # node.SWITCH_INTERVAL of asking while another thread plans (Python's default: 5 ms).
+    sys.setswitchinterval(node.SWITCH_INTERVAL)
     sys.argv = sys.argv[:1]
     rclpy.init()
     print(f'machine: {platform.node()}, {os.cpu_count()} CPUs, load average '

@@ -56,28 +56,44 @@ def test_the_lead_stays_within_floor_and_ceiling():
     assert min(lead.deliveries) == 0
 
 
-def test_a_refusal_raises_the_lead_past_its_delivery_at_once_and_the_raise_decays():
+def test_a_refusal_raises_the_lead_at_once_and_the_raise_decays():
     lead = _lead()
     for _ in range(8):
         lead.taken(MS)
     assert lead.lead_ns == 2 * MS
-    lead.refused(4 * MS)  # it took 4 ms: the next lead covers 1.5 times that
-    assert lead.lead_ns == 7 * MS and lead.refusals == 1
+    # One late delivery (the stream's reply shows it responsive again): half as much
+    # again, not the whole late delivery; it is remembered like any other.
+    lead.refused(40 * MS)
+    assert lead.lead_ns == 3 * MS and lead.refusals == 1
+    assert 40 * MS in lead.deliveries
     lead.taken(MS)
-    assert lead.lead_ns == 7 * MS * 3 // 4
+    assert lead.lead_ns == int(2.25 * MS)  # a quarter of the raise gone
     for _ in range(20):
         lead.taken(MS)
     assert lead.lead_ns == 2 * MS  # back to what the deliveries need
 
 
-def test_a_refusal_of_unknown_delivery_triples_the_lead():
+def test_refusals_in_a_row_cover_the_refused_delivery():
     lead = _lead()
     for _ in range(8):
         lead.taken(MS)
-    lead.refused()
-    assert lead.lead_ns == 6 * MS
-    lead.refused()
-    assert lead.lead_ns == 18 * MS
+    lead.refused(40 * MS)
+    assert lead.lead_ns == 3 * MS
+    lead.refused(40 * MS)  # slow for longer: the lead covers it
+    assert lead.lead_ns == 41 * MS
+    lead.refused(None)  # not measured: half as much again
+    assert lead.lead_ns == int(41 * MS * 1.5)
+
+
+def test_refusals_without_a_measured_delivery_grow_the_lead_geometrically():
+    lead = _lead()
+    for _ in range(8):
+        lead.taken(MS)
+    seen = []
+    for _ in range(4):
+        lead.refused()
+        seen.append(lead.lead_ns)
+    assert seen == [3 * MS, int(4.5 * MS), int(6.75 * MS), int(10.125 * MS)]
 
 
 def test_refusals_in_a_row_grow_the_lead_up_to_the_ceiling():
@@ -87,7 +103,7 @@ def test_refusals_in_a_row_grow_the_lead_up_to_the_ceiling():
         lead.refused(delivery * MS)
         seen.append(lead.lead_ns)
     assert seen == sorted(seen) and seen[-1] == 100 * MS
-    assert all(lead.lead_ns >= 1.5 * d * MS for d in (3, 6, 12) if 1.5 * d < 100)
+    assert seen[1:3] == [7 * MS, 13 * MS]  # the delivery plus the margin
 
 
 def test_a_refusal_never_lowers_the_lead():
@@ -95,8 +111,8 @@ def test_a_refusal_never_lowers_the_lead():
     lead.taken(30 * MS)
     lead.taken(30 * MS)
     before = lead.lead_ns
-    lead.refused(0)  # a measurement that says it was early: the lead stays
-    assert lead.lead_ns >= before
+    lead.refused(0)  # a measurement that says it was early: the lead still grows
+    assert lead.lead_ns > before
 
 
 @pytest.mark.parametrize('kwargs', [{'floor_ns': 0}, {'floor_ns': 5 * MS, 'ceiling_ns': MS},

@@ -15,12 +15,15 @@ measurements into the next lead:
 * ``lead_ns`` is the ``rank``-th longest of the last ``window`` deliveries
   plus ``margin_ns`` (at least ``floor_ns``, at most ``ceiling_ns``): a high
   percentile of recent deliveries, so one slow delivery does not lengthen
-  every re-plan after it, while a machine that has become slower (two slow
-  deliveries in the window) does.
-* A refused plan (it arrived after its start instant) raises the lead at
-  once to cover its measured delivery by ``refused_factor`` (a slower spell
-  is not over after one plan), or triples the lead when the delivery is not
-  known; that raise decays by a quarter with each plan taken.
+  every re-plan after it, while a machine that has become slower (``rank``
+  slow deliveries in the window) does.
+* A refused plan (it reached the stream after its start instant) raises the
+  lead by ``REFUSED_FACTOR`` at once. The stream's reply to it shows the
+  stream responsive again, so its one late delivery is not taken as the next
+  one: it goes into the window like any other. From the second refusal in a
+  row on, the lead also covers the refused plan's delivery plus the margin
+  (a stream slow for longer). The raise decays by a quarter with each plan
+  taken.
 
 The round trip (the stream's reply back to the planner) is no part of the
 delivery: the plan only needs to reach the stream in time. Measured on two
@@ -34,9 +37,8 @@ FLOOR_NS = 1_000_000  # shortest lead
 CEILING_NS = 500_000_000  # longest lead (a stalled stream: each refusal raises it)
 WINDOW = 32  # deliveries remembered
 RANK = 2  # the lead covers all but the longest (RANK - 1) of them: p97 of 32
-MARGIN_NS = 1_000_000  # added to that delivery
-REFUSED_FACTOR = 1.5  # a refused plan's delivery, times this, is the lead after it
-UNKNOWN_FACTOR = 3  # the lead after a refusal whose delivery is not known, times this
+MARGIN_NS = 500_000  # added to that delivery
+REFUSED_FACTOR = 1.5  # each refusal multiplies the lead by this
 
 
 class DeliveryLead:
@@ -55,6 +57,7 @@ class DeliveryLead:
         self.margin_ns = int(margin_ns)
         self._deliveries = deque(maxlen=int(window))
         self._raised_ns = 0  # the raise after refusals, decaying
+        self._in_a_row = 0  # refusals since the last plan taken
         self.refusals = 0  # plans refused so far (for tools and benchmarks)
 
     @property
@@ -76,16 +79,17 @@ class DeliveryLead:
         if delivery_ns is not None:
             self._deliveries.append(max(0, int(delivery_ns)))
         self._raised_ns = self._raised_ns * 3 // 4
+        self._in_a_row = 0
 
     def refused(self, delivery_ns=None):
         """Record a plan that reached the stream too late, ``delivery_ns`` after planning ended."""
         self.refusals += 1
+        self._in_a_row += 1
         lead = self.lead_ns
-        if delivery_ns is None:
-            raised = lead * UNKNOWN_FACTOR
-        else:
+        raised = int(lead * REFUSED_FACTOR)
+        if delivery_ns is not None:
             delivery_ns = max(0, int(delivery_ns))
             self._deliveries.append(delivery_ns)
-            # (It was later than the lead, so this raises it.)
-            raised = max(lead, int(delivery_ns * REFUSED_FACTOR) + self.margin_ns)
+            if self._in_a_row >= 2:
+                raised = max(raised, delivery_ns + self.margin_ns)
         self._raised_ns = min(self.ceiling_ns, raised)
