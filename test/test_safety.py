@@ -214,3 +214,36 @@ def test_a_stop_comes_before_a_start_being_planned_which_never_runs(harness):
     # Nothing after the stop: the reference comes to rest where the stop said.
     assert wait_until(lambda: h.node.running_motion is None, timeout=15.0)
     assert h.node._reference.state.after is stop
+
+
+def test_a_stop_does_not_wait_for_a_plan_in_flight_which_never_runs(harness):
+    # The re-plan is "sent" but never reaches the stream (its publication swallowed
+    # here: a plan still on its way). The stop does not wait for its confirmation;
+    # once the stream has stopped, the plan sent before it is cancelled (the stream
+    # refuses a plan written before a stop it has carried out), and the start says so.
+    import threading
+    from conftest import call_future
+    h = harness(duration=10.0)
+    assert h.trigger('start').success
+    moving = h.started()
+    publish = h.node._plan_pub.publish
+    swallowed = threading.Event()
+
+    def in_flight(msg):
+        if msg.points and h.node._sent is not None and h.node._sent.msg is msg:
+            swallowed.set()  # sent, never arrives
+            return
+        publish(msg)
+
+    h.node._plan_pub.publish = in_flight
+    replan = h.start_client.call_async(Trigger.Request())
+    assert swallowed.wait(20.0), 'the re-plan was not sent'
+    stopped = h.trigger('stop')
+    assert stopped.success and stopped.message.startswith('stopping in'), stopped.message
+    response = call_future(replan)
+    assert not response.success and response.message == 'not started: cancelled by ~/stop', \
+        response.message
+    assert h.node._sent is None
+    state = h.node._reference.state
+    stop = state if hasattr(state, 'trajectory') else state.after
+    assert stop.kind == 'stopping' and stop.start_ns >= moving.start_ns

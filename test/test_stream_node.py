@@ -214,3 +214,26 @@ def test_minjerk_node_starts_a_visible_stream_node_with_its_arguments(
         node.destroy_node()
         process.terminate()
         process.wait(timeout=20.0)
+
+
+def test_a_plan_written_before_a_stop_never_runs_after_it(ros_context):
+    # The stream node in this process, its callbacks called directly: a plan written
+    # (the middleware's source timestamp) before the last stop was carried out is
+    # refused even when stamped 0 (on receipt), as if it had been on its way meanwhile;
+    # the same plan written after the stop runs.
+    import time
+    from minjerk_ros.motion.reference import Movement, Rest
+    from minjerk_ros.ros.stream_node import StreamNode
+    node = StreamNode('stream_under_test', context=ros_context)
+    try:
+        msg = plan_message(on_nanosecond_grid(plan([0.0, 0.0], [0.2, 0.1], 1.0)), 'world', 0)
+        written_before = time.time_ns()
+        outcome, how = node.stop()  # at rest: nothing to stop, but a stop all the same
+        assert how.startswith('already at rest'), how
+        node._on_plan(msg, {'source_timestamp': written_before})
+        assert isinstance(node.reference.state, Rest)
+        node._on_plan(msg, {'source_timestamp': time.time_ns()})
+        assert isinstance(node.reference.state, Movement)
+        assert node.reference.state.trajectory.goal.tolist() == [0.2, 0.1]
+    finally:
+        node.destroy_node()

@@ -24,12 +24,16 @@ Threading and processes
   cannot confirm anything (each wait times out with a refusal).
 * A start publishes its plan with the start instant it has chosen: at rest
   just after planning, while moving ahead of the predicted planning time
-  (``MARGIN``) and planned from the mirrored state there. The stream takes it
-  only where it continues the reference; refused (the instant has passed),
+  (``MARGIN``) plus the delivery lead (``lead.DeliveryLead``, from the
+  measured deliveries: the end of planning to the source timestamp of the
+  stream's reply) and planned from the mirrored state there. The stream takes
+  it only where it continues the reference; refused (the instant has passed),
   it is planned again from a later instant, ``MAX_ATTEMPTS`` in all.
 * ``_command_lock`` orders what reaches the stream: a stop cancels a start
-  still planning (its reply says so) and waits for a plan already sent to be
-  confirmed before it asks, so a plan never starts after a stop.
+  still planning (its reply says so). It does not wait for a plan already
+  sent: the stream refuses a plan written before a stop it has carried out,
+  and once the stop's echo is in, a plan sent before it and unconfirmed is
+  cancelled, so a plan never starts after a stop.
 * A daemon thread waits for the stream process; if it ends unasked, requests
   are refused from then on and ``main()`` exits with status 1.
 """
