@@ -80,6 +80,7 @@ class Rig:
             Parameter('duration', value=5.0), Parameter('goal', value=[0.0, 0.3]),
             Parameter('via_points', value=[0.1, 0.2])])
         self.finished = []  # wall ns at which the planner finished planning a start
+        self.attempts = []  # plans made per measured start
         plain = self.node._plan_within_limits
 
         def timed(values, start, velocity=None, acceleration=None):
@@ -192,7 +193,12 @@ def measure_stop(rig, situation):
 
 
 def measure_start(rig, moving):
-    """Start at rest or while moving; return (stamp latency, receipt latency) from planning."""
+    """
+    Start at rest or while moving; return (stamp latency, receipt latency) from planning.
+
+    ``rig.attempts`` gets the plans made for the start measured (more than one:
+    planning overran its prediction or the stream refused the plan).
+    """
     if moving:
         assert rig.call(rig.start_client).success
         time.sleep(0.15)
@@ -205,6 +211,7 @@ def measure_start(rig, moving):
         assert _wait(rig.at_rest, 10.0)
         return None
     finished = rig.finished[-1] if len(rig.finished) > before else began
+    rig.attempts.append(len(rig.finished) - before)
     stamp = _stamp_of(reply.message)
     received = rig.first_sample_after(stamp)
     rig.call(rig.stop_client)
@@ -318,6 +325,7 @@ def main():
                 print(_row(f'{rate:g} Hz stop, {situation} (its stamp)', stamped, bound))
             for moving in (False, True):
                 stamped, received = [], []
+                refused, rig.attempts = rig.node._lead.refusals, []
                 for _ in range(args.repeats):
                     got = measure_start(rig, moving)
                     if got is not None:
@@ -328,6 +336,10 @@ def main():
                            f'planning done)', received, bound))
                 print(_row(f'{rate:g} Hz start, {what} (its first instant, from planning '
                            f'done)', stamped, bound))
+                counts = {n: rig.attempts.count(n) for n in sorted(set(rig.attempts))}
+                print(f'  ({rate:g} Hz start, {what}: plans per start {counts}, refused by the '
+                      f'stream {rig.node._lead.refusals - refused}; lead now '
+                      f'{rig.node._lead.lead_ns * 1e-6:.2f} ms)')
         finally:
             rig.close()
     print(f'\nload average {os.getloadavg()[0]:.2f} at the end')

@@ -120,3 +120,33 @@ def test_a_refusal_never_lowers_the_lead():
 def test_inconsistent_settings_are_refused(kwargs):
     with pytest.raises(ValueError):
         _lead(**kwargs)
+
+
+def test_planning_time_is_the_median_of_recent_ones_so_one_spike_is_ignored():
+    from minjerk_ros.motion.lead import PlanningTime
+    planning = PlanningTime(margin=1.25, window=3)
+    assert planning.allowance_ns() == 0  # nothing measured yet
+    for ms in (1, 1, 1):
+        planning.record(ms * MS)
+    assert planning.allowance_ns() == int(1.25 * MS)
+    planning.record(8 * MS)  # one slow planning (its thread preempted)
+    assert planning.allowance_ns(0) == int(1.25 * MS)
+    assert planning.allowance_ns(1) == int(1.25 * MS)  # the retry assumes a spike
+    assert planning.allowance_ns(2) == 10 * MS  # two overruns in a row: the longest
+
+
+def test_planning_time_follows_a_problem_that_takes_longer():
+    from minjerk_ros.motion.lead import PlanningTime
+    planning = PlanningTime(margin=1.25, window=3)
+    for ms in (1, 1, 1):
+        planning.record(ms * MS)
+    planning.record(80 * MS)  # 100 via points now: the first attempt overran
+    planning.record(80 * MS)  # so did the retry
+    assert planning.allowance_ns(0) == 100 * MS  # the next re-plan allows for it
+
+
+@pytest.mark.parametrize('kwargs', [{'margin': 0.9}, {'window': 0}])
+def test_inconsistent_planning_settings_are_refused(kwargs):
+    from minjerk_ros.motion.lead import PlanningTime
+    with pytest.raises(ValueError):
+        PlanningTime(**kwargs)

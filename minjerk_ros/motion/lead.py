@@ -1,5 +1,5 @@
 """
-The delivery lead of a re-plan, ROS-free: how far ahead of the end of planning it starts.
+How far ahead a re-plan starts, ROS-free: the delivery lead and the planning time allowed.
 
 A re-plan while moving starts at an instant chosen before planning, and the
 stream takes it only if it arrives before the sample at that instant has been
@@ -93,3 +93,37 @@ class DeliveryLead:
             if self._in_a_row >= 2:
                 raised = max(raised, delivery_ns + self.margin_ns)
         self._raised_ns = min(self.ceiling_ns, raised)
+
+
+class PlanningTime:
+    """
+    The planning time a re-plan's start instant allows for, from recent ones (ns).
+
+    The start instant of a re-plan is chosen before planning, ``margin`` times
+    the predicted planning time ahead (besides the delivery lead); planning
+    that takes longer is made again from a later instant. The prediction is
+    the median of the last ``window`` planning times (every attempt's, made
+    or overrun), so one slow planning (the planner's thread preempted) does
+    not delay the next re-plan by as much, nor the retry after it: a second
+    attempt assumes the overrun was a spike. From the third attempt of one
+    re-plan on (two overruns in a row: the problem itself takes longer) it is
+    the longest of them.
+    """
+
+    def __init__(self, margin=1.25, window=3):
+        if margin < 1.0 or window < 1:
+            raise ValueError(f'need margin >= 1 and window >= 1, got {margin!r}, {window!r}')
+        self.margin = float(margin)
+        self._times = deque(maxlen=int(window))
+
+    def record(self, planning_ns):
+        """Record how long one planning took, made or overrun."""
+        self._times.append(max(0, int(planning_ns)))
+
+    def allowance_ns(self, attempt=0):
+        """Return the time to allow for planning at ``attempt`` (0: the first) of a re-plan."""
+        if not self._times:
+            return 0
+        times = sorted(self._times)
+        predicted = times[-1] if attempt >= 2 else times[(len(times) - 1) // 2]
+        return int(self.margin * predicted)

@@ -23,10 +23,11 @@ Threading and processes
   which the link group delivers: a node spun by a SingleThreadedExecutor
   cannot confirm anything (each wait times out with a refusal).
 * A start publishes its plan with the start instant it has chosen: at rest
-  just after planning, while moving ahead of the predicted planning time
-  (``MARGIN``) plus the delivery lead (``lead.DeliveryLead``, from the
-  measured deliveries: the end of planning to the source timestamp of the
-  stream's reply) and planned from the mirrored state there. The stream takes
+  just after planning, while moving ahead of ``MARGIN`` times the predicted
+  planning time (``lead.PlanningTime``) plus the delivery lead
+  (``lead.DeliveryLead``, from the measured deliveries: the end of planning
+  to the source timestamp of the stream's reply) and planned from the
+  mirrored state there. The stream takes
   it only where it continues the reference; refused (the instant has passed),
   it is planned again from a later instant, ``MAX_ATTEMPTS`` in all.
 * ``_command_lock`` orders what reaches the stream: a stop cancels a start
@@ -48,7 +49,7 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from minjerk_ros.motion import params, request_plans, vectors
-from minjerk_ros.motion.lead import DeliveryLead
+from minjerk_ros.motion.lead import DeliveryLead, PlanningTime
 from minjerk_ros.motion.reference import fmt as _fmt, Mirror, Movement, NS, plan_summary, \
     Reference, Rest
 from minjerk_ros.ros import dds_transport
@@ -75,7 +76,7 @@ NODE_NAME = 'minjerk'
 PATH_SAMPLES_MAX = 101  # poses in ~/path, evenly spaced in time
 PATH_PERIOD = 0.05  # s, how soon ~/path follows an accepted plan, at the latest
 MAX_ATTEMPTS = 5  # plans sent for one start before it is refused
-MARGIN = 1.25  # predicted planning time of a re-plan = MARGIN * the last one measured
+MARGIN = 1.25  # time allowed for a re-plan's planning = MARGIN * the predicted (PlanningTime)
 CONFIRM_TIMEOUT = 2.0  # s, longest wait for the stream to confirm a plan or answer a stop
 CONFIRM_NS = int(CONFIRM_TIMEOUT * NS)
 STREAM_START_TIMEOUT = 30.0  # s for a started stream to come up
@@ -256,7 +257,7 @@ class MinJerkNode(Node):
         self._values = values
         self._period_ns = int(round(NS / values['rate_hz']))
         self._lead = DeliveryLead()  # how far ahead of planning's end a re-plan starts
-        self._planning_ns = 0  # the last re-plan's planning time
+        self._planning = PlanningTime(MARGIN)  # recent re-plans' planning times
         self._reference = Mirror(values['initial_position'], self._now_ns)
         self._dim = len(values['initial_position'])
         self._echo = None  # the last ~/active_plan message
@@ -653,15 +654,16 @@ class MinJerkNode(Node):
         dim = len(values['goal'])
         what = 'moving reference'
         reasons = []
-        for _ in range(MAX_ATTEMPTS):
+        for attempt in range(MAX_ATTEMPTS):
             state = self._reference.state
             began = self._now_ns()
             lead = self._lead.lead_ns
+            allowance = self._planning.allowance_ns(attempt)
             moving = isinstance(state, Movement) and not Reference.ends_by(
-                state, began + lead + int(MARGIN * self._planning_ns))
+                state, began + lead + allowance)
             if moving:
                 # On the movement's sample grid, so that a sample is the start state.
-                start_ns = began + lead + int(MARGIN * self._planning_ns)
+                start_ns = began + lead + allowance
                 start_ns += -(start_ns - state.start_ns) % self._period_ns
                 p, v, a = Reference.state_at(state, start_ns)
                 trajectory = self._plan_within_limits(
@@ -669,7 +671,7 @@ class MinJerkNode(Node):
                     vectors.project(v, dim, 'velocity of the ' + what),
                     vectors.project(a, dim, 'acceleration of the ' + what))
                 finished = self._now_ns()
-                self._planning_ns = finished - began
+                self._planning.record(finished - began)
                 if finished + lead > start_ns:
                     reasons.append(f'planning took {(finished - began) * 1e-6:.1f} ms, '
                                    f'longer than predicted')
