@@ -36,8 +36,8 @@ from collections import deque
 FLOOR_NS = 1_000_000  # shortest lead
 CEILING_NS = 500_000_000  # longest lead (a stalled stream: each refusal raises it)
 WINDOW = 32  # deliveries remembered
-RANK = 2  # the lead covers all but the longest (RANK - 1) of them: p97 of 32
-MARGIN_NS = 500_000  # added to that delivery
+RANK = 3  # the lead covers all but the longest (RANK - 1) of them: p94 of 32
+MARGIN_NS = 250_000  # added to that delivery
 REFUSED_FACTOR = 1.5  # each refusal multiplies the lead by this
 
 
