@@ -247,3 +247,25 @@ def test_a_stop_does_not_wait_for_a_plan_in_flight_which_never_runs(harness):
     state = h.node._reference.state
     stop = state if hasattr(state, 'trajectory') else state.after
     assert stop.kind == 'stopping' and stop.start_ns >= moving.start_ns
+
+
+def test_a_plan_sent_as_something_else_comes_in_force_is_refused_by_its_repetition(harness):
+    # A start's plan is on its way when another plan comes in force first (a stop
+    # asked meanwhile): the stream's refusal of the plan repeats that one, which is
+    # then taken as the refusal (the start plans again from the new state), not as
+    # nothing, which left the start waiting 2 s for a confirmation.
+    from minjerk_ros.ros.messages import hold_message, plan_message
+    from minjerk_ros.ros.node import _Sent
+    from minjerk_ros.trajectory import plan
+    h = harness()
+    assert wait_until(lambda: h.node._echo is not None, timeout=10.0)
+    frame_id = h.node._values['frame_id']
+    mine = plan_message(plan([0.0, 0.0], [0.1, 0.0], 1.0), frame_id, h.node._now_ns() + NS)
+    sent = _Sent(mine, h.node._echo, 0, h.node._now_ns())
+    other = hold_message([0.05, 0.0], frame_id, h.node._now_ns())
+    with h.node._command_lock:
+        h.node._sent = sent
+    h.node._on_echo(other, {})
+    assert sent.result is None   # the plan may still be taken after it
+    h.node._on_echo(other, {})   # the stream says again what runs: refused
+    assert sent.result is False and h.node._sent is None

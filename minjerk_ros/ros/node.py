@@ -17,10 +17,11 @@ Threading and processes
 * ``main()`` spins this node in program.MultiThreadedExecutor. Callback groups:
   the default one (mutually exclusive) runs the parameter services (they
   plan), ``~/start`` and the ``~/path`` timer, one at a time; ``~/stop`` has
-  a group of its own, so a stop never waits behind planning; the link group
-  (reentrant) receives ``~/active_plan`` and the stream's replies and never
+  a group of its own, so a stop never waits behind planning; the stream's
+  ``~/active_plan`` has one too (mirrored one message at a time, in order);
+  the link group (reentrant) receives the stream's service replies. Neither
   blocks. A start or a stop waits (bounded) for the stream's confirmation,
-  which the link group delivers: a node spun by a SingleThreadedExecutor
+  which those groups deliver: a node spun by a SingleThreadedExecutor
   cannot confirm anything (each wait times out with a refusal).
 * A start publishes its plan with the start instant it has chosen: at rest
   just after planning, while moving ahead of ``MARGIN`` times the predicted
@@ -289,9 +290,10 @@ class MinJerkNode(Node):
         self._preview_pub = self.create_publisher(
             MultiDOFJointTrajectory, '~/plan_preview',
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        # (A group of its own: echoes are mirrored one at a time, in the order sent.)
         self._echo_sub = self.create_subscription(
             MultiDOFJointTrajectory, f'{self._stream_name}/active_plan', self._on_echo,
-            PLAN_QOS, callback_group=self._link_group)
+            PLAN_QOS, callback_group=MutuallyExclusiveCallbackGroup())
         self._stream_stop = self.create_client(
             Trigger, f'{self._stream_name}/stop', callback_group=self._link_group)
         self._stream_parameters = AsyncParameterClient(
@@ -421,6 +423,10 @@ class MinJerkNode(Node):
                 elif sent.baseline is not None and msg.header.stamp == sent.baseline.header.stamp \
                         and msg.points == sent.baseline.points:
                     result = False  # the stream said again what runs: refused
+                elif state is not None:
+                    # Something else came in force first (a stop asked meanwhile): the
+                    # stream's refusal of this plan says that again.
+                    sent.baseline = msg
                 if result is not None:
                     sent.delivery_ns = self._delivery(sent, info, received_ns)
                     sent.result = result
@@ -944,8 +950,8 @@ def main(args=None):
 
     # Before rclpy starts: the stream process then needs no imports of its own.
     forked = ForkedStream()
-    # Threads: one start or parameter set, one stop, and the link group's
-    # confirmations and replies that both wait for.
+    # Threads: one start or parameter set, one stop, the stream's echoes, and the
+    # link group's replies that both wait for.
     try:
         status = run_node(NODE_NAME, lambda: MinJerkNode(forked_stream=forked), args=args,
                           executor=lambda: MultiThreadedExecutor(num_threads=6), body=spin,
