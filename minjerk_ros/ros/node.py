@@ -290,7 +290,9 @@ class MinJerkNode(Node):
         self._preview_pub = self.create_publisher(
             MultiDOFJointTrajectory, '~/plan_preview',
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        # (A group of its own: echoes are mirrored one at a time, in the order sent.)
+        # A group of its own, mutually exclusive: echoes are mirrored one at a time, in
+        # the order sent (rclpy's executor waits on a subscription again as soon as a
+        # message is taken, so in a reentrant group two echoes could run at once).
         self._echo_sub = self.create_subscription(
             MultiDOFJointTrajectory, f'{self._stream_name}/active_plan', self._on_echo,
             PLAN_QOS, callback_group=MutuallyExclusiveCallbackGroup())
