@@ -130,6 +130,15 @@ sys.exit(node.main())
 """
 
 
+def _distinct(messages):
+    """Return ``messages`` without consecutive repeats."""
+    kept = []
+    for msg in list(messages):
+        if not kept or msg != kept[-1]:
+            kept.append(msg)
+    return kept
+
+
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_a_plan_being_computed_at_a_signal_never_starts(
         installed, ros_context, spin_thread, tmp_path, signum):
@@ -162,7 +171,9 @@ def test_a_plan_being_computed_at_a_signal_never_starts(
         assert wait_until(lambda: active, 20.0), log.read_text()
         assert call_future(start.call_async(Trigger.Request())).success
         assert wait_until(lambda: len(active) >= 2, 20.0), log.read_text()
-        plans = len(active)
+        # (The stream says the plan in force again when the planner republishes it
+        # restamped with the instant it runs from: the same plan, not a new one.)
+        plans = len(_distinct(active))
         start.call_async(Trigger.Request())  # the re-plan: it takes a minute
         assert process.stdout.readline() == 'planning\n', log.read_text()
         process.send_signal(signum)
@@ -172,7 +183,8 @@ def test_a_plan_being_computed_at_a_signal_never_starts(
         text = log.read_text()
         assert 'Traceback' not in text, text
         assert wait_until(lambda: velocities and np.all(linear(velocities[-1]) == 0.0), 10.0)
-        assert len(active) == plans, 'a plan ran after the signal'
+        assert len(_distinct(active)) == plans, ('a plan ran after the signal', [
+            (m.header.stamp.sec, m.header.stamp.nanosec, len(m.points)) for m in active])
         pid = int(re.search(r'run by stream node \S+ \(process (\d+)', text).group(1))
         assert wait_until(lambda: _gone(pid), timeout=10.0), f'stream process {pid} runs'
     finally:
