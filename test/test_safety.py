@@ -238,6 +238,10 @@ def test_a_stop_does_not_wait_for_a_plan_in_flight_which_never_runs(harness):
     h = harness(duration=10.0)
     assert h.trigger('start').success
     moving = h.started()
+    # Under way: a re-plan before the movement's first instant can be the same plan,
+    # confirmed by the echo of the one in force.
+    assert wait_until(lambda: any(np.any(linear(m) != 0.0) for _, m in h.velocities),
+                      timeout=10.0)
     publish = h.node._plan_pub.publish
     swallowed = threading.Event()
 
