@@ -175,6 +175,9 @@ def measure_stop(rig, situation):
         assert rig.call(rig.start_client).success  # a re-plan: the stop follows its reply
     sent = time.time_ns()
     reply = rig.call(rig.stop_client)
+    if load is not None:  # back to the movement's one via point, whatever the stop says
+        load[1].wait(30.0)
+        rig.set_params(via_points=[0.1, 0.2])[1].wait(30.0)
     assert reply.success, reply.message
     if reply.message.startswith('already at rest'):
         return None
@@ -182,9 +185,6 @@ def measure_stop(rig, situation):
     received = rig.first_sample_after(stamp)
     if received is None:
         return None
-    if load is not None:
-        load[1].wait(30.0)
-        rig.set_params(via_points=[0.1, 0.2])[1].wait(30.0)
     if situation == 'burst':
         time.sleep(0.3)  # the burst starts movements of its own: no rest to wait for
     else:
