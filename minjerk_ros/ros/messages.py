@@ -56,6 +56,16 @@ def stamp_nanoseconds(stamp):
     return stamp.sec * NS + stamp.nanosec
 
 
+def written_ns(info):
+    """
+    Return when a received message was written, ns on the writer's system clock (0: unknown).
+
+    ``info`` is the message info rclpy hands a two-argument subscription
+    callback (a dict); its ``source_timestamp`` is the middleware's.
+    """
+    return info.get('source_timestamp', 0) if isinstance(info, dict) else 0
+
+
 def set_stamp(stamp, time_ns):
     """
     Write an int of nanoseconds (>= 0) into a builtin_interfaces Time or Duration; return it.

@@ -56,7 +56,7 @@ from minjerk_ros.motion.reference import fmt as _fmt, Mirror, Movement, NS, plan
 from minjerk_ros.ros import dds_transport
 from minjerk_ros.ros.declare import canonical, declare_parameters
 from minjerk_ros.ros.messages import find_stamp, nanoseconds, plan_message, set_stamp, \
-    set_xyz, stamp_nanoseconds, stamp_text, trajectory_from_message, xyz
+    set_xyz, stamp_nanoseconds, stamp_text, trajectory_from_message, written_ns, xyz
 from minjerk_ros.ros.program import MultiThreadedExecutor, one_line, run_node, spin_until
 from minjerk_ros.ros.stream_node import PARAMETERS as STREAM_PARAMETERS, PLAN_QOS
 from nav_msgs.msg import Path
@@ -451,7 +451,7 @@ class MinJerkNode(Node):
         runs on a simulated one; then (or with no source timestamp) the round
         trip to the reply, on the node clock.
         """
-        source_ns = info.get('source_timestamp', 0) if isinstance(info, dict) else 0
+        source_ns = written_ns(info)
         if source_ns > 0 and not self.get_clock().ros_time_is_active:
             return source_ns - sent.planned_ns
         return received_ns - sent.planned_ns

@@ -55,7 +55,7 @@ from minjerk_ros.motion.reference import fmt, Movement, NS, Reference, Rest
 from minjerk_ros.planning.stopping import plan_stop
 from minjerk_ros.ros.declare import canonical, declare_parameters
 from minjerk_ros.ros.messages import hold_message, JOINT_NAME, plan_message, set_stamp, \
-    set_xyz, stamp_nanoseconds, stamp_text, trajectory_from_message
+    set_xyz, stamp_nanoseconds, stamp_text, trajectory_from_message, written_ns
 from minjerk_ros.ros.program import one_line, run_node, spin_until
 from minjerk_ros.ros.realtime import helper_priority, use_cpus, use_fifo, use_normal
 from rcl_interfaces.msg import SetParametersResult
@@ -175,12 +175,11 @@ class StreamNode(Node):
             self._active_pub.publish(self._active)  # the plan in force, sent again: runs on
             return
         stamp_ns = stamp_nanoseconds(msg.header.stamp)
-        written_ns = info.get('source_timestamp', 0) if isinstance(info, dict) else 0
-        if (stamp_ns and stamp_ns < self._stopped_ns) or \
-                0 < written_ns < self._stopped_wall_ns:
+        written = written_ns(info)
+        if (stamp_ns and stamp_ns < self._stopped_ns) or 0 < written < self._stopped_wall_ns:
             # Sent before a stop that has been carried out (it may arrive after it).
             log.warning(f'plan refused: stamped {stamp_ns / NS!r} s and written '
-                        f'{written_ns / NS!r} s (system clock), before the last stop '
+                        f'{written / NS!r} s (system clock), before the last stop '
                         f'(carried out at {self._stopped_ns / NS!r} s, '
                         f'{self._stopped_wall_ns / NS!r} s on the system clock)')
             self._active_pub.publish(self._active)
